@@ -1,0 +1,515 @@
+//! The `mocap` command line. Flags are parsed by clap, resolved into one validated [`Config`]
+//! before any work starts, and each job maps its typed library errors to one message and an exit
+//! code: 0 success, 1 failure (bad input, I/O), 2 usage error or a stage that has not landed yet.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use mocap::video::{
+    self, DecodeOptions, Decoder, FrameCountSource, FrameRange, Intrinsics, IntrinsicsSource, IntrinsicsSpec,
+    StreamKind, VideoInfo, WorkingSize,
+};
+
+/// 3D motion capture of several people from one ordinary video.
+///
+/// `mocap VIDEO` runs every stage; the subcommands run one stage each.
+#[derive(Debug, Parser)]
+#[command(name = "mocap", version, about, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+
+    #[command(flatten)]
+    run: RunArgs,
+
+    /// Print only errors (no progress bars, no summaries).
+    #[arg(long, short, global = true)]
+    quiet: bool,
+
+    /// More detail on stderr: -v info, -vv debug, -vvv also FFmpeg's own warnings.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Show a video's streams, size, frame rate, frame count, rotation and assumed intrinsics.
+    Info(InfoArgs),
+    /// Run the perception models on a video and write the observation cache.
+    Perceive(PerceiveArgs),
+    /// Solve for people and scene from an observation cache.
+    Fit(FitArgs),
+    /// Make a synthetic scene with ground truth (observations, optionally a video).
+    Synth(SynthArgs),
+    /// Run the whole pipeline on a built-in synthetic scene (no downloads needed).
+    Demo(DemoArgs),
+    /// Check model files against a manifest.
+    Models {
+        #[command(subcommand)]
+        command: ModelsCommand,
+    },
+    /// Measure the speed of the pipeline's stages.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// The video to capture (all stages).
+    video: Option<PathBuf>,
+    /// Where to write the results.
+    #[arg(long, short)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    camera: CameraArgs,
+}
+
+#[derive(Debug, Args)]
+struct CameraArgs {
+    /// Focal length in pixels of the original video (square pixels, centred principal point).
+    #[arg(long, value_name = "PIXELS", conflicts_with = "intrinsics", value_parser = parse_focal)]
+    focal: Option<f64>,
+    /// Full intrinsics in pixels of the original video.
+    #[arg(long, value_name = "FX,FY,CX,CY")]
+    intrinsics: Option<Intrinsics>,
+}
+
+#[derive(Debug, Args)]
+struct DecodeArgs {
+    /// Frames to read, START:END (0-based, END exclusive; either may be left out).
+    #[arg(long, value_name = "START:END")]
+    frames: Option<FrameRange>,
+    /// Read every N-th frame of the range.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    stride: u32,
+    /// Working size as a fraction of the video's (e.g. 0.125).
+    #[arg(long, value_name = "FRACTION", conflicts_with = "size")]
+    scale: Option<f64>,
+    /// Working size in pixels.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+    /// Deliver frames as stored, ignoring the file's display rotation.
+    #[arg(long)]
+    no_autorotate: bool,
+}
+
+#[derive(Debug, Args)]
+struct InfoArgs {
+    video: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Decode the selected frames and report how many decode cleanly (and how fast).
+    #[arg(long)]
+    verify: bool,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    decode: DecodeArgs,
+}
+
+#[derive(Debug, Args)]
+struct PerceiveArgs {
+    video: PathBuf,
+    /// The model manifest (TOML).
+    #[arg(long, short)]
+    models: PathBuf,
+    /// The observation cache directory to write.
+    #[arg(long, short)]
+    out: PathBuf,
+    #[command(flatten)]
+    decode: DecodeArgs,
+}
+
+#[derive(Debug, Args)]
+struct FitArgs {
+    /// The observation cache directory.
+    observations: PathBuf,
+    #[arg(long, short)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct SynthArgs {
+    #[arg(long, short)]
+    out: PathBuf,
+    #[arg(long)]
+    scene: Option<String>,
+    #[arg(long)]
+    frames: Option<usize>,
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+#[derive(Debug, Args)]
+struct DemoArgs {
+    #[arg(long, short)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum ModelsCommand {
+    /// Load every model of a manifest and check its inputs and outputs.
+    Check { manifest: PathBuf },
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Which stage to measure.
+    what: Option<String>,
+}
+
+fn parse_focal(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 => Ok(f),
+        _ => Err(format!("expected a positive number of pixels, got {s:?}")),
+    }
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let parsed = s.split_once(['x', 'X']).and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)));
+    match parsed {
+        Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
+        _ => Err(format!("expected WIDTHxHEIGHT in pixels, e.g. 480x270, got {s:?}")),
+    }
+}
+
+/// Everything a run needs, resolved and checked.
+#[derive(Debug)]
+struct Config {
+    verbosity: Verbosity,
+    job: Job,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Verbosity {
+    Quiet,
+    Normal,
+    Verbose(u8),
+}
+
+#[derive(Debug)]
+enum Job {
+    Info(InfoJob),
+    /// A stage whose issue has not landed.
+    NotYet {
+        command: &'static str,
+        issue: &'static str,
+    },
+}
+
+#[derive(Debug)]
+struct InfoJob {
+    video: PathBuf,
+    json: bool,
+    intrinsics: IntrinsicsSpec,
+    verify: Option<DecodeOptions>,
+}
+
+impl Config {
+    fn resolve(cli: Cli) -> Result<Self> {
+        let verbosity = match (cli.quiet, cli.verbose) {
+            (true, 0) => Verbosity::Quiet,
+            (true, _) => bail!("--quiet and --verbose contradict each other"),
+            (false, 0) => Verbosity::Normal,
+            (false, n) => Verbosity::Verbose(n),
+        };
+        let not_yet = |command, issue| Job::NotYet { command, issue };
+        let job = match cli.command {
+            None => match cli.run.video {
+                Some(video) => {
+                    require_file(&video)?;
+                    resolve_camera(&cli.run.camera)?;
+                    not_yet("mocap VIDEO (all stages)", "the optimiser on the CPU")
+                }
+                None => {
+                    bail!(UsageError("give a video (mocap VIDEO) or a subcommand; see mocap --help".into()))
+                }
+            },
+            Some(Command::Info(args)) => {
+                require_file(&args.video)?;
+                Job::Info(InfoJob {
+                    intrinsics: resolve_camera(&args.camera)?,
+                    verify: args.verify.then(|| resolve_decode(&args.decode)).transpose()?,
+                    video: args.video,
+                    json: args.json,
+                })
+            }
+            Some(Command::Perceive(args)) => {
+                require_file(&args.video)?;
+                require_file(&args.models)?;
+                resolve_decode(&args.decode)?;
+                not_yet("mocap perceive", "Perception")
+            }
+            Some(Command::Fit(_)) => not_yet("mocap fit", "the optimiser on the CPU"),
+            Some(Command::Synth(_)) => not_yet("mocap synth", "Synthetic scenes"),
+            Some(Command::Demo(_)) => not_yet("mocap demo", "Synthetic scenes"),
+            Some(Command::Models { command: ModelsCommand::Check { manifest } }) => {
+                require_file(&manifest)?;
+                not_yet("mocap models check", "Perception")
+            }
+            Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
+        };
+        Ok(Self { verbosity, job })
+    }
+}
+
+fn require_file(path: &Path) -> Result<()> {
+    if !path.exists() {
+        bail!("{}: no such file", path.display());
+    }
+    if !path.is_file() {
+        bail!("{}: is not a file", path.display());
+    }
+    Ok(())
+}
+
+fn resolve_camera(args: &CameraArgs) -> Result<IntrinsicsSpec> {
+    Ok(match (args.focal, args.intrinsics) {
+        (Some(f), _) => IntrinsicsSpec::Focal(f),
+        (None, Some(k)) => IntrinsicsSpec::Full(k),
+        (None, None) => IntrinsicsSpec::Default,
+    })
+}
+
+fn resolve_decode(args: &DecodeArgs) -> Result<DecodeOptions> {
+    let options = DecodeOptions {
+        range: args.frames.unwrap_or_default(),
+        stride: args.stride as usize,
+        size: match (args.scale, args.size) {
+            (Some(s), _) => WorkingSize::Scale(s),
+            (None, Some((w, h))) => WorkingSize::Exact(w, h),
+            (None, None) => WorkingSize::Original,
+        },
+        ignore_rotation: args.no_autorotate,
+    };
+    options.validate().map_err(|e| UsageError(e.to_string()))?;
+    Ok(options)
+}
+
+/// An error in what the user asked for, reported with exit code 2 like clap's own.
+#[derive(Debug)]
+struct UsageError(String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with 0; usage errors to stderr with 2.
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    init_logging(cli.quiet, cli.verbose);
+    match Config::resolve(cli).and_then(run) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("mocap: error: {e:#}");
+            ExitCode::from(if e.is::<UsageError>() { 2 } else { 1 })
+        }
+    }
+}
+
+fn init_logging(quiet: bool, verbose: u8) {
+    let level = match (quiet, verbose) {
+        (true, _) => log::LevelFilter::Error,
+        (false, 0) => log::LevelFilter::Warn,
+        (false, 1) => log::LevelFilter::Info,
+        (false, 2) => log::LevelFilter::Debug,
+        (false, _) => log::LevelFilter::Trace,
+    };
+    env_logger::Builder::new()
+        .filter_level(level)
+        .format(|out, record| {
+            writeln!(out, "mocap: {}: {}", record.level().as_str().to_lowercase(), record.args())
+        })
+        .init();
+    video::set_ffmpeg_log_verbose(verbose >= 3);
+}
+
+fn run(config: Config) -> Result<ExitCode> {
+    match config.job {
+        Job::Info(job) => info(&job, config.verbosity).map(|()| ExitCode::SUCCESS),
+        Job::NotYet { command, issue } => {
+            eprintln!("mocap: {command} is not implemented yet (it arrives with the issue \"{issue}\")");
+            Ok(ExitCode::from(2))
+        }
+    }
+}
+
+fn info(job: &InfoJob, verbosity: Verbosity) -> Result<()> {
+    let info = video::probe(&job.video)?;
+    let (intrinsics, source) = job.intrinsics.resolve(info.width, info.height);
+    let mut verified = job.verify.map(|options| verify(&job.video, &info, options, verbosity));
+
+    let mut out = std::io::stdout().lock();
+    if job.json {
+        let mut value = serde_json::to_value(&info).context("serialising the video info")?;
+        value["intrinsics"] = serde_json::to_value(intrinsics)?;
+        value["intrinsics_source"] = serde_json::to_value(source)?;
+        if let Some(report) = &verified {
+            value["verify"] = serde_json::json!({
+                "decoded_frames": report.frames,
+                "first_frame": report.first,
+                "last_frame": report.last,
+                "size": report.size,
+                "seconds": report.seconds,
+                "error": report.error.as_ref().map(|e| e.to_string()),
+            });
+        }
+        writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
+    } else {
+        write_info_text(&mut out, &info, &intrinsics, source)?;
+        if let Some(report) = &verified {
+            writeln!(out, "{:<11}{}", "verified", report.summary())?;
+        }
+    }
+    out.flush()?;
+    match verified.as_mut().and_then(|report| report.error.take()) {
+        Some(error) => Err(error.into()),
+        None => Ok(()),
+    }
+}
+
+fn write_info_text(
+    out: &mut impl Write,
+    info: &VideoInfo,
+    intrinsics: &Intrinsics,
+    source: IntrinsicsSource,
+) -> std::io::Result<()> {
+    let row = |out: &mut dyn Write, key: &str, value: String| writeln!(out, "{key:<11}{value}");
+    row(out, "video", info.path.display().to_string())?;
+    row(out, "container", format!("{}, {} stream(s)", info.container, info.streams.len()))?;
+    for s in &info.streams {
+        let detail = match s.kind {
+            StreamKind::Video => s.size.map(|(w, h)| format!(" {w}x{h}")).unwrap_or_default(),
+            StreamKind::Audio => {
+                format!(" {} Hz, {} channel(s)", s.sample_rate.unwrap_or(0), s.channels.unwrap_or(0))
+            }
+            _ => String::new(),
+        };
+        let used = if s.index == info.video_stream { "  <- used" } else { "" };
+        let kind = format!("{:?}", s.kind).to_lowercase();
+        row(out, &format!("  #{}", s.index), format!("{kind} {}{detail}{used}", s.codec))?;
+    }
+    row(out, "codec", format!("{} ({})", info.codec, info.pixel_format))?;
+    let rotated = if info.rotation_deg == 0 {
+        String::new()
+    } else {
+        format!(" (stored {}x{})", info.coded_width, info.coded_height)
+    };
+    row(out, "size", format!("{}x{}{rotated}", info.width, info.height))?;
+    row(
+        out,
+        "rotation",
+        match info.rotation_deg {
+            0 => "none".to_owned(),
+            r => format!("{r}° counter-clockwise (applied to every frame)"),
+        },
+    )?;
+    row(out, "fps", format!("{:.3}", info.fps))?;
+    let counted = match info.frame_count_source {
+        FrameCountSource::Container => "from the container",
+        FrameCountSource::Counted => "counted: the container keeps no count",
+    };
+    row(out, "frames", format!("{} ({counted})", info.frame_count))?;
+    row(out, "duration", format!("{:.3} s", info.duration_s))?;
+    row(out, "time base", format!("{}/{}", info.time_base.0, info.time_base.1))?;
+    let (hfov, vfov) = intrinsics.fov_deg(info.width, info.height);
+    let from = match source {
+        IntrinsicsSource::DefaultFov => "assumed: 60° over the shorter side",
+        IntrinsicsSource::User => "given",
+    };
+    row(out, "intrinsics", format!("{intrinsics} ({from}; field of view {hfov:.1}° x {vfov:.1}°)"))
+}
+
+struct VerifyReport {
+    /// Frames decoded cleanly.
+    frames: usize,
+    first: Option<usize>,
+    last: Option<usize>,
+    size: (u32, u32),
+    seconds: f64,
+    /// What stopped decoding early, if anything.
+    error: Option<video::VideoError>,
+}
+
+impl VerifyReport {
+    fn summary(&self) -> String {
+        let rate = if self.seconds > 0.0 { self.frames as f64 / self.seconds } else { 0.0 };
+        let range = match (self.first, self.last) {
+            (Some(a), Some(b)) => format!(", frames {a}..={b}"),
+            _ => String::new(),
+        };
+        format!(
+            "decoded {} frame(s) at {}x{}{range} in {:.2} s ({rate:.0} fps)",
+            self.frames, self.size.0, self.size.1, self.seconds
+        )
+    }
+}
+
+/// Decodes the selected frames with a progress bar; on failure the report says how far it got.
+fn verify(path: &Path, info: &VideoInfo, options: DecodeOptions, verbosity: Verbosity) -> VerifyReport {
+    let started = Instant::now();
+    let mut report =
+        VerifyReport { frames: 0, first: None, last: None, size: (0, 0), seconds: 0.0, error: None };
+    let decoder = match Decoder::open(path, options) {
+        Ok(d) => d,
+        Err(e) => {
+            report.error = Some(e);
+            return report;
+        }
+    };
+    report.size = decoder.output_size();
+    let bar = progress_bar(expected_selected(info.frame_count, &options), verbosity);
+    for frame in decoder {
+        match frame {
+            Ok(frame) => {
+                report.frames += 1;
+                report.first.get_or_insert(frame.index);
+                report.last = Some(frame.index);
+                bar.inc(1);
+            }
+            Err(e) => {
+                report.error = Some(e);
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    report.seconds = started.elapsed().as_secs_f64();
+    report
+}
+
+fn expected_selected(frame_count: u64, options: &DecodeOptions) -> u64 {
+    let end = options.range.end.map_or(frame_count, |e| (e as u64).min(frame_count));
+    let start = options.range.start as u64;
+    if end <= start { 0 } else { (end - start).div_ceil(options.stride as u64) }
+}
+
+fn progress_bar(len: u64, verbosity: Verbosity) -> ProgressBar {
+    if verbosity == Verbosity::Quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>8} [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message("decoding");
+    bar
+}

@@ -1,0 +1,34 @@
+//! The observation cache: what perception saw in every frame, on disk, in the format of
+//! DESIGN.md §3.1 (documented for users in README.md, "The observation cache").
+//!
+//! ```text
+//! obs/meta.json        format, version, frame count, video size, fps, intrinsics, models used
+//! obs/detections.json  per frame: 2D poses, regressor bodies, mask instances
+//! obs/depth.npy        [T, Hd, Wd] normalised disparity (float32, or uint16 = value · 65535), optional
+//! obs/masks.npy        [T, Hm, Wm] uint8 instance labels (0 = background), optional
+//! ```
+//!
+//! [`CacheWriter`] streams frames to disk and publishes the directory only when it is complete;
+//! [`read_cache`] validates everything and names the file and the frame in every error. Both use
+//! the same checks ([`validate`]), so a cache the writer accepts is one the reader accepts.
+
+mod error;
+mod npy;
+mod reader;
+mod types;
+pub mod validate;
+mod writer;
+
+pub use error::CacheError;
+pub use reader::read_cache;
+pub use types::{
+    BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS, Meta, ModelRecord,
+    ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, Pose2d, VERSION,
+};
+pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, write_cache};
+
+/// File names inside a cache directory.
+pub const META_FILE: &str = "meta.json";
+pub const DETECTIONS_FILE: &str = "detections.json";
+pub const DEPTH_FILE: &str = "depth.npy";
+pub const MASKS_FILE: &str = "masks.npy";
