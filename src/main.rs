@@ -20,7 +20,7 @@ use mocap::video::{
 ///
 /// `mocap VIDEO` runs every stage; the subcommands run one stage each.
 #[derive(Debug, Parser)]
-#[command(name = "mocap", version, about, args_conflicts_with_subcommands = true)]
+#[command(name = "mocap", version, about)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -215,14 +215,28 @@ impl Config {
     fn resolve(cli: Cli) -> Result<Self> {
         let verbosity = match (cli.quiet, cli.verbose) {
             (true, 0) => Verbosity::Quiet,
-            (true, _) => bail!("--quiet and --verbose contradict each other"),
+            (true, _) => bail!(UsageError("--quiet and --verbose contradict each other".into())),
             (false, 0) => Verbosity::Normal,
             (false, n) => Verbosity::Verbose(n),
         };
         let not_yet = |command, issue| Job::NotYet { command, issue };
+        let run = &cli.run;
+        let run_flags_given =
+            run.video.is_some() || run.out.is_some() || run.camera.focal.is_some() || run.camera.intrinsics.is_some();
+        if cli.command.is_some() && run_flags_given {
+            bail!(UsageError(
+                "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand".into()
+            ));
+        }
         let job = match cli.command {
             None => match cli.run.video {
                 Some(video) => {
+                    if !video.exists() && video.extension().is_none() && video.components().count() == 1 {
+                        bail!(UsageError(format!(
+                            "{:?} is neither a video file nor a subcommand (see mocap --help)",
+                            video.display().to_string()
+                        )));
+                    }
                     require_file(&video)?;
                     resolve_camera(&cli.run.camera)?;
                     not_yet("mocap VIDEO (all stages)", "the optimiser on the CPU")

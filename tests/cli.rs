@@ -1,0 +1,172 @@
+//! The real `mocap` binary on good and bad input: exit codes, one-line messages, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/video").join(name)
+}
+
+fn mocap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mocap")).args(args).output().expect("the mocap binary runs")
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// A failure: the exit code, one line on stderr that mentions `needle`, and no panic.
+fn assert_fails(output: &Output, code: i32, needle: &str) {
+    let err = stderr(output);
+    assert_eq!(output.status.code(), Some(code), "stderr: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line expected, got: {err}");
+    assert!(err.contains(needle), "{needle:?} not in: {err}");
+}
+
+#[test]
+fn info_on_every_fixture() {
+    for (name, size, frames) in [
+        ("square-h264.mp4", "64x48", "25 (from the container)"),
+        ("square-mpeg4.avi", "64x48", "25 (from the container)"),
+        ("square-ffv1.mkv", "64x48", "25 (counted"),
+        ("square-rot90.mp4", "48x64 (stored 64x48)", "25 (from the container)"),
+        ("square-truncated.mp4", "64x48", "25 (from the container)"),
+    ] {
+        let out = mocap(&["info", fixture(name).to_str().unwrap()]);
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+        let text = stdout(&out);
+        assert!(text.contains(&format!("size       {size}")), "{name}: {text}");
+        assert!(text.contains(&format!("frames     {frames}")), "{name}: {text}");
+        assert!(text.contains("fps        25.000"), "{name}: {text}");
+        assert!(text.contains("assumed: 60° over the shorter side"), "{name}: {text}");
+    }
+}
+
+#[test]
+fn info_json_with_verify_and_given_intrinsics() {
+    let video = fixture("square-rot90.mp4");
+    let out = mocap(&["info", "--json", "--verify", "--intrinsics", "50,51,24,32", video.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let info: Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(info["width"], 48);
+    assert_eq!(info["height"], 64);
+    assert_eq!(info["rotation_deg"], 90);
+    assert_eq!(info["frame_count"], 25);
+    assert_eq!(info["fps"], 25.0);
+    assert_eq!(info["intrinsics"]["fy"], 51.0);
+    assert_eq!(info["intrinsics_source"], "user");
+    assert_eq!(info["verify"]["decoded_frames"], 25);
+    assert_eq!(info["verify"]["error"], Value::Null);
+
+    let out = mocap(&["info", "--json", "--focal", "100", fixture("square-h264.mp4").to_str().unwrap()]);
+    let info: Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(info["intrinsics"]["fx"], 100.0);
+    assert_eq!(info["intrinsics"]["cx"], 32.0);
+    assert_eq!(info["streams"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn info_verify_with_selection_and_scale() {
+    let video = fixture("square-ffv1.mkv");
+    let args = ["info", "--verify", "--frames", "2:20", "--stride", "3", "--scale", "0.5", video.to_str().unwrap()];
+    let out = mocap(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("decoded 6 frame(s) at 32x24, frames 2..=17"), "{}", stdout(&out));
+}
+
+#[test]
+fn verify_on_a_truncated_file_names_the_frame() {
+    let out = mocap(&["info", "--verify", fixture("square-truncated.mp4").to_str().unwrap()]);
+    assert_fails(&out, 1, "the video ends early");
+    let err = stderr(&out);
+    let frame: usize = err.split("frame ").nth(1).and_then(|s| s.split(':').next()).unwrap().parse().unwrap();
+    // The frames before the damage were decoded and are reported.
+    assert!(stdout(&out).contains(&format!("decoded {frame} frame(s)")), "{}", stdout(&out));
+}
+
+#[test]
+fn missing_file() {
+    assert_fails(&mocap(&["info", "no/such/video.mp4"]), 1, "no/such/video.mp4: no such file");
+    assert_fails(&mocap(&["no/such/video.mp4"]), 1, "no such file");
+}
+
+#[test]
+fn not_a_video() {
+    assert_fails(&mocap(&["info", fixture("not-a-video.mp4").to_str().unwrap()]), 1, "cannot open as a video");
+    assert_fails(&mocap(&["info", fixture("audio-only.m4a").to_str().unwrap()]), 1, "no video stream");
+    let dir = fixture("");
+    assert_fails(&mocap(&["info", dir.to_str().unwrap()]), 1, "is not a file");
+}
+
+#[test]
+fn bad_flags_are_usage_errors() {
+    let video = fixture("square-h264.mp4");
+    let video = video.to_str().unwrap();
+    for args in [
+        vec!["info", "--no-such-flag", video],
+        vec!["info", "--focal", "-3", video],
+        vec!["info", "--focal", "100", "--intrinsics", "1,1,1,1", video],
+        vec!["info", "--intrinsics", "1,2,3", video],
+        vec!["info", "--verify", "--frames", "9:3", video],
+        vec!["info", "--verify", "--stride", "0", video],
+        vec!["info", "--verify", "--size", "0x5", video],
+        vec!["frobnicate"],
+        vec!["--focal", "100", "info", video],
+    ] {
+        let out = mocap(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(!stderr(&out).contains("panicked"), "{args:?}");
+        assert!(stderr(&out).contains("error"), "{args:?}: {}", stderr(&out));
+    }
+    assert_fails(&mocap(&["info", "--verify", "--scale", "nan", video]), 2, "scale");
+    assert_fails(&mocap(&["--quiet", "-v", "info", video]), 2, "contradict");
+}
+
+#[test]
+fn no_arguments_is_a_usage_error() {
+    assert_fails(&mocap(&[]), 2, "give a video");
+}
+
+#[test]
+fn help_and_version_succeed() {
+    let out = mocap(&["--help"]);
+    assert!(out.status.success());
+    for command in ["info", "perceive", "fit", "synth", "demo", "models", "bench"] {
+        assert!(stdout(&out).contains(command), "{command} missing from --help");
+    }
+    assert!(mocap(&["--version"]).status.success());
+}
+
+#[test]
+fn stages_that_have_not_landed_say_so() {
+    let video = fixture("square-h264.mp4");
+    let video = video.to_str().unwrap();
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
+    let manifest = manifest.to_str().unwrap();
+    for args in [
+        vec![video],
+        vec!["perceive", video, "--models", manifest, "--out", "obs"],
+        vec!["fit", "obs", "--out", "result"],
+        vec!["synth", "--out", "scene"],
+        vec!["demo"],
+        vec!["models", "check", manifest],
+        vec!["bench"],
+    ] {
+        assert_fails(&mocap(&args), 2, "not implemented yet");
+    }
+}
+
+#[test]
+fn quiet_info_still_prints_the_report() {
+    let out = mocap(&["--quiet", "info", "--verify", fixture("square-h264.mp4").to_str().unwrap()]);
+    assert!(out.status.success());
+    assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("verified   decoded 25 frame(s)"));
+}
