@@ -221,11 +221,14 @@ impl Config {
         };
         let not_yet = |command, issue| Job::NotYet { command, issue };
         let run = &cli.run;
-        let run_flags_given =
-            run.video.is_some() || run.out.is_some() || run.camera.focal.is_some() || run.camera.intrinsics.is_some();
+        let run_flags_given = run.video.is_some()
+            || run.out.is_some()
+            || run.camera.focal.is_some()
+            || run.camera.intrinsics.is_some();
         if cli.command.is_some() && run_flags_given {
             bail!(UsageError(
-                "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand".into()
+                "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand"
+                    .into()
             ));
         }
         let job = match cli.command {

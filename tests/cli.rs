@@ -75,7 +75,8 @@ fn info_json_with_verify_and_given_intrinsics() {
 #[test]
 fn info_verify_with_selection_and_scale() {
     let video = fixture("square-ffv1.mkv");
-    let args = ["info", "--verify", "--frames", "2:20", "--stride", "3", "--scale", "0.5", video.to_str().unwrap()];
+    let args =
+        ["info", "--verify", "--frames", "2:20", "--stride", "3", "--scale", "0.5", video.to_str().unwrap()];
     let out = mocap(&args);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stdout(&out).contains("decoded 6 frame(s) at 32x24, frames 2..=17"), "{}", stdout(&out));
@@ -99,7 +100,11 @@ fn missing_file() {
 
 #[test]
 fn not_a_video() {
-    assert_fails(&mocap(&["info", fixture("not-a-video.mp4").to_str().unwrap()]), 1, "cannot open as a video");
+    assert_fails(
+        &mocap(&["info", fixture("not-a-video.mp4").to_str().unwrap()]),
+        1,
+        "cannot open as a video",
+    );
     assert_fails(&mocap(&["info", fixture("audio-only.m4a").to_str().unwrap()]), 1, "no video stream");
     let dir = fixture("");
     assert_fails(&mocap(&["info", dir.to_str().unwrap()]), 1, "is not a file");

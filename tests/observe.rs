@@ -105,7 +105,8 @@ fn the_written_files_follow_the_documented_format() {
     assert_eq!(meta["keypoints"], "coco17");
     assert_eq!(meta["models"]["pose2d"]["id"], "movenet-multipose");
     assert_eq!(meta["timings"]["pose2d"]["infer_ms"], 1.5);
-    let det: Value = serde_json::from_str(&fs::read_to_string(path.join("detections.json")).unwrap()).unwrap();
+    let det: Value =
+        serde_json::from_str(&fs::read_to_string(path.join("detections.json")).unwrap()).unwrap();
     let body = &det["frames"][0]["bodies"][0];
     assert_eq!(body["camera"]["kind"], "weak-perspective");
     assert_eq!(body["camera"]["origin"], "model");
@@ -119,8 +120,12 @@ fn the_written_files_follow_the_documented_format() {
 
 #[test]
 fn origin_defaults_to_pelvis_when_left_out() {
-    let camera: BodyCamera = serde_json::from_value(json!({"kind":"weak-perspective","s":1.0,"tx":0,"ty":0})).unwrap();
-    assert_eq!(camera, BodyCamera::WeakPerspective { s: 1.0, tx: 0.0, ty: 0.0, origin: CameraOrigin::Pelvis });
+    let camera: BodyCamera =
+        serde_json::from_value(json!({"kind":"weak-perspective","s":1.0,"tx":0,"ty":0})).unwrap();
+    assert_eq!(
+        camera,
+        BodyCamera::WeakPerspective { s: 1.0, tx: 0.0, ty: 0.0, origin: CameraOrigin::Pelvis }
+    );
 }
 
 #[test]
@@ -252,7 +257,10 @@ fn not_json() {
 #[test]
 fn wrong_format() {
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["format"] = json!("mocap-result")));
-    assert!(matches!(&error, CacheError::NotObservations { found, .. } if found == "\"mocap-result\""), "{error}");
+    assert!(
+        matches!(&error, CacheError::NotObservations { found, .. } if found == "\"mocap-result\""),
+        "{error}"
+    );
     let error = damaged(|p| fs::write(p.join("meta.json"), "[1, 2, 3]").unwrap());
     assert!(matches!(error, CacheError::NotObservations { .. }), "{error}");
 }
@@ -271,11 +279,14 @@ fn invalid_meta_fields() {
     assert!(matches!(error, CacheError::InvalidMeta { field: "keypoints", .. }), "{error}");
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["intrinsics"]["fx"] = json!(0.0)));
     assert!(matches!(error, CacheError::InvalidMeta { field: "intrinsics", .. }), "{error}");
-    let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["models"]["pose2d"]["sha256"] = json!("xyz")));
+    let error =
+        damaged(|p| edit_json(&p.join("meta.json"), |m| m["models"]["pose2d"]["sha256"] = json!("xyz")));
     assert!(matches!(error, CacheError::InvalidMeta { field: "models", .. }), "{error}");
-    let error = damaged(|p| edit_json(&p.join("meta.json"), |m| {
-        m.as_object_mut().unwrap().remove("width").unwrap();
-    }));
+    let error = damaged(|p| {
+        edit_json(&p.join("meta.json"), |m| {
+            m.as_object_mut().unwrap().remove("width").unwrap();
+        })
+    });
     assert!(matches!(error, CacheError::Json { .. }), "{error}");
 }
 
@@ -297,8 +308,9 @@ fn frame_count_mismatch() {
 
 #[test]
 fn malformed_frame_structure_names_the_frame() {
-    let error =
-        damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"][2]["poses"][0]["bbox"] = json!("wide")));
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| d["frames"][2]["poses"][0]["bbox"] = json!("wide"))
+    });
     assert!(matches!(error, CacheError::MalformedFrame { frame: 2, .. }), "{error}");
     assert!(error.to_string().contains("frame 2"), "{error}");
     // NaN has no JSON spelling; tools that write it as null are caught here.
@@ -337,34 +349,52 @@ fn body_parameter_lengths() {
         })
     });
     assert!(
-        matches!(error, CacheError::BodyParamLength { frame: 1, body: 0, param: "pose", found: 71, expected: 72, .. }),
+        matches!(
+            error,
+            CacheError::BodyParamLength { frame: 1, body: 0, param: "pose", found: 71, expected: 72, .. }
+        ),
         "{error}"
     );
     let error = damaged(|p| {
-        edit_json(&p.join("detections.json"), |d| d["frames"][2]["bodies"][1]["betas"].as_array_mut().unwrap().push(json!(0.0)))
+        edit_json(&p.join("detections.json"), |d| {
+            d["frames"][2]["bodies"][1]["betas"].as_array_mut().unwrap().push(json!(0.0))
+        })
     });
-    assert!(matches!(error, CacheError::BodyParamLength { frame: 2, body: 1, param: "betas", found: 11, .. }), "{error}");
+    assert!(
+        matches!(error, CacheError::BodyParamLength { frame: 2, body: 1, param: "betas", found: 11, .. }),
+        "{error}"
+    );
 }
 
 #[test]
 fn pose_index_out_of_range() {
-    let error = damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"][0]["bodies"][1]["pose_index"] = json!(7)));
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| d["frames"][0]["bodies"][1]["pose_index"] = json!(7))
+    });
     assert!(matches!(error, CacheError::PoseIndex { frame: 0, body: 1, index: 7, poses: 2, .. }), "{error}");
 }
 
 #[test]
 fn non_positive_camera_scale() {
-    let error = damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"][3]["bodies"][0]["camera"]["s"] = json!(0.0)));
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| d["frames"][3]["bodies"][0]["camera"]["s"] = json!(0.0))
+    });
     assert!(matches!(error, CacheError::OutOfRange { frame: 3, .. }), "{error}");
     let error = damaged(|p| {
-        edit_json(&p.join("detections.json"), |d| d["frames"][3]["bodies"][0]["camera"]["kind"] = json!("orthographic"))
+        edit_json(&p.join("detections.json"), |d| {
+            d["frames"][3]["bodies"][0]["camera"]["kind"] = json!("orthographic")
+        })
     });
     assert!(matches!(error, CacheError::MalformedFrame { frame: 3, .. }), "{error}");
 }
 
 #[test]
 fn inverted_bbox() {
-    let error = damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"][1]["instances"][0]["bbox"] = json!([30, 4, 8, 40])));
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| {
+            d["frames"][1]["instances"][0]["bbox"] = json!([30, 4, 8, 40])
+        })
+    });
     assert!(matches!(error, CacheError::OutOfRange { frame: 1, .. }), "{error}");
 }
 
@@ -373,7 +403,10 @@ fn depth_not_finite_or_out_of_range() {
     let mut depth = sample().depth.unwrap();
     depth[[2, 1, 3]] = f32::NAN;
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &depth));
-    assert!(matches!(&error, CacheError::NonFinite { frame: 2, what, .. } if what.contains("(3, 1)")), "{error}");
+    assert!(
+        matches!(&error, CacheError::NonFinite { frame: 2, what, .. } if what.contains("(3, 1)")),
+        "{error}"
+    );
     let mut depth = sample().depth.unwrap();
     depth[[1, 0, 0]] = -0.25;
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &depth));
@@ -394,9 +427,15 @@ fn depth_as_uint16_written_by_another_tool() {
 #[test]
 fn depth_of_the_wrong_type_or_rank() {
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &Array3::<f64>::zeros((T, 6, 8))));
-    assert!(matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("float32 or uint16")), "{error}");
+    assert!(
+        matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("float32 or uint16")),
+        "{error}"
+    );
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &Array2::<f32>::zeros((T, 6))));
-    assert!(matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("2 dimensions")), "{error}");
+    assert!(
+        matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("2 dimensions")),
+        "{error}"
+    );
     let error = damaged(|p| write_npy(&p.join("masks.npy"), &Array3::<i32>::zeros((T, 6, 8))));
     assert!(matches!(&error, CacheError::BadArray { path, .. } if path.ends_with("masks.npy")), "{error}");
 }
@@ -422,7 +461,9 @@ fn mask_label_without_an_instance() {
 
 #[test]
 fn error_frame_accessor() {
-    let error = damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"][2]["poses"][0]["score"] = json!(2.0)));
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| d["frames"][2]["poses"][0]["score"] = json!(2.0))
+    });
     assert_eq!(error.frame(), Some(2));
     assert_eq!(observe::FORMAT, "mocap-observations");
 }
