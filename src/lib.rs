@@ -7,7 +7,9 @@
 //! ```
 //!
 //! * [`video`]: probing and streaming decode of the input video, camera intrinsics;
-//! * [`observe`]: the observation cache that perception writes and the fit reads.
+//! * [`observe`]: the observation cache that perception writes and the fit reads;
+//! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets.
 
+pub mod body;
 pub mod observe;
 pub mod video;

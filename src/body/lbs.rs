@@ -1,0 +1,316 @@
+//! Linear blend skinning, forward and backward (vector-Jacobian product), written from the
+//! published SMPL math:
+//!
+//! 1. shape blend      v_s = T + S·β                                   [V, 3]
+//! 2. rest joints      J = 𝒥·v_s = 𝒥·T + (𝒥·S)·β                      [24, 3] (folded at load time)
+//! 3. pose blend       v_p = v_s + P·f(θ), f = (R_j − I) for j ≥ 1      (only with correctives)
+//! 4. kinematic chain  G_j = G_parent · [R_j | J_j − J_parent],  A_j = G_j − [0 | G_j·J_j]
+//! 5. skinning         v = Σ_k w_k · A_k · [v_p; 1]
+//!
+//! and then Ṽ = s·v + Γ, posed joints s·t(G_j) + Γ (the paper's per-person scale and translation).
+//!
+//! The backward pass recomputes the cheap per-body quantities (rotations, the chain, v_p) instead
+//! of keeping them from the forward pass: a video's worth of cached v_p would be gigabytes, and
+//! recomputing costs about one forward.
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+use super::model::{BodyModel, NUM_JOINTS, NUM_POSE_FEATURES, NUM_POSE_PARAMS};
+use super::rotation::{frobenius, outer, rodrigues, rodrigues_with_jacobian};
+
+/// One body's parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyParams<'a> {
+    /// Shape coefficients (at most the model's `num_betas`; missing ones are 0).
+    pub betas: &'a [f64],
+    /// 72 axis-angle values, global orientation first.
+    pub pose: &'a [f64],
+    /// The person's size relative to the model (1 = as the shape says).
+    pub scale: f64,
+    /// Camera-frame translation, metres.
+    pub transl: DVec3,
+}
+
+/// Which vertices to produce.
+#[derive(Debug, Clone, Copy)]
+pub enum Vertices<'a> {
+    All,
+    /// Only these, in this order (e.g. the support of a keypoint regressor, or feet).
+    Subset(&'a [u32]),
+    /// Joints only.
+    None,
+}
+
+impl Vertices<'_> {
+    fn count(&self, model: &BodyModel) -> usize {
+        match self {
+            Self::All => model.num_vertices(),
+            Self::Subset(ids) => ids.len(),
+            Self::None => 0,
+        }
+    }
+
+    fn id(&self, i: usize) -> usize {
+        match self {
+            Self::Subset(ids) => ids[i] as usize,
+            _ => i,
+        }
+    }
+}
+
+/// A posed body: Ṽ = s·LBS(θ, β) + Γ and the posed SMPL-24 joints, in the same frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PosedBody {
+    pub vertices: Vec<DVec3>,
+    pub joints: Vec<DVec3>,
+}
+
+/// dL/d(parameters) of one body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyGradient {
+    pub betas: Vec<f64>,
+    pub pose: Vec<f64>,
+    pub scale: f64,
+    pub transl: DVec3,
+}
+
+/// The per-body quantities of steps 2 and 4.
+struct Kinematics {
+    rest_joints: Vec<DVec3>,
+    local: Vec<DMat3>,
+    global_r: Vec<DMat3>,
+    global_t: Vec<DVec3>,
+    /// Translation of A_j: t(G_j) − R(G_j)·J_j.
+    skin_t: Vec<DVec3>,
+    /// f(θ) when the model has pose correctives.
+    pose_feature: Option<Vec<f64>>,
+}
+
+impl BodyModel {
+    fn check(&self, params: &BodyParams<'_>) {
+        assert_eq!(params.pose.len(), NUM_POSE_PARAMS, "a pose has 72 axis-angle values");
+        assert!(params.betas.len() <= self.num_betas, "more betas than the model has");
+    }
+
+    fn kinematics(&self, params: &BodyParams<'_>) -> Kinematics {
+        let rest_joints = self.rest_joints(params.betas);
+        let local: Vec<DMat3> =
+            (0..NUM_JOINTS).map(|j| rodrigues(DVec3::from_slice(&params.pose[3 * j..3 * j + 3]))).collect();
+        let mut global_r = vec![DMat3::IDENTITY; NUM_JOINTS];
+        let mut global_t = vec![DVec3::ZERO; NUM_JOINTS];
+        for j in 0..NUM_JOINTS {
+            match self.parents[j] {
+                usize::MAX => {
+                    global_r[j] = local[j];
+                    global_t[j] = rest_joints[j];
+                }
+                p => {
+                    global_r[j] = global_r[p] * local[j];
+                    global_t[j] = global_r[p] * (rest_joints[j] - rest_joints[p]) + global_t[p];
+                }
+            }
+        }
+        let skin_t = (0..NUM_JOINTS).map(|j| global_t[j] - global_r[j] * rest_joints[j]).collect();
+        let pose_feature = self.posedirs.as_ref().map(|_| {
+            let mut f = vec![0.0; NUM_POSE_FEATURES];
+            for (j, r) in local.iter().enumerate().skip(1) {
+                for a in 0..3 {
+                    for b in 0..3 {
+                        f[(j - 1) * 9 + 3 * a + b] = r.col(b)[a] - if a == b { 1.0 } else { 0.0 };
+                    }
+                }
+            }
+            f
+        });
+        Kinematics { rest_joints, local, global_r, global_t, skin_t, pose_feature }
+    }
+
+    /// Steps 1 and 3 for vertex v: the posed-rest position v_p.
+    fn blended_vertex(&self, v: usize, betas: &[f64], pose_feature: Option<&[f64]>) -> DVec3 {
+        let mut p = self.shaped_vertex(v, betas);
+        if let (Some(posedirs), Some(f)) = (&self.posedirs, pose_feature) {
+            let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
+            let (x, rest) = row.split_at(NUM_POSE_FEATURES);
+            let (y, z) = rest.split_at(NUM_POSE_FEATURES);
+            p += DVec3::new(dot(x, f), dot(y, f), dot(z, f));
+        }
+        p
+    }
+
+    /// The blended transform Σ_k w_k A_k of vertex v.
+    fn skin_transform(&self, v: usize, kin: &Kinematics) -> (DMat3, DVec3) {
+        let mut r = DMat3::ZERO;
+        let mut t = DVec3::ZERO;
+        for (k, w) in self.skinning.row(v) {
+            r += kin.global_r[k] * w;
+            t += kin.skin_t[k] * w;
+        }
+        (r, t)
+    }
+
+    /// Poses one body.
+    pub fn forward(&self, params: &BodyParams<'_>, vertices: Vertices<'_>) -> PosedBody {
+        let mut out = PosedBody::default();
+        self.forward_into(params, vertices, &mut out);
+        out
+    }
+
+    /// Poses one body into `out`, reusing its buffers.
+    pub fn forward_into(&self, params: &BodyParams<'_>, vertices: Vertices<'_>, out: &mut PosedBody) {
+        self.check(params);
+        let kin = self.kinematics(params);
+        let (s, transl) = (params.scale, params.transl);
+        out.joints.clear();
+        out.joints.extend(kin.global_t.iter().map(|&t| t * s + transl));
+        out.vertices.clear();
+        out.vertices.extend((0..vertices.count(self)).map(|i| {
+            let v = vertices.id(i);
+            let p = self.blended_vertex(v, params.betas, kin.pose_feature.as_deref());
+            let (r, t) = self.skin_transform(v, &kin);
+            (r * p + t) * s + transl
+        }));
+    }
+
+    /// The vector-Jacobian product: given dL/dṼ (for the same `vertices` as the forward pass) and
+    /// dL/d(posed joints), returns dL/dβ, dL/dθ, dL/ds and dL/dΓ.
+    pub fn backward(
+        &self,
+        params: &BodyParams<'_>,
+        vertices: Vertices<'_>,
+        d_vertices: &[DVec3],
+        d_joints: &[DVec3],
+    ) -> BodyGradient {
+        self.check(params);
+        assert_eq!(d_vertices.len(), vertices.count(self), "one gradient per produced vertex");
+        assert!(d_joints.is_empty() || d_joints.len() == NUM_JOINTS, "joint gradients: none or 24");
+        let kin = self.kinematics(params);
+        let s = params.scale;
+        let b = self.num_betas;
+
+        let mut d_betas = vec![0.0; b];
+        let mut d_feature = self.posedirs.as_ref().map(|_| vec![0.0; NUM_POSE_FEATURES]);
+        let mut d_skin_r = vec![DMat3::ZERO; NUM_JOINTS];
+        let mut d_skin_t = vec![DVec3::ZERO; NUM_JOINTS];
+        let mut d_scale = 0.0;
+        let mut d_transl = DVec3::ZERO;
+
+        // Step 5 backwards, then 3 and 1, vertex by vertex.
+        for (i, &dv) in d_vertices.iter().enumerate() {
+            if dv == DVec3::ZERO {
+                continue;
+            }
+            let v = vertices.id(i);
+            let p = self.blended_vertex(v, params.betas, kin.pose_feature.as_deref());
+            let (r, t) = self.skin_transform(v, &kin);
+            d_scale += dv.dot(r * p + t);
+            d_transl += dv;
+            let g = dv * s;
+            for (k, w) in self.skinning.row(v) {
+                d_skin_r[k] += outer(g * w, p);
+                d_skin_t[k] += g * w;
+            }
+            let dp = r.transpose() * g;
+            let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+            for (k, d) in d_betas.iter_mut().enumerate() {
+                *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
+            }
+            if let (Some(posedirs), Some(df)) = (&self.posedirs, d_feature.as_mut()) {
+                let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
+                for (m, d) in df.iter_mut().enumerate() {
+                    *d += row[m] * dp.x
+                        + row[NUM_POSE_FEATURES + m] * dp.y
+                        + row[2 * NUM_POSE_FEATURES + m] * dp.z;
+                }
+            }
+        }
+
+        // A_j = [R(G_j) | t(G_j) − R(G_j)·J_j] backwards, plus the joint outputs.
+        let mut d_global_r = d_skin_r;
+        let mut d_global_t = d_skin_t.clone();
+        let mut d_rest = vec![DVec3::ZERO; NUM_JOINTS];
+        for j in 0..NUM_JOINTS {
+            d_global_r[j] -= outer(d_skin_t[j], kin.rest_joints[j]);
+            d_rest[j] -= kin.global_r[j].transpose() * d_skin_t[j];
+        }
+        for (j, &dj) in d_joints.iter().enumerate() {
+            d_scale += dj.dot(kin.global_t[j]);
+            d_transl += dj;
+            d_global_t[j] += dj * s;
+        }
+
+        // Step 4 backwards: children before parents.
+        let mut d_local = vec![DMat3::ZERO; NUM_JOINTS];
+        for j in (0..NUM_JOINTS).rev() {
+            match self.parents[j] {
+                usize::MAX => {
+                    d_local[j] += d_global_r[j];
+                    d_rest[j] += d_global_t[j];
+                }
+                p => {
+                    let offset = kin.rest_joints[j] - kin.rest_joints[p];
+                    let parent_r_t = kin.global_r[p].transpose();
+                    let (dgr, dgt) = (d_global_r[j], d_global_t[j]);
+                    d_global_r[p] += dgr * kin.local[j].transpose() + outer(dgt, offset);
+                    d_local[j] += parent_r_t * dgr;
+                    d_global_t[p] += dgt;
+                    let d_offset = parent_r_t * dgt;
+                    d_rest[j] += d_offset;
+                    d_rest[p] -= d_offset;
+                }
+            }
+        }
+        // Step 3's dependence on the rotations.
+        if let Some(df) = &d_feature {
+            for (j, d) in d_local.iter_mut().enumerate().skip(1) {
+                let block = &df[(j - 1) * 9..j * 9];
+                *d += DMat3::from_cols(
+                    DVec3::new(block[0], block[3], block[6]),
+                    DVec3::new(block[1], block[4], block[7]),
+                    DVec3::new(block[2], block[5], block[8]),
+                );
+            }
+        }
+        let mut d_pose = vec![0.0; NUM_POSE_PARAMS];
+        for j in 0..NUM_JOINTS {
+            let (_, jacobian) = rodrigues_with_jacobian(DVec3::from_slice(&params.pose[3 * j..3 * j + 3]));
+            for i in 0..3 {
+                d_pose[3 * j + i] = frobenius(&d_local[j], &jacobian[i]);
+            }
+        }
+        // Step 2 backwards (the regressor is folded into the shape space).
+        for (j, dj) in d_rest.iter().enumerate() {
+            let dirs = &self.joint_shapedirs[j * 3 * b..(j + 1) * 3 * b];
+            for (k, d) in d_betas.iter_mut().enumerate() {
+                *d += dirs[k] * dj.x + dirs[b + k] * dj.y + dirs[2 * b + k] * dj.z;
+            }
+        }
+        BodyGradient { betas: d_betas, pose: d_pose, scale: d_scale, transl: d_transl }
+    }
+
+    /// Poses many bodies in parallel.
+    pub fn forward_batch(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Vec<PosedBody> {
+        params.par_iter().map(|p| self.forward(p, vertices)).collect()
+    }
+
+    /// Backward for many bodies in parallel; `d_vertices[n]` and `d_joints[n]` belong to body n.
+    pub fn backward_batch(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        d_vertices: &[Vec<DVec3>],
+        d_joints: &[Vec<DVec3>],
+    ) -> Vec<BodyGradient> {
+        assert_eq!(params.len(), d_vertices.len());
+        assert_eq!(params.len(), d_joints.len());
+        params
+            .par_iter()
+            .zip(d_vertices.par_iter().zip(d_joints.par_iter()))
+            .map(|(p, (dv, dj))| self.backward(p, vertices, dv, dj))
+            .collect()
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}

@@ -1,0 +1,22 @@
+//! Body models in the SMPL layout: the file, linear blend skinning with analytic gradients, and
+//! the joint sets the other stages read.
+//!
+//! A body is Ṽ = s · LBS(θ, β) + Γ: β shape coefficients, θ 72 axis-angle pose values, s the
+//! person's scale, Γ the translation. The model's canonical frame is y-up, facing +z, the body's
+//! left at +x (SMPL's); metres.
+
+mod error;
+mod file;
+mod joints;
+mod lbs;
+mod model;
+mod obj;
+pub mod rotation;
+pub mod synthetic;
+
+pub use error::BodyError;
+pub use file::DEFAULT_NUM_BETAS;
+pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, SMPL_JOINT_NAMES, foot_vertices};
+pub use lbs::{BodyGradient, BodyParams, PosedBody, Vertices};
+pub use model::{BodyModel, NUM_JOINTS, NUM_POSE_FEATURES, NUM_POSE_PARAMS, Preset, SparseRows};
+pub use obj::write_obj;
