@@ -369,14 +369,22 @@ def write_golden(out_dir, open_body_path):
     golden = evaluate(model, bodies, vertex_step=13)
     np.savez(out_dir / "golden-open-body.npz", **golden)
     # The golden is only valid for the exact model file it was computed from.
+    with np.load(open_body_path) as npz:
+        model_dtype = str(npz["v_template"].dtype)
+        names = []
+        if "metadata_json" in npz.files:
+            names = json.loads(npz["metadata_json"].tobytes().decode("utf-8")).get("preset_names", [])
+    resolved = open_body_path.resolve()
     meta = {
-        "model": str(open_body_path.resolve().relative_to(REPO))
-        if open_body_path.resolve().is_relative_to(REPO) else str(open_body_path),
+        "model": str(resolved.relative_to(REPO)) if resolved.is_relative_to(REPO) else str(open_body_path),
         "model_sha256": hashlib.sha256(open_body_path.read_bytes()).hexdigest(),
-        "model_dtype": str(np.load(open_body_path)["v_template"].dtype),
+        "model_dtype": model_dtype,
         "preset_rows_used": {f"body {i}": int(p) for i, p in enumerate(picks, start=1)},
+        "preset_names_used": {f"body {i}": names[p] for i, p in enumerate(picks, start=1)
+                              if p < len(names)},
         "has_posedirs": bool("posedirs" in model and np.any(model["posedirs"])),
-        "note": "float32 model arrays were widened to float64 before the forward pass.",
+        "note": "Model arrays were widened to float64 before the forward pass. Bodies: 0 zero shape "
+                "and pose; 1 preset, zero pose; 2-3 presets, random poses; 4 near-pi; 5 mixed.",
     }
     (out_dir / "golden-open-body.json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"lbs_reference: wrote {out_dir / 'golden-open-body.npz'} (+ .json)")

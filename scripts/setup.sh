@@ -26,7 +26,7 @@ apt_packages=(
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavdevice-dev libavfilter-dev
   ffmpeg
   mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri
-  unzip
+  unzip python3 python3-venv
 )
 missing=()
 for p in "${apt_packages[@]}"; do
@@ -64,6 +64,19 @@ else
   mv "$ort_dir/.libonnxruntime.so.$ort_version.part" "$ort_dir/libonnxruntime.so.$ort_version"
 fi
 ln -sf "libonnxruntime.so.$ort_version" "$ort_dir/libonnxruntime.so"
+
+# --- Python for the data scripts in scripts/ (never on the path of mocap itself) ---------------
+# A private venv with numpy, so the scripts' own tests run the same everywhere.
+venv="$repo/.local/venv"
+numpy_version=2.2.6
+if [ -x "$venv/bin/python" ] && "$venv/bin/python" -c "import numpy, sys; sys.exit(numpy.__version__ != '$numpy_version')" 2>/dev/null; then
+  log "python venv with numpy $numpy_version present"
+else
+  log "creating $venv with numpy $numpy_version"
+  rm -rf "$venv"
+  python3 -m venv "$venv"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "numpy==$numpy_version"
+fi
 
 # --- Rust toolchain components used by scripts/test.sh ----------------------------------------
 if command -v rustup >/dev/null 2>&1; then

@@ -145,9 +145,15 @@ class RestrictedUnpickler(pickle.Unpickler):
 def load_pickle(path):
     with open(path, "rb") as fh:
         # latin1 turns Python-2 byte strings (numpy's raw array data) back into bytes losslessly.
-        obj = RestrictedUnpickler(fh, encoding="latin1").load()
+        try:
+            obj = RestrictedUnpickler(fh, encoding="latin1").load()
+        except pickle.UnpicklingError:
+            raise
+        except (EOFError, ValueError, TypeError, IndexError, KeyError, AttributeError) as e:
+            # A corrupt or non-SMPL file makes the allowed constructors fail in many ways.
+            raise ConversionError(f"not a readable SMPL pickle ({type(e).__name__}: {e})") from None
     if not isinstance(obj, dict):
-        raise ConversionError(f"{path}: expected a pickled dict, found {type(obj).__name__}")
+        raise ConversionError(f"expected a pickled dict, found {type(obj).__name__}")
     return obj
 
 
@@ -270,7 +276,11 @@ def main(argv=None):
     except OSError as e:
         print(f"smpl_to_npz: {e}", file=sys.stderr)
         return 1
-    np.savez_compressed(args.output, **arrays)
+    try:
+        np.savez_compressed(args.output, **arrays)
+    except OSError as e:
+        print(f"smpl_to_npz: {e}", file=sys.stderr)
+        return 1
     summary = ", ".join(f"{k} {tuple(v.shape)}" for k, v in arrays.items())
     print(f"smpl_to_npz: wrote {args.output}: {summary}")
     return 0

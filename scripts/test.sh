@@ -11,3 +11,7 @@ echo "test.sh: cargo clippy --all-targets -- -D warnings"
 cargo clippy --locked --all-targets -- -D warnings
 echo "test.sh: cargo test"
 cargo test --locked
+echo "test.sh: python tests of the data scripts"
+for t in scripts/tests/test_*.py; do
+  .local/venv/bin/python "$t"
+done

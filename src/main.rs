@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use mocap::body::{self, BodyModel, BodyParams, JointSet, Vertices};
 use mocap::video::{
     self, DecodeOptions, Decoder, FrameCountSource, FrameRange, Intrinsics, IntrinsicsSource, IntrinsicsSpec,
     StreamKind, VideoInfo, WorkingSize,
@@ -56,6 +57,37 @@ enum Command {
     },
     /// Measure the speed of the pipeline's stages.
     Bench(BenchArgs),
+    /// Inspect a body model file, or export a posed body.
+    Body {
+        #[command(subcommand)]
+        command: BodyCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BodyCommand {
+    /// Validate a body model file and print its sizes, shape space and presets.
+    Info {
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a posed body as a Wavefront OBJ (in the model's frame: y up, facing +z).
+    Obj {
+        file: PathBuf,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// A shape preset stored in the model (see `mocap body info`).
+        #[arg(long, conflicts_with = "betas")]
+        preset: Option<String>,
+        /// Shape coefficients, comma-separated (missing ones are 0).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        betas: Option<Vec<f64>>,
+        /// A named pose: tpose, apose, walk, sit, arms_up.
+        #[arg(long, default_value = "tpose")]
+        pose: String,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -196,11 +228,27 @@ enum Verbosity {
 #[derive(Debug)]
 enum Job {
     Info(InfoJob),
+    BodyInfo {
+        file: PathBuf,
+        json: bool,
+    },
+    BodyObj {
+        file: PathBuf,
+        out: PathBuf,
+        shape: ShapeChoice,
+        pose: Vec<f64>,
+    },
     /// A stage whose issue has not landed.
     NotYet {
         command: &'static str,
         issue: &'static str,
     },
+}
+
+#[derive(Debug)]
+enum ShapeChoice {
+    Preset(String),
+    Betas(Vec<f64>),
 }
 
 #[derive(Debug)]
@@ -271,6 +319,27 @@ impl Config {
                 not_yet("mocap models check", "Perception")
             }
             Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
+            Some(Command::Body { command: BodyCommand::Info { file, json } }) => {
+                require_file(&file)?;
+                Job::BodyInfo { file, json }
+            }
+            Some(Command::Body { command: BodyCommand::Obj { file, out, preset, betas, pose } }) => {
+                require_file(&file)?;
+                let Some(pose) = body::named_pose(&pose) else {
+                    bail!(UsageError(format!(
+                        "unknown pose {pose:?}; the named poses are {}",
+                        body::POSE_NAMES.join(", ")
+                    )));
+                };
+                if betas.as_ref().is_some_and(|b| b.iter().any(|x| !x.is_finite())) {
+                    bail!(UsageError("--betas must be finite numbers".into()));
+                }
+                let shape = match (preset, betas) {
+                    (Some(name), _) => ShapeChoice::Preset(name),
+                    (None, betas) => ShapeChoice::Betas(betas.unwrap_or_default()),
+                };
+                Job::BodyObj { file, out, shape, pose }
+            }
         };
         Ok(Self { verbosity, job })
     }
@@ -360,6 +429,10 @@ fn init_logging(quiet: bool, verbose: u8) {
 fn run(config: Config) -> Result<ExitCode> {
     match config.job {
         Job::Info(job) => info(&job, config.verbosity).map(|()| ExitCode::SUCCESS),
+        Job::BodyInfo { file, json } => body_info(&file, json).map(|()| ExitCode::SUCCESS),
+        Job::BodyObj { file, out, shape, pose } => {
+            body_obj(&file, &out, &shape, &pose, config.verbosity).map(|()| ExitCode::SUCCESS)
+        }
         Job::NotYet { command, issue } => {
             eprintln!("mocap: {command} is not implemented yet (it arrives with the issue \"{issue}\")");
             Ok(ExitCode::from(2))
@@ -529,4 +602,92 @@ fn progress_bar(len: u64, verbosity: Verbosity) -> ProgressBar {
     }
     bar.set_message("decoding");
     bar
+}
+
+fn body_info(file: &Path, json: bool) -> Result<()> {
+    let model = BodyModel::load(file)?;
+    let zero = vec![0.0; model.num_betas()];
+    let keypoints = match (model.keypoint_regressor(), JointSet::coco17(&model)) {
+        (Some(r), _) => format!("own regressor, {} keypoints (COCO-17 first)", r.num_rows()),
+        (None, Ok(_)) => "COCO-17 from SMPL joints and named face vertices".to_owned(),
+        (None, Err(_)) => "none: COCO-17 unavailable for this model".to_owned(),
+    };
+    let presets: Vec<_> = model
+        .presets
+        .iter()
+        .map(|p| (p.name.clone(), model.height_m(&p.betas), p.height_m, p.years))
+        .collect();
+    let mut out = std::io::stdout().lock();
+    if json {
+        let value = serde_json::json!({
+            "file": file,
+            "name": model.name,
+            "sha256": model.sha256,
+            "vertices": model.num_vertices(),
+            "triangles": model.faces.len(),
+            "joints": body::NUM_JOINTS,
+            "betas": model.num_betas(),
+            "pose_correctives": model.has_pose_correctives(),
+            "skinning_influences": model.skinning().nnz(),
+            "keypoints": keypoints,
+            "mean_shape_height_m": model.height_m(&zero),
+            "presets": presets.iter().map(|(name, h, stored, years)| serde_json::json!({
+                "name": name, "height_m": h, "stored_height_m": stored, "years": years,
+            })).collect::<Vec<_>>(),
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
+        return Ok(());
+    }
+    let row = |out: &mut dyn Write, key: &str, value: String| writeln!(out, "{key:<12}{value}");
+    row(&mut out, "model", format!("{} ({})", model.name, file.display()))?;
+    row(&mut out, "sha256", model.sha256.clone())?;
+    row(&mut out, "mesh", format!("{} vertices, {} triangles", model.num_vertices(), model.faces.len()))?;
+    row(
+        &mut out,
+        "skeleton",
+        format!(
+            "{} joints (SMPL tree), {:.2} skinning influences per vertex",
+            body::NUM_JOINTS,
+            model.skinning().nnz() as f64 / model.num_vertices() as f64
+        ),
+    )?;
+    row(&mut out, "shape", format!("{} coefficients", model.num_betas()))?;
+    let correctives = if model.has_pose_correctives() { "207 pose correctives" } else { "none (plain LBS)" };
+    row(&mut out, "correctives", correctives.to_owned())?;
+    row(&mut out, "keypoints", keypoints)?;
+    row(&mut out, "height", format!("{:.3} m (mean shape, rest pose)", model.height_m(&zero)))?;
+    for (name, height, _, years) in &presets {
+        let years = years.map(|y| format!(", {y:.0} y")).unwrap_or_default();
+        row(&mut out, "preset", format!("{name:<14} {height:.3} m{years}"))?;
+    }
+    row(&mut out, "valid", "yes".to_owned())?;
+    Ok(())
+}
+
+fn body_obj(file: &Path, out: &Path, shape: &ShapeChoice, pose: &[f64], verbosity: Verbosity) -> Result<()> {
+    let model = BodyModel::load(file)?;
+    let betas = match shape {
+        ShapeChoice::Preset(name) => match model.preset(name) {
+            Some(p) => p.betas.clone(),
+            None => {
+                let names: Vec<_> = model.presets.iter().map(|p| p.name.as_str()).collect();
+                bail!(UsageError(format!(
+                    "{}: no preset {name:?}; it has {}",
+                    file.display(),
+                    if names.is_empty() { "none".to_owned() } else { names.join(", ") }
+                )));
+            }
+        },
+        ShapeChoice::Betas(b) if b.len() > model.num_betas() => {
+            bail!(UsageError(format!("{} betas given, the model has {}", b.len(), model.num_betas())))
+        }
+        ShapeChoice::Betas(b) => b.clone(),
+    };
+    let params = BodyParams { betas: &betas, pose, scale: 1.0, transl: glam::DVec3::ZERO };
+    let posed = model.forward(&params, Vertices::All);
+    body::write_obj(out, &posed.vertices, &model.faces)?;
+    if verbosity != Verbosity::Quiet {
+        eprintln!("mocap: wrote {} ({} vertices)", out.display(), posed.vertices.len());
+    }
+    Ok(())
 }

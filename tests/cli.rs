@@ -175,3 +175,62 @@ fn quiet_info_still_prints_the_report() {
     assert!(stderr(&out).is_empty(), "{}", stderr(&out));
     assert!(stdout(&out).contains("verified   decoded 25 frame(s)"));
 }
+
+fn synthetic_model_file(dir: &Path) -> PathBuf {
+    let path = dir.join("synthetic.npz");
+    mocap::body::synthetic::synthetic_smpl().write_npz(&path, mocap::body::NpzPrecision::F32, true).unwrap();
+    path
+}
+
+#[test]
+fn body_info_validates_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = synthetic_model_file(dir.path());
+    let out = mocap(&["body", "info", model.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("6890 vertices, 13776 triangles"), "{text}");
+    assert!(text.contains("207 pose correctives"), "{text}");
+    assert!(text.contains("valid       yes"), "{text}");
+    let out = mocap(&["body", "info", "--json", model.to_str().unwrap()]);
+    let info: Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(info["vertices"], 6890);
+    assert_eq!(info["betas"], 10);
+
+    std::fs::write(dir.path().join("broken.npz"), b"PK\x03\x04 not really").unwrap();
+    assert_fails(&mocap(&["body", "info", dir.path().join("broken.npz").to_str().unwrap()]), 1, "broken.npz");
+    assert_fails(&mocap(&["body", "info", "nope.npz"]), 1, "no such file");
+}
+
+#[test]
+fn body_obj_writes_a_posed_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = synthetic_model_file(dir.path());
+    let obj = dir.path().join("walk.obj");
+    let args = [
+        "body",
+        "obj",
+        model.to_str().unwrap(),
+        "--out",
+        obj.to_str().unwrap(),
+        "--pose",
+        "walk",
+        "--betas",
+        "1,-0.5",
+    ];
+    let out = mocap(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&obj).unwrap();
+    assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 6890);
+    assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), 13776);
+    let m = model.to_str().unwrap();
+    let o = obj.to_str().unwrap();
+    assert_fails(&mocap(&["body", "obj", m, "--out", o, "--pose", "dance"]), 2, "unknown pose");
+    assert_fails(&mocap(&["body", "obj", m, "--out", o, "--preset", "adult"]), 2, "no preset");
+    assert_fails(
+        &mocap(&["body", "obj", m, "--out", o, "--betas", "1,2,3,4,5,6,7,8,9,10,11"]),
+        2,
+        "11 betas",
+    );
+    assert_fails(&mocap(&["body", "obj", m, "--out", "/no/such/dir/x.obj"]), 1, "cannot write");
+}

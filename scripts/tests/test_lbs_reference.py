@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Tests for scripts/lbs_reference.py. Run: python3 scripts/tests/test_lbs_reference.py"""
 
+import hashlib
 import json
 import sys
 import unittest
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 SCRIPTS = Path(__file__).resolve().parent.parent
+sys.dont_write_bytecode = True  # keep scripts/ free of __pycache__
 sys.path.insert(0, str(SCRIPTS))
 import lbs_reference as ref  # noqa: E402
 
@@ -186,6 +188,26 @@ class TestForward(unittest.TestCase):
             for b, t, want_v, want_j in zip(golden["betas"], golden["thetas"], golden["vertices"],
                                             golden["joints"]):
                 v, j = ref.lbs(self.model, b, t)
+                np.testing.assert_allclose(v[golden["vertex_ids"]], want_v, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(j, want_j, rtol=0, atol=1e-12)
+
+    def test_committed_open_body_golden_reproduces(self):
+        golden_path = FIXTURES / "golden-open-body.npz"
+        meta_path = FIXTURES / "golden-open-body.json"
+        if not golden_path.exists():
+            self.skipTest("no golden-open-body.npz yet")
+        meta = json.loads(meta_path.read_text())
+        model_path = SCRIPTS.parent / meta["model"]
+        if not model_path.exists():
+            self.skipTest(f"{model_path} not present")
+        sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
+        self.assertEqual(sha, meta["model_sha256"],
+                         "open-body.npz changed: rerun `python3 scripts/lbs_reference.py golden`")
+        model = ref.load_model(model_path)
+        with np.load(golden_path) as golden:
+            for b, t, want_v, want_j in zip(golden["betas"], golden["thetas"], golden["vertices"],
+                                            golden["joints"]):
+                v, j = ref.lbs(model, b, t)
                 np.testing.assert_allclose(v[golden["vertex_ids"]], want_v, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(j, want_j, rtol=0, atol=1e-12)
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 SCRIPTS = Path(__file__).resolve().parent.parent
+sys.dont_write_bytecode = True  # keep scripts/ free of __pycache__
 sys.path.insert(0, str(SCRIPTS))
 import smpl_to_npz  # noqa: E402
 

@@ -397,3 +397,74 @@ fn vertex_ids(
 pub(crate) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
+
+/// Element type for [`BodyModel::write_npz`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NpzPrecision {
+    F32,
+    F64,
+}
+
+impl BodyModel {
+    /// Writes the SMPL-layout arrays (dense, as numpy loaders expect them) to an .npz. The root's
+    /// parent is written as -1. Used to hand a generated model to other tools, and by the tests.
+    pub fn write_npz(&self, path: &Path, precision: NpzPrecision, compressed: bool) -> Result<(), BodyError> {
+        use ndarray::Array3;
+        use ndarray_npy::NpzWriter;
+
+        let v = self.num_vertices();
+        let b = self.num_betas;
+        let write_error = |e: ndarray_npy::WriteNpzError| BodyError::Write {
+            path: path.to_owned(),
+            source: std::io::Error::other(e.to_string()),
+        };
+        let file = File::create(path).map_err(|source| BodyError::Write { path: path.to_owned(), source })?;
+        let mut npz = if compressed { NpzWriter::new_compressed(file) } else { NpzWriter::new(file) };
+
+        let template = Array2::from_shape_fn((v, 3), |(i, c)| self.v_template[i][c]);
+        let shapedirs = Array3::from_shape_vec((v, 3, b), self.shapedirs.clone()).expect("sizes match");
+        let mut regressor = Array2::<f64>::zeros((NUM_JOINTS, v));
+        for j in 0..NUM_JOINTS {
+            for (i, w) in self.joint_regressor.row(j) {
+                regressor[[j, i]] = w;
+            }
+        }
+        let mut weights = Array2::<f64>::zeros((v, NUM_JOINTS));
+        for i in 0..v {
+            for (j, w) in self.skinning.row(i) {
+                weights[[i, j]] = w;
+            }
+        }
+        let kintree = Array2::from_shape_fn((2, NUM_JOINTS), |(r, j)| match (r, self.parents[j]) {
+            (0, usize::MAX) => -1i64,
+            (0, p) => p as i64,
+            _ => j as i64,
+        });
+        let faces = Array2::from_shape_fn((self.faces.len(), 3), |(i, k)| self.faces[i][k]);
+        let posedirs = self
+            .posedirs
+            .as_ref()
+            .map(|p| Array3::from_shape_vec((v, 3, NUM_POSE_FEATURES), p.clone()).expect("sizes match"));
+
+        macro_rules! floats {
+            ($name:expr, $array:expr) => {
+                match precision {
+                    NpzPrecision::F64 => npz.add_array($name, &$array),
+                    NpzPrecision::F32 => npz.add_array($name, &$array.mapv(|x| x as f32)),
+                }
+                .map_err(write_error)?
+            };
+        }
+        floats!("v_template", template);
+        floats!("shapedirs", shapedirs);
+        if let Some(p) = posedirs {
+            floats!("posedirs", p);
+        }
+        floats!("J_regressor", regressor);
+        floats!("weights", weights);
+        npz.add_array("kintree_table", &kintree).map_err(write_error)?;
+        npz.add_array("f", &faces).map_err(write_error)?;
+        npz.finish().map_err(write_error)?;
+        Ok(())
+    }
+}
