@@ -151,29 +151,52 @@ impl BodyModel {
 
     /// Poses one body.
     pub fn forward(&self, params: &BodyParams<'_>, vertices: Vertices<'_>) -> PosedBody {
-        let mut out = PosedBody::default();
-        self.forward_into(params, vertices, &mut out);
+        let mut out = [PosedBody::default()];
+        self.forward_chunk(std::slice::from_ref(params), vertices, &mut out);
+        let [out] = out;
         out
     }
 
-    /// Poses one body into `out`, reusing its buffers.
-    pub fn forward_into(&self, params: &BodyParams<'_>, vertices: Vertices<'_>, out: &mut PosedBody) {
-        self.check(params);
-        let kin = self.kinematics(params);
-        let (s, transl) = (params.scale, params.transl);
-        out.joints.clear();
-        out.joints.extend(kin.global_t.iter().map(|&t| t * s + transl));
-        out.vertices.clear();
-        out.vertices.extend((0..vertices.count(self)).map(|i| {
+    /// Poses many bodies in parallel (chunks of bodies per thread, see [`CHUNK`]).
+    pub fn forward_batch(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Vec<PosedBody> {
+        let mut out = vec![PosedBody::default(); params.len()];
+        params
+            .par_chunks(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK))
+            .for_each(|(p, o)| self.forward_chunk(p, vertices, o));
+        out
+    }
+
+    /// Forward for a few bodies at once: each vertex's shape and corrective rows are read once
+    /// for all of them, which matters because those rows (SMPL's posedirs are 34 MB) do not stay
+    /// in cache from one body to the next.
+    fn forward_chunk(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>, out: &mut [PosedBody]) {
+        let kins: Vec<Kinematics> = params
+            .iter()
+            .map(|p| {
+                self.check(p);
+                self.kinematics(p)
+            })
+            .collect();
+        let count = vertices.count(self);
+        for ((p, kin), o) in params.iter().zip(&kins).zip(out.iter_mut()) {
+            o.joints.clear();
+            o.joints.extend(kin.global_t.iter().map(|&t| t * p.scale + p.transl));
+            o.vertices.clear();
+            o.vertices.reserve(count);
+        }
+        for i in 0..count {
             let v = vertices.id(i);
-            let p = self.blended_vertex(v, params.betas, kin.pose_feature.as_deref());
-            let (r, t) = self.skin_transform(v, &kin);
-            (r * p + t) * s + transl
-        }));
+            for ((p, kin), o) in params.iter().zip(&kins).zip(out.iter_mut()) {
+                let x = self.blended_vertex(v, p.betas, kin.pose_feature.as_deref());
+                let (r, t) = self.skin_transform(v, kin);
+                o.vertices.push((r * x + t) * p.scale + p.transl);
+            }
+        }
     }
 
     /// The vector-Jacobian product: given dL/dṼ (for the same `vertices` as the forward pass) and
-    /// dL/d(posed joints), returns dL/dβ, dL/dθ, dL/ds and dL/dΓ.
+    /// dL/d(posed joints) (empty for none), returns dL/dβ, dL/dθ, dL/ds and dL/dΓ.
     pub fn backward(
         &self,
         params: &BodyParams<'_>,
@@ -181,61 +204,119 @@ impl BodyModel {
         d_vertices: &[DVec3],
         d_joints: &[DVec3],
     ) -> BodyGradient {
-        self.check(params);
-        assert_eq!(d_vertices.len(), vertices.count(self), "one gradient per produced vertex");
-        assert!(d_joints.is_empty() || d_joints.len() == NUM_JOINTS, "joint gradients: none or 24");
-        let kin = self.kinematics(params);
-        let s = params.scale;
-        let b = self.num_betas;
+        let mut grads =
+            self.backward_chunk(std::slice::from_ref(params), vertices, &[d_vertices], &[d_joints]);
+        grads.pop().expect("one body in, one gradient out")
+    }
 
-        let mut d_betas = vec![0.0; b];
-        let mut d_feature = self.posedirs.as_ref().map(|_| vec![0.0; NUM_POSE_FEATURES]);
-        let mut d_skin_r = vec![DMat3::ZERO; NUM_JOINTS];
-        let mut d_skin_t = vec![DVec3::ZERO; NUM_JOINTS];
-        let mut d_scale = 0.0;
-        let mut d_transl = DVec3::ZERO;
+    /// Backward for many bodies in parallel; `d_vertices[n]` and `d_joints[n]` belong to body n.
+    pub fn backward_batch(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        d_vertices: &[Vec<DVec3>],
+        d_joints: &[Vec<DVec3>],
+    ) -> Vec<BodyGradient> {
+        assert_eq!(params.len(), d_vertices.len());
+        assert_eq!(params.len(), d_joints.len());
+        params
+            .par_chunks(CHUNK)
+            .zip(d_vertices.par_chunks(CHUNK).zip(d_joints.par_chunks(CHUNK)))
+            .flat_map_iter(|(p, (dv, dj))| {
+                let dv: Vec<&[DVec3]> = dv.iter().map(Vec::as_slice).collect();
+                let dj: Vec<&[DVec3]> = dj.iter().map(Vec::as_slice).collect();
+                self.backward_chunk(p, vertices, &dv, &dj)
+            })
+            .collect()
+    }
+
+    fn backward_chunk(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        d_vertices: &[&[DVec3]],
+        d_joints: &[&[DVec3]],
+    ) -> Vec<BodyGradient> {
+        let count = vertices.count(self);
+        let b = self.num_betas;
+        let kins: Vec<Kinematics> = params
+            .iter()
+            .zip(d_vertices.iter().zip(d_joints))
+            .map(|(p, (dv, dj))| {
+                self.check(p);
+                assert_eq!(dv.len(), count, "one gradient per produced vertex");
+                assert!(dj.is_empty() || dj.len() == NUM_JOINTS, "joint gradients: none or 24");
+                self.kinematics(p)
+            })
+            .collect();
+        let mut acc: Vec<Accumulators> =
+            params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
         // Step 5 backwards, then 3 and 1, vertex by vertex.
-        for (i, &dv) in d_vertices.iter().enumerate() {
-            if dv == DVec3::ZERO {
-                continue;
-            }
+        for i in 0..count {
             let v = vertices.id(i);
-            let p = self.blended_vertex(v, params.betas, kin.pose_feature.as_deref());
-            let (r, t) = self.skin_transform(v, &kin);
-            d_scale += dv.dot(r * p + t);
-            d_transl += dv;
-            let g = dv * s;
-            for (k, w) in self.skinning.row(v) {
-                d_skin_r[k] += outer(g * w, p);
-                d_skin_t[k] += g * w;
-            }
-            let dp = r.transpose() * g;
-            let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
-            for (k, d) in d_betas.iter_mut().enumerate() {
-                *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
-            }
-            if let (Some(posedirs), Some(df)) = (&self.posedirs, d_feature.as_mut()) {
-                let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
-                for (m, d) in df.iter_mut().enumerate() {
-                    *d += row[m] * dp.x
-                        + row[NUM_POSE_FEATURES + m] * dp.y
-                        + row[2 * NUM_POSE_FEATURES + m] * dp.z;
+            for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
+                let dv = d_vertices[n][i];
+                if dv == DVec3::ZERO {
+                    continue;
+                }
+                let a = &mut acc[n];
+                let x = self.blended_vertex(v, p.betas, kin.pose_feature.as_deref());
+                let (r, t) = self.skin_transform(v, kin);
+                a.scale += dv.dot(r * x + t);
+                a.transl += dv;
+                let g = dv * p.scale;
+                for (k, w) in self.skinning.row(v) {
+                    a.skin_r[k] += outer(g * w, x);
+                    a.skin_t[k] += g * w;
+                }
+                let dp = r.transpose() * g;
+                let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+                for (k, d) in a.betas.iter_mut().enumerate() {
+                    *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
+                }
+                if let (Some(posedirs), Some(df)) = (&self.posedirs, a.feature.as_mut()) {
+                    let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
+                    let (px, rest) = row.split_at(NUM_POSE_FEATURES);
+                    let (py, pz) = rest.split_at(NUM_POSE_FEATURES);
+                    for (m, d) in df.iter_mut().enumerate() {
+                        *d += px[m] * dp.x + py[m] * dp.y + pz[m] * dp.z;
+                    }
                 }
             }
         }
+        params
+            .iter()
+            .zip(kins)
+            .zip(acc)
+            .zip(d_joints)
+            .map(|(((p, kin), a), dj)| self.backward_kinematics(p, &kin, a, dj))
+            .collect()
+    }
+
+    /// Steps 4 and 2 backwards for one body, from the per-vertex accumulators.
+    fn backward_kinematics(
+        &self,
+        params: &BodyParams<'_>,
+        kin: &Kinematics,
+        acc: Accumulators,
+        d_joints: &[DVec3],
+    ) -> BodyGradient {
+        let b = self.num_betas;
+        let s = params.scale;
+        let Accumulators { mut betas, feature, skin_r, skin_t, mut scale, mut transl } = acc;
 
         // A_j = [R(G_j) | t(G_j) − R(G_j)·J_j] backwards, plus the joint outputs.
-        let mut d_global_r = d_skin_r;
-        let mut d_global_t = d_skin_t.clone();
+        let mut d_global_r = skin_r;
+        let mut d_global_t = skin_t.clone();
         let mut d_rest = vec![DVec3::ZERO; NUM_JOINTS];
         for j in 0..NUM_JOINTS {
-            d_global_r[j] -= outer(d_skin_t[j], kin.rest_joints[j]);
-            d_rest[j] -= kin.global_r[j].transpose() * d_skin_t[j];
+            d_global_r[j] -= outer(skin_t[j], kin.rest_joints[j]);
+            d_rest[j] -= kin.global_r[j].transpose() * skin_t[j];
         }
         for (j, &dj) in d_joints.iter().enumerate() {
-            d_scale += dj.dot(kin.global_t[j]);
-            d_transl += dj;
+            scale += dj.dot(kin.global_t[j]);
+            transl += dj;
             d_global_t[j] += dj * s;
         }
 
@@ -261,7 +342,7 @@ impl BodyModel {
             }
         }
         // Step 3's dependence on the rotations.
-        if let Some(df) = &d_feature {
+        if let Some(df) = &feature {
             for (j, d) in d_local.iter_mut().enumerate().skip(1) {
                 let block = &df[(j - 1) * 9..j * 9];
                 *d += DMat3::from_cols(
@@ -281,33 +362,38 @@ impl BodyModel {
         // Step 2 backwards (the regressor is folded into the shape space).
         for (j, dj) in d_rest.iter().enumerate() {
             let dirs = &self.joint_shapedirs[j * 3 * b..(j + 1) * 3 * b];
-            for (k, d) in d_betas.iter_mut().enumerate() {
+            for (k, d) in betas.iter_mut().enumerate() {
                 *d += dirs[k] * dj.x + dirs[b + k] * dj.y + dirs[2 * b + k] * dj.z;
             }
         }
-        BodyGradient { betas: d_betas, pose: d_pose, scale: d_scale, transl: d_transl }
+        BodyGradient { betas, pose: d_pose, scale, transl }
     }
+}
 
-    /// Poses many bodies in parallel.
-    pub fn forward_batch(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Vec<PosedBody> {
-        params.par_iter().map(|p| self.forward(p, vertices)).collect()
-    }
+/// Bodies per chunk in the batched passes: enough to reuse each vertex's rows, few enough that
+/// the chunk's per-body state stays in cache.
+pub const CHUNK: usize = 16;
 
-    /// Backward for many bodies in parallel; `d_vertices[n]` and `d_joints[n]` belong to body n.
-    pub fn backward_batch(
-        &self,
-        params: &[BodyParams<'_>],
-        vertices: Vertices<'_>,
-        d_vertices: &[Vec<DVec3>],
-        d_joints: &[Vec<DVec3>],
-    ) -> Vec<BodyGradient> {
-        assert_eq!(params.len(), d_vertices.len());
-        assert_eq!(params.len(), d_joints.len());
-        params
-            .par_iter()
-            .zip(d_vertices.par_iter().zip(d_joints.par_iter()))
-            .map(|(p, (dv, dj))| self.backward(p, vertices, dv, dj))
-            .collect()
+/// One body's sums over vertices in the backward pass.
+struct Accumulators {
+    betas: Vec<f64>,
+    feature: Option<Vec<f64>>,
+    skin_r: Vec<DMat3>,
+    skin_t: Vec<DVec3>,
+    scale: f64,
+    transl: DVec3,
+}
+
+impl Accumulators {
+    fn new(num_betas: usize, correctives: bool) -> Self {
+        Self {
+            betas: vec![0.0; num_betas],
+            feature: correctives.then(|| vec![0.0; NUM_POSE_FEATURES]),
+            skin_r: vec![DMat3::ZERO; NUM_JOINTS],
+            skin_t: vec![DVec3::ZERO; NUM_JOINTS],
+            scale: 0.0,
+            transl: DVec3::ZERO,
+        }
     }
 }
 
