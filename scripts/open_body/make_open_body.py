@@ -248,7 +248,7 @@ def main(argv=None):
     ap.add_argument("--betas", type=int, default=10)
     ap.add_argument("--seed", type=int, default=20261213)
     ap.add_argument("--jreg", choices=["ridge", "nnls"], default="ridge")
-    ap.add_argument("--ridge-lambda", type=float, default=1e-4)
+    ap.add_argument("--ridge-lambda", type=float, default=3e-6)
     args = ap.parse_args(argv)
     t_start = time.time()
     log = lambda *a: print(f"[{time.time() - t_start:6.1f}s]", *a, flush=True)  # noqa: E731
@@ -485,7 +485,7 @@ def main(argv=None):
         ("boy_14y", 14, 0.0, {}), ("adult_female", 30, 1.0, {}), ("adult_male", 30, 0.0, {}),
         ("elder_female", 75, 1.0, {}), ("elder_male", 75, 0.0, {}),
         ("slim_female", 30, 1.0, {"weight": 0.2}), ("heavy_male", 40, 0.0, {"weight": 0.9}),
-        ("muscular_male", 30, 0.0, {"muscle": 0.9}), ("tall_male", 30, 0.0, {"height": 0.7}),
+        ("muscular_male", 30, 0.0, {"muscle": 0.9}), ("tall_male", 30, 0.0, {"height": 0.51}),
     ]
     preset_ph = []
     for name, years, gender, over in preset_defs:

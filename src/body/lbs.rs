@@ -252,7 +252,8 @@ impl BodyModel {
         let mut acc: Vec<Accumulators> =
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
-        // Step 5 backwards, then 3 and 1, vertex by vertex.
+        // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
+        #[allow(clippy::needless_range_loop)]
         for i in 0..count {
             let v = vertices.id(i);
             for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
