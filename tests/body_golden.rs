@@ -84,3 +84,19 @@ fn check_golden(model: &BodyModel, golden: &Path, tolerance: f64) {
 fn synthetic_smpl_forward_matches_numpy() {
     check_golden(&synthetic_smpl(), &fixture("golden-synthetic-smpl.npz"), 1e-10);
 }
+
+#[test]
+fn open_body_forward_matches_numpy() {
+    let model =
+        BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
+    let about: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("golden-open-body.json")).unwrap()).unwrap();
+    // A golden made from another version of the model says nothing about this one.
+    assert_eq!(
+        about["model_sha256"].as_str(),
+        Some(model.sha256.as_str()),
+        "stale golden: rerun lbs_reference.py golden"
+    );
+    // The model stores float32; numpy widened the same values to float64, as the loader does.
+    check_golden(&model, &fixture("golden-open-body.npz"), 1e-9);
+}
