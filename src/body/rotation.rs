@@ -72,9 +72,10 @@ pub fn outer(a: DVec3, b: DVec3) -> DMat3 {
 /// The axis-angle vector of a rotation matrix (angle in [0, π]).
 pub fn axis_angle(m: &DMat3) -> DVec3 {
     let cos = ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) * 0.5).clamp(-1.0, 1.0);
-    let angle = cos.acos();
-    // The antisymmetric part gives sin φ · axis.
+    // The antisymmetric part gives sin φ · axis; atan2 keeps full precision near 0 and π, where
+    // acos alone would lose half the digits.
     let w = DVec3::new(m.y_axis.z - m.z_axis.y, m.z_axis.x - m.x_axis.z, m.x_axis.y - m.y_axis.x) * 0.5;
+    let angle = w.length().atan2(cos);
     if angle < 1e-6 {
         return w;
     }
