@@ -8,8 +8,14 @@
 //!
 //! * [`video`]: probing and streaming decode of the input video, camera intrinsics;
 //! * [`observe`]: the observation cache that perception writes and the fit reads;
-//! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets.
+//! * [`associate`]: people tracked through the video, regressor bodies and masks matched to them;
+//! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets;
+//! * [`synth`]: synthetic scenes with ground truth (tests, benchmarks, the demo);
+//! * [`filter`]: signal filters shared by the stages (the 1€ filter).
 
+pub mod associate;
 pub mod body;
+pub mod filter;
 pub mod observe;
+pub mod synth;
 pub mod video;

@@ -1,0 +1,1 @@
+//! Association (being written).
