@@ -17,5 +17,6 @@ pub mod associate;
 pub mod body;
 pub mod filter;
 pub mod observe;
+pub mod raster;
 pub mod synth;
 pub mod video;

@@ -12,6 +12,7 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use mocap::body::{self, BodyModel, BodyParams, JointSet, Vertices};
+use mocap::synth::{self, SynthConfig, SynthSummary};
 use mocap::video::{
     self, DecodeOptions, Decoder, FrameCountSource, FrameRange, Intrinsics, IntrinsicsSource, IntrinsicsSpec,
     StreamKind, VideoInfo, WorkingSize,
@@ -168,20 +169,45 @@ struct FitArgs {
 
 #[derive(Debug, Args)]
 struct SynthArgs {
+    /// The directory to write (obs/, gt.json, video.mp4).
     #[arg(long, short)]
     out: PathBuf,
+    /// family (two adults and a child), crowd (five people of all sizes), static (standing people).
+    #[arg(long, default_value = "family")]
+    scene: String,
+    #[arg(long, default_value_t = 150)]
+    frames: usize,
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Observation noise: 0 = exact, 1 = realistic.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    noise: f64,
+    /// Also write a flat-shaded video of the scene.
     #[arg(long)]
-    scene: Option<String>,
-    #[arg(long)]
-    frames: Option<usize>,
-    #[arg(long)]
-    seed: Option<u64>,
+    video: bool,
+    /// Video size in pixels.
+    #[arg(long, value_name = "WxH", default_value = "640x360", value_parser = parse_size)]
+    size: (u32, u32),
+    #[command(flatten)]
+    body: BodyModelArg,
+}
+
+#[derive(Debug, Args)]
+struct BodyModelArg {
+    /// The body model (.npz, SMPL layout); default: the open body model shipped in models/body/.
+    #[arg(long, value_name = "MODEL.npz")]
+    body_model: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
 struct DemoArgs {
-    #[arg(long, short)]
-    out: Option<PathBuf>,
+    /// Where to write the demo's files.
+    #[arg(long, short, default_value = "mocap-demo")]
+    out: PathBuf,
+    #[arg(long, default_value_t = 150)]
+    frames: usize,
 }
 
 #[derive(Debug, Subcommand)]
@@ -231,6 +257,16 @@ enum Job {
     BodyInfo {
         file: PathBuf,
         json: bool,
+    },
+    Synth {
+        out: PathBuf,
+        config: SynthConfig,
+        body_model: PathBuf,
+    },
+    Demo {
+        out: PathBuf,
+        config: SynthConfig,
+        body_model: PathBuf,
     },
     BodyObj {
         file: PathBuf,
@@ -312,8 +348,27 @@ impl Config {
                 not_yet("mocap perceive", "Perception")
             }
             Some(Command::Fit(_)) => not_yet("mocap fit", "the optimiser on the CPU"),
-            Some(Command::Synth(_)) => not_yet("mocap synth", "Synthetic scenes"),
-            Some(Command::Demo(_)) => not_yet("mocap demo", "Synthetic scenes"),
+            Some(Command::Synth(args)) => {
+                let config = SynthConfig {
+                    scene: args.scene,
+                    frames: args.frames,
+                    fps: args.fps,
+                    seed: args.seed,
+                    noise: args.noise,
+                    video: args.video,
+                    width: args.size.0,
+                    height: args.size.1,
+                    ..SynthConfig::default()
+                };
+                config.validate().map_err(|e| UsageError(e.to_string()))?;
+                Job::Synth { out: args.out, config, body_model: resolve_body_model(&args.body)? }
+            }
+            Some(Command::Demo(args)) => {
+                let config = SynthConfig { frames: args.frames, video: true, ..SynthConfig::default() };
+                config.validate().map_err(|e| UsageError(e.to_string()))?;
+                let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                Job::Demo { out: args.out, config, body_model }
+            }
             Some(Command::Models { command: ModelsCommand::Check { manifest } }) => {
                 require_file(&manifest)?;
                 not_yet("mocap models check", "Perception")
@@ -353,6 +408,32 @@ fn require_file(path: &Path) -> Result<()> {
         bail!("{}: is not a file", path.display());
     }
     Ok(())
+}
+
+/// The body model to use: `--body-model`, else `MOCAP_BODY_MODEL`, else the open model found in
+/// `models/body/` of the working directory, of the repository the binary was built in (the binary
+/// sits in its target/ folder) or of the source tree it was compiled from.
+fn resolve_body_model(arg: &BodyModelArg) -> Result<PathBuf> {
+    if let Some(path) = &arg.body_model {
+        require_file(path)?;
+        return Ok(path.clone());
+    }
+    if let Some(path) = std::env::var_os("MOCAP_BODY_MODEL") {
+        let path = PathBuf::from(path);
+        require_file(&path).context("MOCAP_BODY_MODEL")?;
+        return Ok(path);
+    }
+    let relative = Path::new("models/body/open-body.npz");
+    let mut candidates = vec![relative.to_path_buf()];
+    if let Ok(exe) = std::env::current_exe() {
+        candidates.extend(exe.ancestors().skip(1).take(4).map(|dir| dir.join(relative)));
+    }
+    candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(relative));
+    candidates.into_iter().find(|p| p.is_file()).ok_or_else(|| {
+        anyhow::anyhow!(
+            "the open body model (models/body/open-body.npz) was not found; pass --body-model FILE"
+        )
+    })
 }
 
 fn resolve_camera(args: &CameraArgs) -> Result<IntrinsicsSpec> {
@@ -427,11 +508,18 @@ fn init_logging(quiet: bool, verbose: u8) {
 }
 
 fn run(config: Config) -> Result<ExitCode> {
+    let verbosity = config.verbosity;
     match config.job {
-        Job::Info(job) => info(&job, config.verbosity).map(|()| ExitCode::SUCCESS),
+        Job::Info(job) => info(&job, verbosity).map(|()| ExitCode::SUCCESS),
         Job::BodyInfo { file, json } => body_info(&file, json).map(|()| ExitCode::SUCCESS),
+        Job::Synth { out, config, body_model } => {
+            synth(&out, &config, &body_model, verbosity).map(|_| ExitCode::SUCCESS)
+        }
+        Job::Demo { out, config, body_model } => {
+            demo(&out, &config, &body_model, verbosity).map(|()| ExitCode::SUCCESS)
+        }
         Job::BodyObj { file, out, shape, pose } => {
-            body_obj(&file, &out, &shape, &pose, config.verbosity).map(|()| ExitCode::SUCCESS)
+            body_obj(&file, &out, &shape, &pose, verbosity).map(|()| ExitCode::SUCCESS)
         }
         Job::NotYet { command, issue } => {
             eprintln!("mocap: {command} is not implemented yet (it arrives with the issue \"{issue}\")");
@@ -689,5 +777,52 @@ fn body_obj(file: &Path, out: &Path, shape: &ShapeChoice, pose: &[f64], verbosit
     if verbosity != Verbosity::Quiet {
         eprintln!("mocap: wrote {} ({} vertices)", out.display(), posed.vertices.len());
     }
+    Ok(())
+}
+
+fn synth(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<SynthSummary> {
+    let model = BodyModel::load(body_model)?;
+    let summary = synth::synthesize(out, config, &model)?;
+    if verbosity != Verbosity::Quiet {
+        let people: Vec<String> = summary.people.iter().map(|(p, h)| format!("{p} {h:.2} m")).collect();
+        eprintln!(
+            "mocap: wrote the {:?} scene to {}: {} frames, {} people ({}){} in {:.1} s",
+            config.scene,
+            out.display(),
+            summary.frames,
+            summary.people.len(),
+            people.join(", "),
+            if summary.video.is_some() { ", with video.mp4" } else { "" },
+            summary.seconds
+        );
+    }
+    Ok(summary)
+}
+
+/// The built-in default job: a synthetic family scene (no downloads), then every stage that has
+/// landed on it.
+fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
+    let summary = synth(out, config, body_model, verbosity)?;
+    let video = summary.video.as_deref().context("the demo writes a video")?;
+    let info = video::probe(video)?;
+    println!(
+        "demo video {}: {}x{}, {:.0} fps, {} frames",
+        video.display(),
+        info.width,
+        info.height,
+        info.fps,
+        info.frame_count
+    );
+    let obs = mocap::observe::read_cache(&out.join("obs"))?;
+    let poses: usize = obs.detections.iter().map(|f| f.poses.len()).sum();
+    let bodies: usize = obs.detections.iter().map(|f| f.bodies.len()).sum();
+    println!(
+        "observations {}: {} frames, {poses} 2D poses, {bodies} regressor bodies, depth {:?}, masks {:?}",
+        out.join("obs").display(),
+        obs.meta.num_frames,
+        obs.depth.as_ref().map(|d| d.shape().to_vec()),
+        obs.masks.as_ref().map(|m| m.shape().to_vec()),
+    );
+    println!("truth {}", out.join("gt.json").display());
     Ok(())
 }

@@ -159,8 +159,6 @@ fn stages_that_have_not_landed_say_so() {
         vec![video],
         vec!["perceive", video, "--models", manifest, "--out", "obs"],
         vec!["fit", "obs", "--out", "result"],
-        vec!["synth", "--out", "scene"],
-        vec!["demo"],
         vec!["models", "check", manifest],
         vec!["bench"],
     ] {
@@ -233,4 +231,38 @@ fn body_obj_writes_a_posed_mesh() {
         "11 betas",
     );
     assert_fails(&mocap(&["body", "obj", m, "--out", "/no/such/dir/x.obj"]), 1, "cannot write");
+}
+
+#[test]
+fn synth_writes_a_scene_and_rejects_bad_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scene");
+    let o = out.to_str().unwrap();
+    let run = mocap(&[
+        "synth", "--out", o, "--scene", "static", "--frames", "5", "--size", "320x180", "--seed", "3",
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(stderr(&run).contains("3 people"), "{}", stderr(&run));
+    assert!(out.join("obs/meta.json").is_file() && out.join("gt.json").is_file());
+    assert!(!out.join("video.mp4").exists());
+    assert_fails(&mocap(&["synth", "--out", o, "--scene", "party"]), 2, "unknown scene");
+    assert_fails(&mocap(&["synth", "--out", o, "--noise", "-1"]), 2, "noise");
+    assert_fails(&mocap(&["synth", "--out", o, "--frames", "0"]), 2, "frame");
+    assert_fails(
+        &mocap(&["synth", "--out", o, "--body-model", "missing.npz"]),
+        1,
+        "missing.npz: no such file",
+    );
+}
+
+#[test]
+fn demo_runs_on_a_fresh_checkout() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = mocap(&["demo", "--out", out.to_str().unwrap(), "--frames", "12"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let text = stdout(&run);
+    assert!(text.contains("demo video") && text.contains("640x360") && text.contains("12 frames"), "{text}");
+    assert!(text.contains("observations"), "{text}");
+    assert!(out.join("video.mp4").is_file());
 }

@@ -1,1 +1,522 @@
-//! Synthetic scenes (being written).
+//! Synthetic scenes with ground truth: people of all sizes from the open body model walking and
+//! standing in a room, rendered with a z-buffer, and observed through noise models that mimic the
+//! real networks (monocular disparity, a 2D pose detector, an adult-biased SMPL regressor with a
+//! ROMP camera, an instance segmenter). The output is an observation cache (`DIR/obs/`), the truth
+//! (`DIR/gt.json`) and optionally a flat-shaded video (`DIR/video.mp4`).
+//!
+//! With `noise = 0` every observation is exact: keypoints are the projected joints, masks the
+//! rendered people, the disparity maps back to the true depth through DESIGN eq. 3 with the
+//! frame's true z range, and the regressor reports the true pose, shape and a least-squares
+//! weak-perspective camera.
+
+mod motion;
+mod noise;
+mod rng;
+mod scene;
+mod truth;
+mod video;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use thiserror::Error;
+
+use crate::body::rotation::axis_angle;
+use crate::body::{BodyError, BodyModel, BodyParams, JointSet, Vertices};
+use crate::observe::{
+    CacheError, CacheSpec, CacheWriter, DepthEncoding, FrameDetections, FrameObservation, ModelRecord,
+    ModelSet,
+};
+use crate::raster::{Mesh, Raster};
+use crate::video::Intrinsics;
+
+pub use rng::Rng;
+pub use scene::{Rig, SCENE_NAMES};
+pub use truth::{FrameTruth, PersonTruth, Truth};
+
+#[derive(Debug, Error)]
+pub enum SynthError {
+    #[error("unknown scene {name:?}; the scenes are {known}")]
+    UnknownScene { name: String, known: String },
+
+    #[error("the body model has no preset {preset:?} (scenes need the open body model's presets)")]
+    MissingPreset { preset: String },
+
+    #[error("invalid synthetic scene option: {0}")]
+    InvalidOption(String),
+
+    #[error(transparent)]
+    Body(#[from] BodyError),
+
+    #[error(transparent)]
+    Cache(#[from] CacheError),
+
+    #[error("{}: cannot write", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("writing the video with the ffmpeg command failed: {0}")]
+    Video(String),
+}
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthConfig {
+    pub scene: String,
+    pub frames: usize,
+    pub fps: f64,
+    pub seed: u64,
+    /// 0 = exact observations, 1 = realistic (the default); the noise models scale with it.
+    pub noise: f64,
+    /// Also write `video.mp4` (flat-shaded RGB).
+    pub video: bool,
+    /// Video size in pixels.
+    pub width: u32,
+    pub height: u32,
+    /// Depth and mask grids as a fraction of the video size.
+    pub working_scale: f64,
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        Self {
+            scene: "family".into(),
+            frames: 150,
+            fps: 30.0,
+            seed: 1,
+            noise: 1.0,
+            video: false,
+            width: 640,
+            height: 360,
+            working_scale: 0.25,
+        }
+    }
+}
+
+impl SynthConfig {
+    pub fn validate(&self) -> Result<(), SynthError> {
+        let bad = |m: String| Err(SynthError::InvalidOption(m));
+        if self.frames == 0 {
+            return bad("at least one frame".into());
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return bad(format!("fps must be positive, got {}", self.fps));
+        }
+        if !(self.noise.is_finite() && (0.0..=5.0).contains(&self.noise)) {
+            return bad(format!("noise must be in [0, 5], got {}", self.noise));
+        }
+        if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
+            return bad(format!(
+                "video size {}x{} must be between 32 and 4096 px a side",
+                self.width, self.height
+            ));
+        }
+        if !(self.working_scale > 0.0 && self.working_scale <= 1.0) {
+            return bad(format!("working scale must be in (0, 1], got {}", self.working_scale));
+        }
+        scene::scene(&self.scene).map(|_| ())
+    }
+
+    fn working_size(&self) -> (usize, usize) {
+        let side = |v: u32| ((f64::from(v) * self.working_scale).round() as usize).max(1);
+        (side(self.width), side(self.height))
+    }
+}
+
+/// What was written.
+#[derive(Debug, Clone)]
+pub struct SynthSummary {
+    pub dir: PathBuf,
+    pub frames: usize,
+    pub people: Vec<(String, f64)>,
+    pub video: Option<PathBuf>,
+    pub seconds: f64,
+}
+
+/// One person of the scene, fixed for the whole video.
+struct Person {
+    spec: scene::PersonSpec,
+    betas: Vec<f64>,
+    scale: f64,
+    height_m: f64,
+    colour: [u8; 3],
+}
+
+/// Everything computed for one frame.
+struct FrameOutput {
+    truth: FrameTruth,
+    people: Vec<truth::PersonFrame>,
+    detections: FrameDetections,
+    disparity: ndarray::Array2<f32>,
+    masks: ndarray::Array2<u8>,
+    rgb: Option<Vec<u8>>,
+}
+
+/// A piece of the room in the camera frame: vertices, triangles, colour.
+struct StaticMesh {
+    vertices: Vec<DVec3>,
+    faces: Vec<[u32; 3]>,
+    colour: [u8; 3],
+}
+
+/// Frames rendered in parallel before being written in order.
+const FRAME_CHUNK: usize = 16;
+
+const PERSON_COLOURS: [[u8; 3]; 6] =
+    [[200, 80, 60], [60, 140, 200], [230, 180, 40], [120, 190, 90], [170, 90, 190], [90, 200, 200]];
+
+/// Generates the scene into `dir` (created if needed): `obs/`, `gt.json` and, if asked, `video.mp4`.
+pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result<SynthSummary, SynthError> {
+    config.validate()?;
+    let started = Instant::now();
+    let spec = scene::scene(&config.scene)?;
+    let rig = Rig::DEFAULT;
+    let intrinsics = Intrinsics::default_for(config.width, config.height);
+    let (ww, wh) = config.working_size();
+    let working =
+        intrinsics.scaled(ww as f64 / f64::from(config.width), wh as f64 / f64::from(config.height));
+    let coco = JointSet::coco17(model)?;
+
+    let preset =
+        |name: &str| model.preset(name).ok_or_else(|| SynthError::MissingPreset { preset: name.to_owned() });
+    let adult_mean: Vec<f64> = {
+        let (m, f) = (preset("adult_male")?, preset("adult_female")?);
+        m.betas.iter().zip(&f.betas).map(|(a, b)| 0.5 * (a + b)).collect()
+    };
+    let people: Vec<Person> = spec
+        .people
+        .iter()
+        .enumerate()
+        .map(|(n, p)| {
+            let betas = preset(p.preset)?.betas.clone();
+            // Individual size within ±3 % (σ) of the preset's, so scale is not always exactly 1.
+            let mut rng = Rng::new(config.seed, &[0xA11, n as u64]);
+            let scale = (1.0 + 0.03 * rng.normal()).clamp(0.9, 1.1);
+            let height_m = scale * model.height_m(&betas);
+            Ok(Person {
+                spec: p.clone(),
+                betas,
+                scale,
+                height_m,
+                colour: PERSON_COLOURS[n % PERSON_COLOURS.len()],
+            })
+        })
+        .collect::<Result<_, SynthError>>()?;
+
+    let blocks: Vec<StaticMesh> = spec
+        .blocks
+        .iter()
+        .map(|b| {
+            let (v, faces) = scene::block_mesh(b);
+            StaticMesh {
+                vertices: v.into_iter().map(|p| rig.to_camera(p)).collect(),
+                faces,
+                colour: b.colour,
+            }
+        })
+        .collect();
+
+    std::fs::create_dir_all(dir).map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
+    let mut models = ModelSet::default();
+    let synthetic = |what: &str| {
+        Some(ModelRecord { id: format!("mocap-synth/{what} (noise {})", config.noise), sha256: None })
+    };
+    models.depth = synthetic("disparity");
+    models.pose2d = synthetic("pose2d");
+    models.regressor = synthetic("regressor, open-body shape space");
+    models.segment = synthetic("segment");
+    let mut extra = serde_json::Map::new();
+    extra.insert(
+        "synthetic".into(),
+        serde_json::json!({"scene": spec.name, "seed": config.seed, "noise": config.noise}),
+    );
+    let mut cache = CacheWriter::create(
+        &dir.join("obs"),
+        CacheSpec {
+            width: config.width,
+            height: config.height,
+            fps: config.fps,
+            intrinsics: Some(intrinsics),
+            models,
+            extra,
+            depth: Some((wh, ww, DepthEncoding::U16)),
+            masks: Some((wh, ww)),
+        },
+    )?;
+    let mut writer = if config.video {
+        Some(video::VideoWriter::start(&dir.join("video.mp4"), config.width, config.height, config.fps)?)
+    } else {
+        None
+    };
+
+    let context = FrameContext {
+        config,
+        model,
+        coco: &coco,
+        rig,
+        intrinsics,
+        working,
+        working_size: (ww, wh),
+        people: &people,
+        blocks: &blocks,
+        adult_mean: &adult_mean,
+    };
+    let mut truth = Truth::new(config, spec.name, &rig, &intrinsics);
+    for (n, p) in people.iter().enumerate() {
+        truth.people.push(PersonTruth::new(n, p.spec.preset, &p.betas, p.scale, p.height_m));
+    }
+    for chunk_start in (0..config.frames).step_by(FRAME_CHUNK) {
+        let chunk_end = (chunk_start + FRAME_CHUNK).min(config.frames);
+        let outputs: Vec<FrameOutput> =
+            (chunk_start..chunk_end).into_par_iter().map(|t| context.frame(t)).collect();
+        for out in outputs {
+            cache.push(FrameObservation {
+                detections: out.detections,
+                depth: Some(out.disparity.view()),
+                masks: Some(out.masks.view()),
+            })?;
+            if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {
+                w.push(rgb)?;
+            }
+            truth.frames.push(out.truth);
+            for (person, frame) in truth.people.iter_mut().zip(out.people) {
+                person.push(frame);
+            }
+        }
+    }
+    cache.finish()?;
+    truth.write(&dir.join("gt.json"))?;
+    let video = match writer {
+        Some(w) => Some(w.finish()?),
+        None => None,
+    };
+    Ok(SynthSummary {
+        dir: dir.to_owned(),
+        frames: config.frames,
+        people: people.iter().map(|p| (p.spec.preset.to_owned(), p.height_m)).collect(),
+        video,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// What every frame needs, shared read-only by the rendering threads.
+struct FrameContext<'a> {
+    config: &'a SynthConfig,
+    model: &'a BodyModel,
+    coco: &'a JointSet,
+    rig: Rig,
+    intrinsics: Intrinsics,
+    working: Intrinsics,
+    working_size: (usize, usize),
+    people: &'a [Person],
+    blocks: &'a [StaticMesh],
+    adult_mean: &'a [f64],
+}
+
+/// A posed person in the camera frame.
+struct Posed {
+    pose: Vec<f64>,
+    transl: DVec3,
+    vertices: Vec<DVec3>,
+    joints: Vec<DVec3>,
+    keypoints: Vec<DVec3>,
+}
+
+impl FrameContext<'_> {
+    fn label_of_person(&self, n: usize) -> u16 {
+        (self.blocks.len() + 1 + n) as u16
+    }
+
+    fn pose_person(&self, person: &Person, t_s: f64) -> Posed {
+        let state = motion::person_state(&person.spec, person.height_m, t_s);
+        let r_wc = self.rig.world_to_camera();
+        let mut pose = state.local_pose.clone();
+        let root = r_wc * DMat3::from_rotation_y(state.yaw);
+        pose[..3].copy_from_slice(&axis_angle(&root).to_array());
+        let params =
+            BodyParams { betas: &person.betas, pose: &pose, scale: person.scale, transl: DVec3::ZERO };
+        let posed = self.model.forward(&params, Vertices::All);
+        // Put the pelvis above the person's floor position, low enough for the lowest vertex to
+        // touch the floor: with pelvis at P (world), a camera-frame vertex v lands at
+        // R_wcᵀ·(v − s·J₀) + P.
+        let pelvis = posed.joints[0];
+        let r_cw = r_wc.transpose();
+        let lowest = posed.vertices.iter().map(|v| (r_cw * (*v - pelvis)).y).fold(f64::INFINITY, f64::min);
+        let pelvis_world = DVec3::new(state.position.x, -lowest, state.position.y);
+        let transl = self.rig.to_camera(pelvis_world) - pelvis;
+        let vertices: Vec<DVec3> = posed.vertices.iter().map(|v| *v + transl).collect();
+        let joints: Vec<DVec3> = posed.joints.iter().map(|j| *j + transl).collect();
+        let support: Vec<DVec3> = self.coco.support.iter().map(|&i| vertices[i as usize]).collect();
+        let keypoints = self.coco.evaluate(&joints, &support);
+        Posed { pose, transl, vertices, joints, keypoints }
+    }
+
+    fn frame(&self, t: usize) -> FrameOutput {
+        let config = self.config;
+        let t_s = t as f64 / config.fps;
+        let level = config.noise;
+        let posed: Vec<Posed> = self.people.iter().map(|p| self.pose_person(p, t_s)).collect();
+
+        // The truth at the working resolution: depth and who covers each pixel.
+        let (ww, wh) = self.working_size;
+        let mut raster = Raster::new(ww, wh);
+        let meshes = self.meshes(&posed);
+        raster.draw(&self.working, &meshes);
+        let first_person = self.label_of_person(0);
+        let person_at = |i: usize| {
+            let l = raster.label[i];
+            (l >= first_person).then(|| usize::from(l - first_person))
+        };
+
+        let (z_near, z_far) =
+            raster.depth.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &z| (lo.min(z), hi.max(z)));
+        let disparity =
+            noise::disparity(&raster.depth, ww, wh, level, &mut Rng::new(config.seed, &[1, t as u64]));
+        let person_map: Vec<Option<usize>> = (0..ww * wh).map(person_at).collect();
+        let to_original = f64::from(config.width) / ww as f64;
+        let (masks, instances) =
+            noise::masks(&person_map, ww, wh, to_original, level, &mut Rng::new(config.seed, &[2, t as u64]));
+
+        let mut detections = FrameDetections { instances, ..Default::default() };
+        let mut people = Vec::with_capacity(posed.len());
+        for (n, (person, p)) in self.people.iter().zip(&posed).enumerate() {
+            let projected: Vec<[f64; 2]> = p.keypoints.iter().map(|k| self.project(*k)).collect();
+            let visibility: Vec<noise::Visibility> = p
+                .keypoints
+                .iter()
+                .zip(&projected)
+                .map(|(k, uv)| self.visibility(&raster, n, *k, *uv))
+                .collect();
+            let mut rng = Rng::new(config.seed, &[3, t as u64, n as u64]);
+            if let Some(pose) = noise::pose(&projected, &visibility, level, &mut rng) {
+                detections.poses.push(pose);
+                if let Some(body) = self.regressor_body(person, p, &projected, &visibility, &mut rng) {
+                    detections.bodies.push(body);
+                }
+            }
+            people.push(truth::PersonFrame {
+                pose: p.pose.clone(),
+                transl: p.transl.to_array(),
+                joints: p.joints.iter().map(|j| j.to_array()).collect(),
+                keypoints_px: projected,
+                visible: visibility.iter().filter(|v| **v == noise::Visibility::Visible).count(),
+            });
+        }
+        let mut rng = Rng::new(config.seed, &[4, t as u64]);
+        if rng.chance(0.03 * level) {
+            detections.poses.push(noise::false_pose(config.width, config.height, &mut rng));
+        }
+        let rgb = config.video.then(|| self.shade(&posed));
+        FrameOutput {
+            truth: FrameTruth { time_s: t_s, z_near, z_far },
+            people,
+            detections,
+            disparity,
+            masks,
+            rgb,
+        }
+    }
+
+    fn meshes<'m>(&'m self, posed: &'m [Posed]) -> Vec<Mesh<'m>> {
+        let mut meshes: Vec<Mesh> = self
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(b, m)| Mesh { vertices: &m.vertices, faces: &m.faces, label: (b + 1) as u16 })
+            .collect();
+        for (n, p) in posed.iter().enumerate() {
+            meshes.push(Mesh {
+                vertices: &p.vertices,
+                faces: &self.model.faces,
+                label: self.label_of_person(n),
+            });
+        }
+        meshes
+    }
+
+    fn project(&self, p: DVec3) -> [f64; 2] {
+        let k = &self.intrinsics;
+        [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy]
+    }
+
+    /// Out of frame, hidden behind another surface (by more than 8 cm), or visible.
+    fn visibility(&self, raster: &Raster, person: usize, point: DVec3, uv: [f64; 2]) -> noise::Visibility {
+        let (w, h) = (f64::from(self.config.width), f64::from(self.config.height));
+        if point.z <= 0.0 || !(0.0..w).contains(&uv[0]) || !(0.0..h).contains(&uv[1]) {
+            return noise::Visibility::OutOfFrame;
+        }
+        let s = raster.width as f64 / w;
+        let (c, r) = ((uv[0] * s) as usize, (uv[1] * s) as usize);
+        let i = r.min(raster.height - 1) * raster.width + c.min(raster.width - 1);
+        let covered_by_other =
+            raster.label[i] != self.label_of_person(person) && raster.depth[i] < point.z - 0.08;
+        if covered_by_other { noise::Visibility::Occluded } else { noise::Visibility::Visible }
+    }
+
+    /// The regressor's estimate of a detected person (see `noise` for the error models).
+    fn regressor_body(
+        &self,
+        person: &Person,
+        posed: &Posed,
+        projected: &[[f64; 2]],
+        visibility: &[noise::Visibility],
+        rng: &mut Rng,
+    ) -> Option<crate::observe::BodyEstimate> {
+        let level = self.config.noise;
+        if rng.chance(0.03 * level) {
+            return None;
+        }
+        let pose = noise::regressor_pose(&posed.pose, level, rng);
+        let betas = noise::regressor_betas(&person.betas, self.adult_mean, level, rng);
+        // The regressor's own body, at its own (adult-biased) size, relative to its pelvis.
+        let pose64: Vec<f64> = pose.iter().map(|&v| f64::from(v)).collect();
+        let betas64: Vec<f64> = betas.iter().map(|&v| f64::from(v)).collect();
+        let params = BodyParams { betas: &betas64, pose: &pose64, scale: 1.0, transl: DVec3::ZERO };
+        let own = self.model.forward(&params, Vertices::Subset(&self.coco.support));
+        let keypoints = self.coco.evaluate(&own.joints, &own.vertices);
+        let relative: Vec<DVec3> = keypoints.iter().map(|k| *k - own.joints[0]).collect();
+        let weights: Vec<f64> =
+            visibility.iter().map(|v| f64::from(u8::from(*v == noise::Visibility::Visible))).collect();
+        let camera =
+            noise::weak_perspective(&relative, projected, &weights, self.config.width, self.config.height)?;
+        let kp: Vec<[f32; 3]> =
+            projected.iter().zip(&weights).map(|(p, w)| [p[0] as f32, p[1] as f32, *w as f32]).collect();
+        let bbox = noise::keypoint_box(&kp)?;
+        Some(noise::body(pose, betas, camera, bbox, 0.9))
+    }
+
+    /// The flat-shaded RGB frame at the video size.
+    fn shade(&self, posed: &[Posed]) -> Vec<u8> {
+        let (w, h) = (self.config.width as usize, self.config.height as usize);
+        let mut raster = Raster::new(w, h);
+        let meshes = self.meshes(posed);
+        raster.draw(&self.intrinsics, &meshes);
+        let light = DVec3::new(-0.3, -0.8, -0.5).normalize();
+        let mut rgb = vec![0u8; w * h * 3];
+        for i in 0..w * h {
+            let label = usize::from(raster.label[i]);
+            if label == 0 {
+                continue;
+            }
+            let mesh = &meshes[label - 1];
+            let face = mesh.faces[raster.triangle[i] as usize];
+            let [a, b, c] = face.map(|k| mesh.vertices[k as usize]);
+            let normal = (b - a).cross(c - a).normalize_or_zero();
+            let shade = 0.35 + 0.65 * normal.dot(light).abs();
+            let colour = if label <= self.blocks.len() {
+                self.blocks[label - 1].colour
+            } else {
+                self.people[label - 1 - self.blocks.len()].colour
+            };
+            for k in 0..3 {
+                rgb[3 * i + k] = (f64::from(colour[k]) * shade).min(255.0) as u8;
+            }
+        }
+        rgb
+    }
+}

@@ -1,0 +1,65 @@
+//! Counter-based random numbers: value n of stream s depends on (s, n) only, so every frame and
+//! person draws the same numbers whatever the thread schedule, and a seed reproduces a scene.
+
+use crate::body::synthetic::uniform;
+
+/// A stream of random numbers for one purpose (one person's keypoint noise in one frame, say).
+#[derive(Debug, Clone)]
+pub struct Rng {
+    stream: u64,
+    counter: u64,
+}
+
+impl Rng {
+    /// A stream named by a seed and any number of keys (frame, person, purpose).
+    pub fn new(seed: u64, keys: &[u64]) -> Self {
+        let mut stream = seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0x6A09_E667_F3BC_C909;
+        for &k in keys {
+            stream = (stream ^ k.wrapping_add(0x9E37_79B9)).wrapping_mul(0x1000_0000_01B3).rotate_left(29);
+        }
+        Self { stream, counter: 0 }
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        self.counter += 1;
+        uniform(self.stream, self.counter)
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// True with probability p.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.uniform() < p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: Vec<f64> = (0..5).map(|_| 0.0).scan(Rng::new(7, &[3, 1]), |r, _| Some(r.uniform())).collect();
+        let b: Vec<f64> = (0..5).map(|_| 0.0).scan(Rng::new(7, &[3, 1]), |r, _| Some(r.uniform())).collect();
+        let c: Vec<f64> = (0..5).map(|_| 0.0).scan(Rng::new(7, &[1, 3]), |r, _| Some(r.uniform())).collect();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        let mut r = Rng::new(1, &[]);
+        let n = 20_000;
+        let samples: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let mean = samples.iter().sum::<f64>() / n as f64;
+        let var = samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.03 && (var - 1.0).abs() < 0.05, "{mean} {var}");
+    }
+}

@@ -1,0 +1,193 @@
+//! Synthetic scenes: deterministic by seed; with noise 0 the observations are exactly the truth
+//! (keypoints, masks, disparity through eq. 3, regressor pose and shape); the written cache passes
+//! the validator; the default noise reproduces the regressor's size ambiguity for children.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use mocap::body::{BodyModel, BodyParams, Vertices};
+use mocap::observe::{BodyCamera, read_cache};
+use mocap::raster::{Mesh, Raster};
+use mocap::synth::{SynthConfig, Truth, synthesize};
+
+fn model() -> BodyModel {
+    BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap()
+}
+
+fn config(noise: f64, frames: usize) -> SynthConfig {
+    SynthConfig { frames, noise, width: 320, height: 180, ..SynthConfig::default() }
+}
+
+fn generate(dir: &Path, config: &SynthConfig) -> PathBuf {
+    synthesize(dir, config, &model()).unwrap();
+    dir.to_owned()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = generate(&dir.path().join("a"), &config(1.0, 6));
+    let b = generate(&dir.path().join("b"), &config(1.0, 6));
+    let c = generate(&dir.path().join("c"), &SynthConfig { seed: 2, ..config(1.0, 6) });
+    for file in ["obs/detections.json", "obs/depth.npy", "obs/masks.npy", "gt.json"] {
+        assert_eq!(std::fs::read(a.join(file)).unwrap(), std::fs::read(b.join(file)).unwrap(), "{file}");
+    }
+    assert_ne!(
+        std::fs::read(a.join("obs/detections.json")).unwrap(),
+        std::fs::read(c.join("obs/detections.json")).unwrap()
+    );
+}
+
+/// Renders the people of frame t from gt.json alone at the cache's mask resolution.
+fn render_people(model: &BodyModel, truth: &Truth, t: usize, width: usize, height: usize) -> Raster {
+    let k = truth
+        .intrinsics
+        .scaled(width as f64 / f64::from(truth.width), height as f64 / f64::from(truth.height));
+    let bodies: Vec<Vec<DVec3>> = truth
+        .people
+        .iter()
+        .map(|p| {
+            let params = BodyParams {
+                betas: &p.betas,
+                pose: &p.pose[t],
+                scale: p.scale,
+                transl: DVec3::from_array(p.transl[t]),
+            };
+            model.forward(&params, Vertices::All).vertices
+        })
+        .collect();
+    let meshes: Vec<Mesh> = bodies
+        .iter()
+        .enumerate()
+        .map(|(n, v)| Mesh { vertices: v, faces: &model.faces, label: n as u16 + 1 })
+        .collect();
+    let mut raster = Raster::new(width, height);
+    raster.draw(&k, &meshes);
+    raster
+}
+
+#[test]
+fn exact_observations_are_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = generate(dir.path(), &config(0.0, 8));
+    let obs = read_cache(&out.join("obs")).expect("the cache passes the validator");
+    let truth = Truth::read(&out.join("gt.json")).unwrap();
+    let model = model();
+    assert_eq!(truth.people.len(), 3);
+    assert_eq!(obs.meta.num_frames, 8);
+    let depth = obs.depth.as_ref().unwrap();
+    let masks = obs.masks.as_ref().unwrap();
+    let (rows, cols) = (masks.shape()[1], masks.shape()[2]);
+
+    for t in 0..8 {
+        let frame = &obs.detections[t];
+        // Keypoints are the projected joints; bodies carry the true pose and shape.
+        let seen: Vec<usize> = (0..3).filter(|&n| truth.people[n].visible_keypoints[t] >= 4).collect();
+        assert_eq!(frame.poses.len(), seen.len(), "frame {t}: no misses and no false detections at noise 0");
+        for (pose, &n) in frame.poses.iter().zip(&seen) {
+            for (k, kp) in pose.keypoints.iter().enumerate() {
+                let exact = truth.people[n].keypoints_px[t][k];
+                assert!(
+                    (f64::from(kp[0]) - exact[0]).abs() < 1e-3 && (f64::from(kp[1]) - exact[1]).abs() < 1e-3,
+                    "frame {t} person {n} kp {k}"
+                );
+            }
+        }
+        for (body, &n) in frame.bodies.iter().zip(&seen) {
+            let p = &truth.people[n];
+            assert!(body.pose.iter().zip(&p.pose[t]).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5));
+            assert!(body.betas.iter().zip(&p.betas).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5));
+        }
+
+        // Masks are the rendered bodies (people are never behind the room's furniture here).
+        let rendered = render_people(&model, &truth, t, cols, rows);
+        let visible: Vec<u16> = (1..=3).filter(|l| rendered.label.contains(l)).collect();
+        assert_eq!(frame.instances.len(), visible.len());
+        for (instance, &label) in visible.iter().enumerate() {
+            let mismatched = (0..rows * cols)
+                .filter(|&i| {
+                    (masks[[t, i / cols, i % cols]] == instance as u8 + 1) != (rendered.label[i] == label)
+                })
+                .count();
+            assert_eq!(mismatched, 0, "frame {t}: instance {} vs person {label}", instance + 1);
+        }
+
+        // Disparity maps back to the true depth through eq. 3 with the frame's z range.
+        let (zn, zf) = (truth.frames[t].z_near, truth.frames[t].z_far);
+        let metric = |d: f32| zf * zn / (f64::from(d) * (zf - zn) + zn);
+        let mut worst = 0.0f64;
+        for i in (0..rows * cols).filter(|&i| rendered.label[i] != 0) {
+            let z = metric(depth[[t, i / cols, i % cols]]);
+            worst = worst.max((z - rendered.depth[i]).abs() / rendered.depth[i]);
+        }
+        assert!(worst < 2e-3, "frame {t}: relative depth error {worst} (uint16 storage)");
+        let (lo, hi) = depth
+            .index_axis(ndarray::Axis(0), t)
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
+        assert!((metric(hi) - zn).abs() < 1e-6 * zn && (metric(lo) - zf).abs() < 1e-3 * zf);
+    }
+}
+
+#[test]
+fn the_regressor_puts_children_too_far_away() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = generate(dir.path(), &SynthConfig { frames: 30, noise: 1.0, ..SynthConfig::default() });
+    let obs = read_cache(&out.join("obs")).unwrap();
+    let truth = Truth::read(&out.join("gt.json")).unwrap();
+    let m = f64::from(truth.width.max(truth.height));
+    // ROMP's implied depth of the pelvis: Z = 2f / (M·s). Pair bodies with people by their
+    // pelvis' image position.
+    let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); truth.people.len()];
+    for (t, frame) in obs.detections.iter().enumerate() {
+        for body in &frame.bodies {
+            let BodyCamera::WeakPerspective { s, tx, ty, .. } = body.camera else {
+                panic!("ROMP camera expected")
+            };
+            let (u, v) = (
+                m / 2.0 * f64::from(tx) + f64::from(truth.width) / 2.0,
+                m / 2.0 * f64::from(ty) + f64::from(truth.height) / 2.0,
+            );
+            let k = &truth.intrinsics;
+            let nearest = (0..truth.people.len())
+                .min_by(|&a, &b| {
+                    let d = |n: usize| {
+                        let p = truth.people[n].joints[t][0];
+                        (k.fx * p[0] / p[2] + k.cx - u).hypot(k.fy * p[1] / p[2] + k.cy - v)
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let implied = 2.0 * truth.intrinsics.fx / (m * f64::from(s));
+            ratios[nearest].push(implied / truth.people[nearest].joints[t][0][2]);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let child = truth.people.iter().position(|p| p.preset == "girl_6y").unwrap();
+    let child_ratio = median(&mut ratios[child]);
+    assert!(child_ratio > 1.3, "the child's implied depth is {child_ratio}× the truth");
+    for (n, r) in ratios.iter_mut().enumerate().filter(|(n, _)| *n != child) {
+        let r = median(r);
+        assert!((0.8..1.25).contains(&r), "adult {n}: implied depth {r}× the truth");
+    }
+}
+
+#[test]
+fn every_scene_generates_a_valid_cache_and_the_video_decodes() {
+    let dir = tempfile::tempdir().unwrap();
+    for scene in ["crowd", "static"] {
+        let out = generate(&dir.path().join(scene), &SynthConfig { scene: scene.into(), ..config(1.0, 4) });
+        let obs = read_cache(&out.join("obs")).unwrap();
+        let truth = Truth::read(&out.join("gt.json")).unwrap();
+        assert_eq!(truth.people.len(), if scene == "crowd" { 5 } else { 3 });
+        assert_eq!(obs.meta.num_frames, 4);
+    }
+    let out = generate(&dir.path().join("video"), &SynthConfig { video: true, ..config(1.0, 10) });
+    let info = mocap::video::probe(&out.join("video.mp4")).unwrap();
+    assert_eq!((info.width, info.height, info.frame_count), (320, 180, 10));
+    let bad = SynthConfig { scene: "party".into(), ..config(1.0, 2) };
+    assert!(synthesize(&dir.path().join("bad"), &bad, &model()).is_err());
+}
