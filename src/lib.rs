@@ -7,6 +7,7 @@
 //! ```
 //!
 //! * [`video`]: probing and streaming decode of the input video, camera intrinsics;
+//! * [`perceive`]: the user's ONNX models through ONNX Runtime, writing the observation cache;
 //! * [`observe`]: the observation cache that perception writes and the fit reads;
 //! * [`associate`]: people tracked through the video, regressor bodies and masks matched to them;
 //! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets;
@@ -17,6 +18,7 @@ pub mod associate;
 pub mod body;
 pub mod filter;
 pub mod observe;
+pub mod perceive;
 pub mod raster;
 pub mod synth;
 pub mod video;
