@@ -1,1 +1,191 @@
-//! Association (being written).
+//! Association: from per-frame detections to a fixed set of people, each with one record per
+//! frame (DESIGN.md §1, "Association"; the reference's §5).
+//!
+//! ```text
+//! poses ─filter─▶ candidates ─track─▶ tracks ─drop short─▶ people
+//!                                                 │
+//!           bodies ─project, match (pose_index, Hungarian)─▶ per person-frame body, fills, β̂
+//!           masks  ─max-vote of confident keypoints──────────▶ per person-frame instances
+//!           keypoints ─1€ forward-backward─────────────────▶ smoothed 2D targets
+//! ```
+//!
+//! * [`poses`]: which 2D poses count (confident keypoints, size);
+//! * [`tracker`]: the online tracker (tracker ids, OKS + constant velocity + Hungarian, gaps);
+//! * [`bodies`]: projecting regressor bodies with their cameras and matching them to people;
+//! * [`masks`]: instance max-vote and mask morphology;
+//! * [`refine`]: smoothing, filling frames without observations, β̂;
+//! * [`Tracks`]: the result, `tracks.json` and the summary line.
+//!
+//! Deviations from the reference, each for a stated bug or limit of it: frames without a 2D pose
+//! keep interpolated keypoints with confidence 0 instead of a copy at confidence 0.502 that acts
+//! as a real target (its trap 5); filled bodies carry a flag instead of a magic validity 0.51;
+//! the 1€ step is a constant 1/fps instead of the growing i/fps (trap 9); the tracker uses a
+//! similarity gate instead of accepting a match only below 3·Δt·|velocity| (which never accepts
+//! a still person); bodies are matched with a distance gate instead of always.
+
+mod assign;
+pub mod bodies;
+mod config;
+mod error;
+mod masks;
+pub mod poses;
+mod refine;
+mod tracker;
+mod tracks;
+
+pub use bodies::{BodyProjector, ProjectedKeypoints};
+pub use config::AssociateConfig;
+pub use error::AssociateError;
+pub use poses::Keypoints;
+pub use tracks::{Counts, Person, PersonCounts, PersonFrame, TRACKS_FORMAT, TRACKS_VERSION, Tracks};
+
+use crate::body::BodyModel;
+use crate::observe::Observations;
+
+use bodies::Observed;
+use poses::extent;
+
+/// Tracks the people of a video and gives each, per frame, 2D keypoints, a regressor body and
+/// mask instances. Bodies and masks may be absent from the cache; 2D poses may not.
+pub fn associate(
+    obs: &Observations,
+    model: &BodyModel,
+    config: &AssociateConfig,
+) -> Result<Tracks, AssociateError> {
+    let num_frames = obs.meta.num_frames;
+    check_cache(obs)?;
+    let poses: usize = obs.detections.iter().map(|d| d.poses.len()).sum();
+    if poses == 0 {
+        return Err(AssociateError::NoPoses);
+    }
+
+    // 1. Track; keep the tracks seen often enough.
+    let (candidates, poses_rejected) = poses::candidates(obs, config)?;
+    let all_tracks = tracker::track(&candidates, config);
+    let min_frames = ((config.min_track_fraction * num_frames as f64).ceil() as usize).max(1);
+    let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);
+    let observed: Vec<Observed> = kept
+        .iter()
+        .map(|track| {
+            let mut frames: Observed = vec![None; num_frames];
+            for &(frame, index) in &track.detections {
+                // Every detection of a track is one of that frame's candidates.
+                let candidate = candidates[frame].iter().find(|c| c.index == index);
+                frames[frame] = candidate.map(|c| (index, c.keypoints));
+            }
+            frames
+        })
+        .collect();
+
+    // 2. Bodies.
+    let projector = BodyProjector::new(model, config)?;
+    let (body_matches, bodies_dropped) = bodies::match_bodies(obs, &projector, &observed, config)?;
+
+    // 3. Masks.
+    let (instances, instances_dropped) = masks::vote_instances(obs, &observed, config.joint_confidence);
+
+    // 4. Per person: keypoints, filled bodies, β̂.
+    let size = (obs.meta.width, obs.meta.height);
+    let people =
+        kept.iter()
+            .enumerate()
+            .map(|(id, track)| {
+                let keypoints = refine::keypoint_sequence(
+                    &observed[id],
+                    size,
+                    obs.meta.fps,
+                    config.joint_confidence,
+                    config.keypoint_filter,
+                );
+                let matches = &body_matches[id];
+                let has_body: Vec<bool> = matches.iter().map(Option::is_some).collect();
+                let source_frame = refine::nearest_with_body(&has_body);
+                let body_of = |frame: usize| matches[frame].map(|m| &obs.detections[frame].bodies[m.body]);
+                let confident: Vec<Vec<f32>> = matches
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(frame, m)| {
+                        m.filter(|m| m.confident).map(|m| obs.detections[frame].bodies[m.body].betas.clone())
+                    })
+                    .collect();
+                let all_matched: Vec<Vec<f32>> =
+                    (0..num_frames).filter_map(|frame| body_of(frame).map(|b| b.betas.clone())).collect();
+                let betas =
+                    refine::geometric_median(if confident.is_empty() { &all_matched } else { &confident });
+
+                let frames: Vec<PersonFrame> = (0..num_frames)
+                    .map(|frame| {
+                        let seen = observed[id][frame].as_ref();
+                        let bbox = match seen {
+                            Some((index, _)) => obs.detections[frame].poses[*index].bbox,
+                            None => extent(&keypoints[frame].map(|[x, y, _]| [x, y, 1.0]), 0.0)
+                                .unwrap_or([0.0; 4]),
+                        };
+                        let from = source_frame[frame];
+                        PersonFrame {
+                            valid: seen.is_some(),
+                            detection: seen.map(|(index, _)| *index),
+                            keypoints: keypoints[frame],
+                            bbox,
+                            body: from.and_then(body_of).cloned(),
+                            body_filled: from.is_some_and(|f| f != frame),
+                            body_frame: from,
+                            body_distance_px: matches[frame].and_then(|m| m.distance_px).map(|d| d as f32),
+                            instances: instances[id][frame].clone(),
+                        }
+                    })
+                    .collect();
+                let counts = PersonCounts {
+                    frames_observed: track.detections.len(),
+                    gaps_bridged: track.gaps_bridged,
+                    bodies_matched: has_body.iter().filter(|&&b| b).count(),
+                    bodies_confident: confident.len(),
+                    bodies_filled: frames.iter().filter(|f| f.body_filled).count(),
+                    frames_with_mask: frames.iter().filter(|f| !f.instances.is_empty()).count(),
+                };
+                Person { id, source_tracks: track.source_tracks.clone(), betas, frames, counts }
+            })
+            .collect();
+
+    let counts = Counts {
+        poses,
+        poses_rejected,
+        tracks: all_tracks.len(),
+        tracks_dropped: short.len(),
+        poses_in_dropped_tracks: short.iter().map(|t| t.detections.len()).sum(),
+        bodies: obs.detections.iter().map(|d| d.bodies.len()).sum(),
+        bodies_dropped,
+        instances: if obs.masks.is_some() {
+            obs.detections.iter().map(|d| d.instances.len()).sum()
+        } else {
+            0
+        },
+        instances_dropped,
+    };
+    Ok(Tracks {
+        num_frames,
+        fps: obs.meta.fps,
+        width: obs.meta.width,
+        height: obs.meta.height,
+        background_erode_px: config.background_erode_px,
+        regressor_betas_used: projector.uses_regressor_betas(),
+        people,
+        counts,
+    })
+}
+
+fn check_cache(obs: &Observations) -> Result<(), AssociateError> {
+    let expected = obs.meta.num_frames;
+    if obs.detections.len() != expected {
+        return Err(AssociateError::FrameCount { expected, found: obs.detections.len() });
+    }
+    if !(obs.meta.fps.is_finite() && obs.meta.fps > 0.0) {
+        return Err(AssociateError::FrameRate { fps: obs.meta.fps });
+    }
+    if let Some(masks) = &obs.masks
+        && masks.dim().0 != expected
+    {
+        return Err(AssociateError::MaskFrames { expected, found: masks.dim().0 });
+    }
+    Ok(())
+}
