@@ -12,10 +12,13 @@
 //! * [`associate`]: people tracked through the video, regressor bodies and masks matched to them;
 //! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets;
 //! * [`synth`]: synthetic scenes with ground truth (tests, benchmarks, the demo);
+//! * [`export`]: the result files; [`eval`]: metrics against ground truth;
 //! * [`filter`]: signal filters shared by the stages (the 1€ filter).
 
 pub mod associate;
 pub mod body;
+pub mod eval;
+pub mod export;
 pub mod filter;
 pub mod observe;
 pub mod perceive;

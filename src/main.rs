@@ -58,11 +58,27 @@ enum Command {
     },
     /// Measure the speed of the pipeline's stages.
     Bench(BenchArgs),
+    /// Score a result against a synthetic scene's ground truth (gt.json).
+    Eval(EvalArgs),
     /// Inspect a body model file, or export a posed body.
     Body {
         #[command(subcommand)]
         command: BodyCommand,
     },
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    /// The result.json written by `mocap fit`.
+    result: PathBuf,
+    /// The truth written by `mocap synth`.
+    #[arg(long)]
+    gt: PathBuf,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    body: BodyModelArg,
 }
 
 #[derive(Debug, Subcommand)]
@@ -263,6 +279,12 @@ enum Job {
         config: SynthConfig,
         body_model: PathBuf,
     },
+    Eval {
+        result: PathBuf,
+        gt: PathBuf,
+        json: bool,
+        body_model: PathBuf,
+    },
     Demo {
         out: PathBuf,
         config: SynthConfig,
@@ -374,6 +396,11 @@ impl Config {
                 not_yet("mocap models check", "Perception")
             }
             Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
+            Some(Command::Eval(args)) => {
+                require_file(&args.result)?;
+                require_file(&args.gt)?;
+                Job::Eval { body_model: resolve_body_model(&args.body)?, result: args.result, gt: args.gt, json: args.json }
+            }
             Some(Command::Body { command: BodyCommand::Info { file, json } }) => {
                 require_file(&file)?;
                 Job::BodyInfo { file, json }
@@ -512,6 +539,18 @@ fn run(config: Config) -> Result<ExitCode> {
     match config.job {
         Job::Info(job) => info(&job, verbosity).map(|()| ExitCode::SUCCESS),
         Job::BodyInfo { file, json } => body_info(&file, json).map(|()| ExitCode::SUCCESS),
+        Job::Eval { result, gt, json, body_model } => {
+            let model = BodyModel::load(&body_model)?;
+            let result = mocap::export::CaptureResult::read(&result)?;
+            let truth = synth::Truth::read(&gt)?;
+            let metrics = mocap::eval::evaluate(&result, &truth, &model);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&metrics)?);
+            } else {
+                print!("{metrics}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Job::Synth { out, config, body_model } => {
             synth(&out, &config, &body_model, verbosity).map(|_| ExitCode::SUCCESS)
         }

@@ -145,6 +145,10 @@ struct Person {
     scale: f64,
     height_m: f64,
     colour: [u8; 3],
+    /// Per frame: where the pelvis stands on the floor (world x, z) and the heading; integrated
+    /// from the planted foot so that feet do not slide (see [`plan_trajectory`]).
+    trajectory: Vec<(glam::DVec2, f64)>,
+    cycle_m: f64,
 }
 
 /// Everything computed for one frame.
@@ -198,13 +202,17 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
             let mut rng = Rng::new(config.seed, &[0xA11, n as u64]);
             let scale = (1.0 + 0.03 * rng.normal()).clamp(0.9, 1.1);
             let height_m = scale * model.height_m(&betas);
-            Ok(Person {
+            let mut person = Person {
                 spec: p.clone(),
                 betas,
                 scale,
                 height_m,
                 colour: PERSON_COLOURS[n % PERSON_COLOURS.len()],
-            })
+                trajectory: Vec::new(),
+                cycle_m: 1.0,
+            };
+            plan_trajectory(&mut person, model, config)?;
+            Ok(person)
         })
         .collect::<Result<_, SynthError>>()?;
 
@@ -304,6 +312,50 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     })
 }
 
+/// Plans where a person stands in every frame. Standing people stay put. Walkers follow their
+/// path's heading, but their position advances by what the planted (lower) foot pushes back,
+/// so the stance foot stays where it is on the floor — the root motion is the steps' — with a 2 %
+/// per-frame pull back onto the path against drift (about 1 mm of slide a frame at most).
+fn plan_trajectory(person: &mut Person, model: &BodyModel, config: &SynthConfig) -> Result<(), SynthError> {
+    let feet_ids = crate::body::foot_vertices(model)
+        .ok_or_else(|| SynthError::InvalidOption("the body model has no foot vertices".into()))?;
+    let feet = |local_pose: &[f64], yaw: f64| -> Vec<DVec3> {
+        let mut pose = local_pose.to_vec();
+        pose[..3].copy_from_slice(&axis_angle(&DMat3::from_rotation_y(yaw)).to_array());
+        let params =
+            BodyParams { betas: &person.betas, pose: &pose, scale: person.scale, transl: DVec3::ZERO };
+        let posed = model.forward(&params, Vertices::Subset(&feet_ids));
+        posed.vertices.iter().map(|v| *v - posed.joints[0]).collect()
+    };
+    person.cycle_m = motion::gait_cycle_m(&person.spec, |pose| feet(pose, 0.0)).max(0.1);
+    let mut trajectory = Vec::with_capacity(config.frames);
+    let mut previous: Option<(glam::DVec2, Vec<DVec3>)> = None;
+    for t in 0..config.frames {
+        let state = motion::person_state(&person.spec, person.cycle_m, t as f64 / config.fps);
+        let position = match (&person.spec.path, &previous) {
+            (scene::Path::Walk { .. }, Some((last, last_feet))) => {
+                let now = feet(&state.local_pose, state.yaw);
+                let stance = motion::stance_side(last_feet);
+                let side = stance * 3..stance * 3 + 3;
+                let push: DVec3 =
+                    last_feet[side.clone()].iter().zip(&now[side]).map(|(a, b)| *a - *b).sum::<DVec3>() / 3.0;
+                let planted = *last + glam::DVec2::new(push.x, push.z);
+                let p = planted + (state.position - planted) * 0.02;
+                previous = Some((p, now));
+                p
+            }
+            (scene::Path::Walk { .. }, None) => {
+                previous = Some((state.position, feet(&state.local_pose, state.yaw)));
+                state.position
+            }
+            (scene::Path::Stand { .. }, _) => state.position,
+        };
+        trajectory.push((position, state.yaw));
+    }
+    person.trajectory = trajectory;
+    Ok(())
+}
+
 /// What every frame needs, shared read-only by the rendering threads.
 struct FrameContext<'a> {
     config: &'a SynthConfig,
@@ -332,8 +384,10 @@ impl FrameContext<'_> {
         (self.blocks.len() + 1 + n) as u16
     }
 
-    fn pose_person(&self, person: &Person, t_s: f64) -> Posed {
-        let state = motion::person_state(&person.spec, person.height_m, t_s);
+    fn pose_person(&self, person: &Person, t: usize) -> Posed {
+        let t_s = t as f64 / self.config.fps;
+        let mut state = motion::person_state(&person.spec, person.cycle_m, t_s);
+        (state.position, state.yaw) = person.trajectory[t];
         let r_wc = self.rig.world_to_camera();
         let mut pose = state.local_pose.clone();
         let root = r_wc * DMat3::from_rotation_y(state.yaw);
@@ -360,7 +414,7 @@ impl FrameContext<'_> {
         let config = self.config;
         let t_s = t as f64 / config.fps;
         let level = config.noise;
-        let posed: Vec<Posed> = self.people.iter().map(|p| self.pose_person(p, t_s)).collect();
+        let posed: Vec<Posed> = self.people.iter().map(|p| self.pose_person(p, t)).collect();
 
         // The truth at the working resolution: depth and who covers each pixel.
         let (ww, wh) = self.working_size;

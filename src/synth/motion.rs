@@ -71,8 +71,10 @@ fn arm(left: bool, down: f64, swing: f64) -> DMat3 {
     DMat3::from_rotation_x(swing) * lower
 }
 
-/// The state of a person `t_s` seconds into the scene; `height_m` is their standing height.
-pub fn person_state(spec: &PersonSpec, height_m: f64, t_s: f64) -> PersonState {
+/// The state of a person `t_s` seconds into the scene. `cycle_m` is the distance one gait cycle
+/// (two steps) carries the body, measured for this body by [`gait_cycle_m`], so that the path's
+/// schedule and the legs agree.
+pub fn person_state(spec: &PersonSpec, cycle_m: f64, t_s: f64) -> PersonState {
     let mut pose = vec![0.0; NUM_POSE_PARAMS];
     match &spec.path {
         Path::Stand { at, yaw } => {
@@ -93,7 +95,6 @@ pub fn person_state(spec: &PersonSpec, height_m: f64, t_s: f64) -> PersonState {
             let window = 0.25 * speed;
             let heading = point_on_loop(&points, d + window) - point_on_loop(&points, d - window);
             let yaw = heading.x.atan2(heading.y);
-            let cycle_m = 1.45 * 0.5 * height_m;
             let phi = std::f64::consts::TAU * d / cycle_m;
             let (s, c) = phi.sin_cos();
             // Left leg forward when sin φ > 0; a rotation about −x swings a hanging limb forward.
@@ -116,6 +117,39 @@ pub fn person_state(spec: &PersonSpec, height_m: f64, t_s: f64) -> PersonState {
     }
 }
 
+/// How far one gait cycle carries a body: the summed backward travel of the stance foot relative
+/// to the pelvis over the cycle (the stance foot is the lower one). `feet(pose)` poses the body
+/// facing +z and returns its six foot points relative to the pelvis.
+pub fn gait_cycle_m(spec: &PersonSpec, mut feet: impl FnMut(&[f64]) -> Vec<glam::DVec3>) -> f64 {
+    const STEPS: usize = 64;
+    // Walk a unit-length cycle straight along +z: the phase then runs through one cycle.
+    let straight = PersonSpec {
+        path: Path::Walk { waypoints: vec![(0.0, 0.0), (0.0, 100.0)], speed: 1.0 },
+        ..spec.clone()
+    };
+    let mut travel = 0.0;
+    let mut previous: Option<Vec<glam::DVec3>> = None;
+    for i in 0..=STEPS {
+        let state = person_state(&straight, 1.0, i as f64 / STEPS as f64);
+        let points = feet(&state.local_pose);
+        if let Some(prev) = &previous {
+            let stance = stance_side(prev);
+            let side = stance * 3..stance * 3 + 3;
+            let before: f64 = prev[side.clone()].iter().map(|p| p.z).sum::<f64>() / 3.0;
+            let after: f64 = points[side].iter().map(|p| p.z).sum::<f64>() / 3.0;
+            travel += (before - after).max(0.0);
+        }
+        previous = Some(points);
+    }
+    travel
+}
+
+/// 0 for the left foot, 1 for the right: whichever is lower.
+pub fn stance_side(feet: &[glam::DVec3]) -> usize {
+    let lowest = |side: usize| feet[side * 3..side * 3 + 3].iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    usize::from(lowest(1) < lowest(0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,13 +161,13 @@ mod tests {
             path: Path::Walk { waypoints: vec![(-2.0, 5.0), (2.0, 5.0)], speed: 1.0 },
             phase_offset_m: 0.0,
         };
-        let a = person_state(&spec, 1.8, 1.0);
-        let b = person_state(&spec, 1.8, 1.1);
+        let a = person_state(&spec, 1.3, 1.0);
+        let b = person_state(&spec, 1.3, 1.1);
         assert!(((b.position - a.position).length() - 0.1).abs() < 1e-9);
         // Walking along +x: yaw = atan2(1, 0) = π/2.
         assert!((a.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{}", a.yaw);
         // Back along the return leg, facing −x.
-        let back = person_state(&spec, 1.8, 6.0);
+        let back = person_state(&spec, 1.3, 6.0);
         assert!((back.yaw + std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{}", back.yaw);
         assert!((back.position.y - 5.6).abs() < 1e-9);
         // The legs alternate.

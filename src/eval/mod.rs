@@ -1,0 +1,296 @@
+//! Metrics of a capture against ground truth (a synthetic scene's `gt.json`), a first version of
+//! the protocols in research/evaluation.md; the official MuPoTS/Panoptic protocols come later.
+//!
+//! People are matched to the truth by Hungarian assignment on their mean root distance over the
+//! frames both have. Joint metrics use the 14 SMPL joints that stand for MuPoTS' PCK set (head,
+//! neck, shoulders, elbows, wrists, hips, knees, ankles); the root is the pelvis. A ground-truth
+//! person-frame counts when at least 4 keypoints are visible. All lengths are millimetres.
+
+use std::fmt;
+
+use glam::DVec3;
+use pathfinding::prelude::{Matrix, kuhn_munkres_min};
+use serde::Serialize;
+
+use crate::body::{BodyModel, BodyParams, Vertices, foot_vertices};
+use crate::export::CaptureResult;
+use crate::synth::Truth;
+
+/// SMPL joints standing for MuPoTS' 14 PCK joints.
+pub const PCK_JOINTS: [usize; 14] = [15, 12, 17, 19, 21, 16, 18, 20, 2, 5, 8, 1, 4, 7];
+pub const PCK_THRESHOLD_MM: f64 = 150.0;
+pub const ROOT_THRESHOLD_MM: f64 = 250.0;
+/// A foot closer to the floor than this is in contact (the thresholds of GMD's foot-skating
+/// measure, applied to the planted foot).
+pub const CONTACT_HEIGHT_MM: f64 = 50.0;
+/// A foot in contact that moves more than this between frames skates.
+pub const SKATE_MM: f64 = 25.0;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PersonMetrics {
+    pub truth_id: usize,
+    pub preset: String,
+    /// The matched predicted person, if any.
+    pub predicted_id: Option<usize>,
+    pub frames_evaluated: usize,
+    pub mrpe_mm: f64,
+    pub mpjpe_rel_mm: f64,
+    pub height_true_m: f64,
+    pub height_pred_m: f64,
+    pub height_error_pct: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Metrics {
+    /// Mean root position error.
+    pub mrpe_mm: f64,
+    /// Mean root-relative joint error.
+    pub mpjpe_rel_mm: f64,
+    pub pck_rel_150: f64,
+    pub pck_abs_150: f64,
+    /// The reference's matched rate: ground-truth roots with a prediction within 25 cm.
+    pub root_recall_25: f64,
+    /// Predictions within 25 cm of a ground-truth root.
+    pub root_precision_25: f64,
+    /// The reference's e_smooth: |‖g_t − g_{t−1}‖ − ‖p_t − p_{t−1}‖| averaged over joints and frames.
+    pub e_smooth_mm: f64,
+    /// Mean ‖Δ²p‖ of the predicted joints (mm per frame²).
+    pub accel_mm: f64,
+    /// Person-frames in which the planted (lower) foot, near the floor (< 5 cm), slides more than
+    /// 2.5 cm along it, as a fraction of person-frames with a planted foot.
+    pub foot_skating: f64,
+    /// Mean depth of the lowest foot point below the floor, over person-frames.
+    pub floor_penetration_mm: f64,
+    /// Ground-truth person-frames that have a matched prediction.
+    pub coverage: f64,
+    pub people: Vec<PersonMetrics>,
+}
+
+/// Evaluates `result` against `truth`; `model` is the body model the result was made with (for
+/// heights and feet).
+pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Metrics {
+    let gt_valid = |n: usize, t: usize| truth.people[n].visible_keypoints.get(t).is_some_and(|&v| v >= 4);
+    let gt_joint = |n: usize, t: usize, j: usize| DVec3::from_array(truth.people[n].joints[t][j]) * 1000.0;
+    let pred_frames: Vec<std::collections::HashMap<usize, usize>> =
+        result.people.iter().map(|p| p.frames.iter().enumerate().map(|(i, &t)| (t, i)).collect()).collect();
+    let pred_joint = |m: usize, i: usize, j: usize| DVec3::from_array(result.people[m].joints[i][j]) * 1000.0;
+
+    // Match people on mean root distance over shared frames.
+    let (n_gt, n_pred) = (truth.people.len(), result.people.len());
+    let size = n_gt.max(n_pred).max(1);
+    const FAR: i64 = 1_000_000_000;
+    let mut costs = Matrix::new(size, size, FAR);
+    for n in 0..n_gt {
+        for m in 0..n_pred {
+            let distances: Vec<f64> = (0..truth.frames.len())
+                .filter(|&t| gt_valid(n, t))
+                .filter_map(|t| {
+                    pred_frames[m].get(&t).map(|&i| (pred_joint(m, i, 0) - gt_joint(n, t, 0)).length())
+                })
+                .collect();
+            if !distances.is_empty() {
+                costs[(n, m)] = (distances.iter().sum::<f64>() / distances.len() as f64).round() as i64;
+            }
+        }
+    }
+    let (_, assignment) = kuhn_munkres_min(&costs);
+    let matched: Vec<Option<usize>> =
+        (0..n_gt).map(|n| Some(assignment[n]).filter(|&m| m < n_pred && costs[(n, m)] < FAR)).collect();
+
+    let mut root_errors = Vec::new();
+    let mut rel_errors = Vec::new();
+    let (mut pck_rel, mut pck_abs, mut pck_total) = (0usize, 0usize, 0usize);
+    let (mut smooth_sum, mut smooth_count) = (0.0, 0usize);
+    let mut gt_frames = 0usize;
+    let mut people = Vec::new();
+    for (n, &pred) in matched.iter().enumerate() {
+        let valid_frames: Vec<usize> = (0..truth.frames.len()).filter(|&t| gt_valid(n, t)).collect();
+        gt_frames += valid_frames.len();
+        let (mut person_root, mut person_rel) = (Vec::new(), Vec::new());
+        let mut previous: Option<(usize, usize)> = None;
+        for &t in &valid_frames {
+            let Some(m) = pred else { break };
+            let Some(&i) = pred_frames[m].get(&t) else {
+                previous = None;
+                continue;
+            };
+            let (g0, p0) = (gt_joint(n, t, 0), pred_joint(m, i, 0));
+            person_root.push((p0 - g0).length());
+            for &j in &PCK_JOINTS {
+                let (g, p) = (gt_joint(n, t, j), pred_joint(m, i, j));
+                let rel = ((p - p0) - (g - g0)).length();
+                person_rel.push(rel);
+                pck_total += 1;
+                pck_rel += usize::from(rel < PCK_THRESHOLD_MM);
+                pck_abs += usize::from((p - g).length() < PCK_THRESHOLD_MM);
+            }
+            if let Some((tp, ip)) = previous.filter(|(tp, _)| *tp + 1 == t) {
+                for &j in &PCK_JOINTS {
+                    let g = (gt_joint(n, t, j) - gt_joint(n, tp, j)).length();
+                    let p = (pred_joint(m, i, j) - pred_joint(m, ip, j)).length();
+                    smooth_sum += (g - p).abs();
+                    smooth_count += 1;
+                }
+            }
+            previous = Some((t, i));
+        }
+        let height_pred_m =
+            pred.map_or(f64::NAN, |m| result.people[m].scale * model.height_m(&result.people[m].betas));
+        let height_true_m = truth.people[n].height_m;
+        people.push(PersonMetrics {
+            truth_id: n,
+            preset: truth.people[n].preset.clone(),
+            predicted_id: pred.map(|m| result.people[m].id),
+            frames_evaluated: person_root.len(),
+            mrpe_mm: mean(&person_root),
+            mpjpe_rel_mm: mean(&person_rel),
+            height_true_m,
+            height_pred_m,
+            height_error_pct: 100.0 * (height_pred_m - height_true_m) / height_true_m,
+        });
+        root_errors.extend(person_root);
+        rel_errors.extend(person_rel);
+    }
+
+    // Root detection at 25 cm, frame by frame, greedily nearest first.
+    let (mut tp, mut predictions) = (0usize, 0usize);
+    for t in 0..truth.frames.len() {
+        let gts: Vec<DVec3> = (0..n_gt).filter(|&n| gt_valid(n, t)).map(|n| gt_joint(n, t, 0)).collect();
+        let preds: Vec<DVec3> =
+            (0..n_pred).filter_map(|m| pred_frames[m].get(&t).map(|&i| pred_joint(m, i, 0))).collect();
+        predictions += preds.len();
+        let mut pairs: Vec<(f64, usize, usize)> = gts
+            .iter()
+            .enumerate()
+            .flat_map(|(a, g)| preds.iter().enumerate().map(move |(b, p)| ((*p - *g).length(), a, b)))
+            .collect();
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let (mut used_gt, mut used_pred) = (vec![false; gts.len()], vec![false; preds.len()]);
+        for (d, a, b) in pairs {
+            if d < ROOT_THRESHOLD_MM && !used_gt[a] && !used_pred[b] {
+                used_gt[a] = true;
+                used_pred[b] = true;
+                tp += 1;
+            }
+        }
+    }
+
+    let (accel_mm, foot_skating, floor_penetration_mm) = motion_quality(result, truth, model);
+    Metrics {
+        mrpe_mm: mean(&root_errors),
+        mpjpe_rel_mm: mean(&rel_errors),
+        pck_rel_150: ratio(pck_rel, pck_total),
+        pck_abs_150: ratio(pck_abs, pck_total),
+        root_recall_25: ratio(tp, gt_frames),
+        root_precision_25: ratio(tp, predictions),
+        e_smooth_mm: if smooth_count == 0 { f64::NAN } else { smooth_sum / smooth_count as f64 },
+        accel_mm,
+        foot_skating,
+        floor_penetration_mm,
+        coverage: ratio(root_errors.len(), gt_frames),
+        people,
+    }
+}
+
+/// Acceleration of the predicted joints, foot skating and floor penetration (against the true
+/// floor plane).
+fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (f64, f64, f64) {
+    let (mut accel_sum, mut accel_count) = (0.0, 0usize);
+    for p in &result.people {
+        for i in 2..p.frames.len() {
+            if p.frames[i] != p.frames[i - 2] + 2 {
+                continue;
+            }
+            for &j in &PCK_JOINTS {
+                let [a, b, c] = [i - 2, i - 1, i].map(|k| DVec3::from_array(p.joints[k][j]));
+                accel_sum += (a - 2.0 * b + c).length() * 1000.0;
+                accel_count += 1;
+            }
+        }
+    }
+    let Some(feet) = foot_vertices(model) else {
+        return (accel_sum / accel_count.max(1) as f64, f64::NAN, f64::NAN);
+    };
+    let normal = DVec3::from_array(truth.floor.normal);
+    let offset = truth.floor.offset;
+    let (mut contact, mut skating, mut penetration, mut person_frames) = (0usize, 0usize, 0.0, 0usize);
+    for p in &result.people {
+        let mut previous: Option<(usize, Vec<DVec3>)> = None;
+        for (i, &t) in p.frames.iter().enumerate() {
+            let params = BodyParams {
+                betas: &p.betas,
+                pose: &p.pose[i],
+                scale: p.scale,
+                transl: DVec3::from_array(p.transl[i]),
+            };
+            let points = model.forward(&params, Vertices::Subset(&feet)).vertices;
+            let lowest =
+                points.iter().map(|x| (normal.dot(*x) + offset) * 1000.0).fold(f64::INFINITY, f64::min);
+            penetration += (-lowest).max(0.0);
+            person_frames += 1;
+            if let Some((_, prev)) = previous.as_ref().filter(|(tp, _)| tp + 1 == t) {
+                // The planted foot is the lower one (its toe, small toe and heel points); while it
+                // stays near the floor its centre should not slide along it.
+                let low = |pts: &[DVec3], side: usize| {
+                    pts[side * 3..side * 3 + 3]
+                        .iter()
+                        .map(|x| (normal.dot(*x) + offset) * 1000.0)
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let side = usize::from(low(prev, 1) < low(prev, 0));
+                if low(&points, side) < CONTACT_HEIGHT_MM && low(prev, side) < CONTACT_HEIGHT_MM {
+                    contact += 1;
+                    let centre = |pts: &[DVec3]| pts[side * 3..side * 3 + 3].iter().sum::<DVec3>() / 3.0;
+                    let step = centre(&points) - centre(prev);
+                    let along_floor = (step - normal * normal.dot(step)).length() * 1000.0;
+                    skating += usize::from(along_floor > SKATE_MM);
+                }
+            }
+            previous = Some((t, points));
+        }
+    }
+    (
+        accel_sum / accel_count.max(1) as f64,
+        ratio(skating, contact),
+        penetration / person_frames.max(1) as f64,
+    )
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 { f64::NAN } else { a as f64 / b as f64 }
+}
+
+impl fmt::Display for Metrics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{:<22}{:>10.1}", "MRPE (mm)", self.mrpe_mm)?;
+        writeln!(f, "{:<22}{:>10.1}", "MPJPE rel. (mm)", self.mpjpe_rel_mm)?;
+        writeln!(f, "{:<22}{:>10.1}", "PCK rel. @150 (%)", 100.0 * self.pck_rel_150)?;
+        writeln!(f, "{:<22}{:>10.1}", "PCK abs. @150 (%)", 100.0 * self.pck_abs_150)?;
+        writeln!(f, "{:<22}{:>10.1}", "root recall @25 (%)", 100.0 * self.root_recall_25)?;
+        writeln!(f, "{:<22}{:>10.1}", "root precision @25 (%)", 100.0 * self.root_precision_25)?;
+        writeln!(f, "{:<22}{:>10.2}", "e_smooth (mm)", self.e_smooth_mm)?;
+        writeln!(f, "{:<22}{:>10.2}", "accel (mm/frame²)", self.accel_mm)?;
+        writeln!(f, "{:<22}{:>10.1}", "foot skating (%)", 100.0 * self.foot_skating)?;
+        writeln!(f, "{:<22}{:>10.1}", "floor penetration (mm)", self.floor_penetration_mm)?;
+        writeln!(f, "{:<22}{:>10.1}", "coverage (%)", 100.0 * self.coverage)?;
+        for p in &self.people {
+            writeln!(
+                f,
+                "person {} ({}): MRPE {:.0} mm, MPJPE {:.0} mm, height {:.2} m vs {:.2} m ({:+.1} %), {} frames",
+                p.truth_id,
+                p.preset,
+                p.mrpe_mm,
+                p.mpjpe_rel_mm,
+                p.height_pred_m,
+                p.height_true_m,
+                p.height_error_pct,
+                p.frames_evaluated
+            )?;
+        }
+        Ok(())
+    }
+}

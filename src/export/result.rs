@@ -1,0 +1,140 @@
+//! `result.json`: per person a shape, a scale and per frame a pose, a translation and the SMPL-24
+//! joints, all in the camera frame (OpenCV axes, metres); per frame the depth range.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::video::Intrinsics;
+
+pub const RESULT_FORMAT: &str = "mocap-result";
+
+#[derive(Debug, Error)]
+pub enum ResultError {
+    #[error("{}: cannot read", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: cannot write", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: not a mocap result: {reason}", path.display())]
+    Malformed { path: PathBuf, reason: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BodyModelRecord {
+    pub name: String,
+    pub sha256: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CaptureResult {
+    pub format: String,
+    pub version: u32,
+    pub fps: f64,
+    pub intrinsics: Intrinsics,
+    pub body_model: BodyModelRecord,
+    pub people: Vec<PersonResult>,
+    pub frames: Vec<FrameRange>,
+    /// Final value of each energy term.
+    #[serde(default)]
+    pub energy: serde_json::Map<String, serde_json::Value>,
+    #[serde(default)]
+    pub provenance: serde_json::Map<String, serde_json::Value>,
+    #[serde(default)]
+    pub timings: serde_json::Map<String, serde_json::Value>,
+}
+
+/// The per-frame depth range of eq. 3, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameRange {
+    pub z_near: f64,
+    pub z_far: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PersonResult {
+    pub id: usize,
+    pub scale: f64,
+    pub betas: Vec<f64>,
+    /// The frames (0-based) this person has values for; the arrays below follow this order.
+    pub frames: Vec<usize>,
+    /// [F][72] axis-angle, camera frame.
+    pub pose: Vec<Vec<f64>>,
+    /// [F][3] metres.
+    pub transl: Vec<[f64; 3]>,
+    /// [F][24][3] SMPL-24 joints, camera frame, metres.
+    pub joints: Vec<Vec<[f64; 3]>>,
+}
+
+impl CaptureResult {
+    pub fn new(fps: f64, intrinsics: Intrinsics, body_name: &str, body_sha256: &str) -> Self {
+        Self {
+            format: RESULT_FORMAT.into(),
+            version: 1,
+            fps,
+            intrinsics,
+            body_model: BodyModelRecord { name: body_name.into(), sha256: body_sha256.into() },
+            people: Vec::new(),
+            frames: Vec::new(),
+            energy: Default::default(),
+            provenance: Default::default(),
+            timings: Default::default(),
+        }
+    }
+
+    pub fn read(path: &Path) -> Result<Self, ResultError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ResultError::Read { path: path.to_owned(), source })?;
+        let result: Self = serde_json::from_str(&text)
+            .map_err(|e| ResultError::Malformed { path: path.to_owned(), reason: e.to_string() })?;
+        let malformed = |reason: String| Err(ResultError::Malformed { path: path.to_owned(), reason });
+        if result.format != RESULT_FORMAT || result.version != 1 {
+            return malformed(format!(
+                "format {:?} version {} (expected {RESULT_FORMAT:?} 1)",
+                result.format, result.version
+            ));
+        }
+        for p in &result.people {
+            let n = p.frames.len();
+            if p.pose.len() != n || p.transl.len() != n || p.joints.len() != n {
+                return malformed(format!(
+                    "person {}: {} frames but {} poses, {} translations, {} joint sets",
+                    p.id,
+                    n,
+                    p.pose.len(),
+                    p.transl.len(),
+                    p.joints.len()
+                ));
+            }
+            if p.joints.iter().any(|j| j.len() != 24) || p.pose.iter().any(|q| q.len() != 72) {
+                return malformed(format!("person {}: poses need 72 values and 24 joints per frame", p.id));
+            }
+            let finite = p.scale.is_finite()
+                && p.transl.iter().flatten().all(|v| v.is_finite())
+                && p.joints.iter().flatten().flatten().all(|v| v.is_finite());
+            if !finite {
+                return malformed(format!("person {}: non-finite values", p.id));
+            }
+        }
+        Ok(result)
+    }
+
+    /// Writes through a temporary file renamed into place.
+    pub fn write(&self, path: &Path) -> Result<(), ResultError> {
+        let write_error = |source| ResultError::Write { path: path.to_owned(), source };
+        let partial = path.with_extension(format!("json.partial-{}", std::process::id()));
+        let text = serde_json::to_string(self).map_err(|e| write_error(e.into()))?;
+        std::fs::write(&partial, text).and_then(|()| std::fs::rename(&partial, path)).map_err(|e| {
+            let _ = std::fs::remove_file(&partial);
+            write_error(e)
+        })
+    }
+}
