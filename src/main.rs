@@ -58,6 +58,8 @@ enum Command {
     },
     /// Measure the speed of the pipeline's stages.
     Bench(BenchArgs),
+    /// Track the people of an observation cache and print the association summary.
+    Associate(AssociateArgs),
     /// Score a result against a synthetic scene's ground truth (gt.json).
     Eval(EvalArgs),
     /// Inspect a body model file, or export a posed body.
@@ -65,6 +67,17 @@ enum Command {
         #[command(subcommand)]
         command: BodyCommand,
     },
+}
+
+#[derive(Debug, Args)]
+struct AssociateArgs {
+    /// The observation cache directory.
+    observations: PathBuf,
+    /// Also write the tracks for debugging.
+    #[arg(long, value_name = "FILE")]
+    tracks_json: Option<PathBuf>,
+    #[command(flatten)]
+    body: BodyModelArg,
 }
 
 #[derive(Debug, Args)]
@@ -279,6 +292,11 @@ enum Job {
         config: SynthConfig,
         body_model: PathBuf,
     },
+    Associate {
+        observations: PathBuf,
+        tracks_json: Option<PathBuf>,
+        body_model: PathBuf,
+    },
     Eval {
         result: PathBuf,
         gt: PathBuf,
@@ -396,10 +414,20 @@ impl Config {
                 not_yet("mocap models check", "Perception")
             }
             Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
+            Some(Command::Associate(args)) => Job::Associate {
+                body_model: resolve_body_model(&args.body)?,
+                observations: args.observations,
+                tracks_json: args.tracks_json,
+            },
             Some(Command::Eval(args)) => {
                 require_file(&args.result)?;
                 require_file(&args.gt)?;
-                Job::Eval { body_model: resolve_body_model(&args.body)?, result: args.result, gt: args.gt, json: args.json }
+                Job::Eval {
+                    body_model: resolve_body_model(&args.body)?,
+                    result: args.result,
+                    gt: args.gt,
+                    json: args.json,
+                }
             }
             Some(Command::Body { command: BodyCommand::Info { file, json } }) => {
                 require_file(&file)?;
@@ -539,6 +567,18 @@ fn run(config: Config) -> Result<ExitCode> {
     match config.job {
         Job::Info(job) => info(&job, verbosity).map(|()| ExitCode::SUCCESS),
         Job::BodyInfo { file, json } => body_info(&file, json).map(|()| ExitCode::SUCCESS),
+        Job::Associate { observations, tracks_json, body_model } => {
+            let model = BodyModel::load(&body_model)?;
+            let obs = mocap::observe::read_cache(&observations)?;
+            let started = Instant::now();
+            let tracks =
+                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+            println!("{} ({:.2} s)", tracks.summary(), started.elapsed().as_secs_f64());
+            if let Some(path) = tracks_json {
+                tracks.write_json(&path)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Job::Eval { result, gt, json, body_model } => {
             let model = BodyModel::load(&body_model)?;
             let result = mocap::export::CaptureResult::read(&result)?;

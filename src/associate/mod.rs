@@ -9,11 +9,11 @@
 //!           keypoints ─1€ forward-backward─────────────────▶ smoothed 2D targets
 //! ```
 //!
-//! * [`poses`]: which 2D poses count (confident keypoints, size);
-//! * [`tracker`]: the online tracker (tracker ids, OKS + constant velocity + Hungarian, gaps);
-//! * [`bodies`]: projecting regressor bodies with their cameras and matching them to people;
-//! * [`masks`]: instance max-vote and mask morphology;
-//! * [`refine`]: smoothing, filling frames without observations, β̂;
+//! * `poses`: which 2D poses count (confident keypoints, size);
+//! * `tracker`: the online tracker (tracker ids, OKS + constant velocity + Hungarian, gaps);
+//! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
+//! * `masks`: instance max-vote and mask morphology;
+//! * `refine`: smoothing, filling frames without observations, β̂;
 //! * [`Tracks`]: the result, `tracks.json` and the summary line.
 //!
 //! Deviations from the reference, each for a stated bug or limit of it: frames without a 2D pose
@@ -84,68 +84,12 @@ pub fn associate(
     // 3. Masks.
     let (instances, instances_dropped) = masks::vote_instances(obs, &observed, config.joint_confidence);
 
-    // 4. Per person: keypoints, filled bodies, β̂.
-    let size = (obs.meta.width, obs.meta.height);
-    let people =
-        kept.iter()
-            .enumerate()
-            .map(|(id, track)| {
-                let keypoints = refine::keypoint_sequence(
-                    &observed[id],
-                    size,
-                    obs.meta.fps,
-                    config.joint_confidence,
-                    config.keypoint_filter,
-                );
-                let matches = &body_matches[id];
-                let has_body: Vec<bool> = matches.iter().map(Option::is_some).collect();
-                let source_frame = refine::nearest_with_body(&has_body);
-                let body_of = |frame: usize| matches[frame].map(|m| &obs.detections[frame].bodies[m.body]);
-                let confident: Vec<Vec<f32>> = matches
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(frame, m)| {
-                        m.filter(|m| m.confident).map(|m| obs.detections[frame].bodies[m.body].betas.clone())
-                    })
-                    .collect();
-                let all_matched: Vec<Vec<f32>> =
-                    (0..num_frames).filter_map(|frame| body_of(frame).map(|b| b.betas.clone())).collect();
-                let betas =
-                    refine::geometric_median(if confident.is_empty() { &all_matched } else { &confident });
-
-                let frames: Vec<PersonFrame> = (0..num_frames)
-                    .map(|frame| {
-                        let seen = observed[id][frame].as_ref();
-                        let bbox = match seen {
-                            Some((index, _)) => obs.detections[frame].poses[*index].bbox,
-                            None => extent(&keypoints[frame].map(|[x, y, _]| [x, y, 1.0]), 0.0)
-                                .unwrap_or([0.0; 4]),
-                        };
-                        let from = source_frame[frame];
-                        PersonFrame {
-                            valid: seen.is_some(),
-                            detection: seen.map(|(index, _)| *index),
-                            keypoints: keypoints[frame],
-                            bbox,
-                            body: from.and_then(body_of).cloned(),
-                            body_filled: from.is_some_and(|f| f != frame),
-                            body_frame: from,
-                            body_distance_px: matches[frame].and_then(|m| m.distance_px).map(|d| d as f32),
-                            instances: instances[id][frame].clone(),
-                        }
-                    })
-                    .collect();
-                let counts = PersonCounts {
-                    frames_observed: track.detections.len(),
-                    gaps_bridged: track.gaps_bridged,
-                    bodies_matched: has_body.iter().filter(|&&b| b).count(),
-                    bodies_confident: confident.len(),
-                    bodies_filled: frames.iter().filter(|f| f.body_filled).count(),
-                    frames_with_mask: frames.iter().filter(|f| !f.instances.is_empty()).count(),
-                };
-                Person { id, source_tracks: track.source_tracks.clone(), betas, frames, counts }
-            })
-            .collect();
+    // 4. Per person: smoothed keypoints, bodies (filled where missing), β̂, masks.
+    let people = kept
+        .iter()
+        .enumerate()
+        .map(|(id, track)| person(id, track, &observed[id], &body_matches[id], &instances[id], obs, config))
+        .collect();
 
     let counts = Counts {
         poses,
@@ -172,6 +116,74 @@ pub fn associate(
         people,
         counts,
     })
+}
+
+/// One person's records from its track, observed poses, matched bodies and mask instances.
+fn person(
+    id: usize,
+    track: &tracker::TrackRecord,
+    observed: &Observed,
+    matches: &[Option<bodies::BodyMatch>],
+    instances: &[Vec<u8>],
+    obs: &Observations,
+    config: &AssociateConfig,
+) -> Person {
+    let size = (obs.meta.width, obs.meta.height);
+    let keypoints = refine::keypoint_sequence(
+        observed,
+        size,
+        obs.meta.fps,
+        config.joint_confidence,
+        config.keypoint_filter,
+    );
+    let body_of = |frame: usize| matches[frame].map(|m| &obs.detections[frame].bodies[m.body]);
+    let has_body: Vec<bool> = matches.iter().map(Option::is_some).collect();
+    let source_frame = refine::nearest_with_body(&has_body);
+
+    let matched_betas = |only_confident: bool| -> Vec<Vec<f32>> {
+        (0..matches.len())
+            .filter(|&frame| matches[frame].is_some_and(|m| m.confident || !only_confident))
+            .filter_map(|frame| body_of(frame).map(|b| b.betas.clone()))
+            .collect()
+    };
+    let confident = matched_betas(true);
+    // β̂ from the confident matches, from all matches when there are none.
+    let betas = if confident.is_empty() {
+        refine::geometric_median(&matched_betas(false))
+    } else {
+        refine::geometric_median(&confident)
+    };
+
+    let frames: Vec<PersonFrame> = (0..matches.len())
+        .map(|frame| {
+            let seen = observed[frame].as_ref();
+            let bbox = match seen {
+                Some((index, _)) => obs.detections[frame].poses[*index].bbox,
+                None => extent(&keypoints[frame].map(|[x, y, _]| [x, y, 1.0]), 0.0).unwrap_or([0.0; 4]),
+            };
+            let from = source_frame[frame];
+            PersonFrame {
+                valid: seen.is_some(),
+                detection: seen.map(|(index, _)| *index),
+                keypoints: keypoints[frame],
+                bbox,
+                body: from.and_then(body_of).cloned(),
+                body_filled: from.is_some_and(|f| f != frame),
+                body_frame: from,
+                body_distance_px: matches[frame].and_then(|m| m.distance_px).map(|d| d as f32),
+                instances: instances[frame].clone(),
+            }
+        })
+        .collect();
+    let counts = PersonCounts {
+        frames_observed: track.detections.len(),
+        gaps_bridged: track.gaps_bridged,
+        bodies_matched: has_body.iter().filter(|&&b| b).count(),
+        bodies_confident: confident.len(),
+        bodies_filled: frames.iter().filter(|f| f.body_filled).count(),
+        frames_with_mask: frames.iter().filter(|f| !f.instances.is_empty()).count(),
+    };
+    Person { id, source_tracks: track.source_tracks.clone(), betas, frames, counts }
 }
 
 fn check_cache(obs: &Observations) -> Result<(), AssociateError> {

@@ -208,7 +208,8 @@ mod tests {
         assert!((r.determinant() - 1.0).abs() < 1e-12);
         // An upright person facing the camera: world orientation R_y(π) becomes about R_x(π).
         let facing = r * DMat3::from_rotation_y(std::f64::consts::PI);
-        let rx = DMat3::from_rotation_x(std::f64::consts::PI - rig.tilt_deg.to_radians());
+        // Tilting the camera down by t turns the person back by t about the camera x axis.
+        let rx = DMat3::from_rotation_x(std::f64::consts::PI + rig.tilt_deg.to_radians());
         assert!((facing - rx).abs_diff_eq(DMat3::ZERO, 1e-12));
     }
 

@@ -1,0 +1,91 @@
+//! Every threshold of the association stage. `Default` gives the reference implementation's
+//! values where it has one (research/reference-implementation.md §1.3, §1.5, §2.10, §5, trap 16);
+//! the others are ours and say so.
+
+use serde::{Deserialize, Serialize};
+
+use crate::filter::OneEuroParams;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AssociateConfig {
+    // ---- Which 2D poses count (reference loader, §1.3) ----
+    /// A keypoint is "confident" above this confidence: it is tracked, matched, votes for masks
+    /// and is smoothed. Reference: 0.5.
+    pub joint_confidence: f32,
+    /// Poses with fewer confident keypoints are ignored. Reference: 2.
+    pub min_confident_joints: usize,
+    /// Poses whose confident keypoints span less than this fraction of min(W, H) (the larger of
+    /// the extent's width and height) are ignored. Reference: 0.15.
+    pub min_pose_extent: f32,
+
+    // ---- The tracker ----
+    /// Least keypoint similarity (OKS-like, in [0, 1]) for a pose to continue a track. Ours: 0.2.
+    pub min_similarity: f64,
+    /// Per frame a track has gone unseen, its keypoint tolerance grows by this fraction of
+    /// itself, because the constant-velocity prediction drifts. Ours: 0.2.
+    pub gap_tolerance_growth: f64,
+    /// A track unseen for more frames than this ends; within it, a pose can re-join it (an
+    /// occlusion). Ours: 30 (about a second).
+    pub max_gap_frames: usize,
+    /// Weight of the old velocity when a track's velocity (pixels per frame) is updated.
+    /// Reference: 0.5.
+    pub velocity_momentum: f64,
+    /// Tracks observed in fewer than this fraction of the video's frames are dropped (false
+    /// detections, passers-by). Reference: 1/8.
+    pub min_track_fraction: f64,
+
+    // ---- Regressor bodies ↔ people ----
+    /// A body matches a person only if the mean distance between the body's projected COCO
+    /// keypoints and the person's confident keypoints is below this fraction of the diagonal
+    /// of the person's keypoint extent. Ours: 0.3 (the reference accepts every assignment).
+    pub max_body_distance: f64,
+    /// Bodies matched closer than this fraction of the extent diagonal count as confident and
+    /// enter β̂. Ours: 0.15.
+    pub betas_max_distance: f64,
+    /// Least number of keypoints valid in both the pose and the projected body for a distance
+    /// to mean anything. Ours: 4.
+    pub min_shared_joints: usize,
+    /// Whether the regressor's β are in the body model's shape space and so shape the body that
+    /// is projected; `None` decides from the model's name (SMPL files only). Otherwise the
+    /// model's mean shape (β = 0) is posed: the regressor's β mean nothing to another model.
+    pub regressor_betas_in_model_space: Option<bool>,
+    /// Keypoint-regressor weights below this (absolute) are left out when projecting bodies,
+    /// and each row is rescaled to its original sum; 0 = the exact regressor. The open model's
+    /// dense regressor reads 8089 vertices; above 1e-3 it reads about 700, moving keypoints by
+    /// millimetres. Ours: 1e-3.
+    pub projection_min_weight: f64,
+
+    // ---- Masks ----
+    /// Background mask erosion in mask pixels (a 3×3 kernel applied this often), i.e. people
+    /// grow by this much before the scene is taken from the rest. Reference: 5 iterations at
+    /// its 1/8 working resolution.
+    pub background_erode_px: u8,
+
+    // ---- 2D keypoint smoothing (reference §2.10) ----
+    /// 1€ filter on keypoint coordinates normalised by (W, H), forward and backward, averaged,
+    /// with a constant step 1/fps; only confident keypoints are filtered. Reference: min cutoff
+    /// 0.01 Hz, β 25, derivative cutoff 1 Hz. `None` = no smoothing.
+    pub keypoint_filter: Option<OneEuroParams>,
+}
+
+impl Default for AssociateConfig {
+    fn default() -> Self {
+        Self {
+            joint_confidence: 0.5,
+            min_confident_joints: 2,
+            min_pose_extent: 0.15,
+            min_similarity: 0.2,
+            gap_tolerance_growth: 0.2,
+            max_gap_frames: 30,
+            velocity_momentum: 0.5,
+            min_track_fraction: 1.0 / 8.0,
+            max_body_distance: 0.3,
+            betas_max_distance: 0.15,
+            min_shared_joints: 4,
+            regressor_betas_in_model_space: None,
+            projection_min_weight: 1e-3,
+            background_erode_px: 5,
+            keypoint_filter: Some(OneEuroParams::KEYPOINTS_2D),
+        }
+    }
+}
