@@ -20,6 +20,7 @@ pub mod body;
 pub mod eval;
 pub mod export;
 pub mod filter;
+pub mod fit;
 pub mod observe;
 pub mod perceive;
 pub mod raster;

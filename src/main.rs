@@ -192,8 +192,15 @@ struct PerceiveArgs {
 struct FitArgs {
     /// The observation cache directory.
     observations: PathBuf,
+    /// Where to write result.json.
     #[arg(long, short)]
     out: PathBuf,
+    /// The paper's baseline "ROMP + 2D fitting": regressor pose and shape, unit scale, only
+    /// translations fitted to the 2D joints.
+    #[arg(long)]
+    baseline: bool,
+    #[command(flatten)]
+    body: BodyModelArg,
 }
 
 #[derive(Debug, Args)]
@@ -297,6 +304,11 @@ enum Job {
         tracks_json: Option<PathBuf>,
         body_model: PathBuf,
     },
+    Fit {
+        observations: PathBuf,
+        out: PathBuf,
+        body_model: PathBuf,
+    },
     Eval {
         result: PathBuf,
         gt: PathBuf,
@@ -387,7 +399,22 @@ impl Config {
                 resolve_decode(&args.decode)?;
                 not_yet("mocap perceive", "Perception")
             }
-            Some(Command::Fit(_)) => not_yet("mocap fit", "the optimiser on the CPU"),
+            Some(Command::Fit(args)) => {
+                if !args.baseline {
+                    return Ok(Self {
+                        verbosity,
+                        job: not_yet(
+                            "mocap fit (the full method; --baseline works)",
+                            "the optimiser on the CPU",
+                        ),
+                    });
+                }
+                Job::Fit {
+                    body_model: resolve_body_model(&args.body)?,
+                    observations: args.observations,
+                    out: args.out,
+                }
+            }
             Some(Command::Synth(args)) => {
                 let config = SynthConfig {
                     scene: args.scene,
@@ -576,6 +603,27 @@ fn run(config: Config) -> Result<ExitCode> {
             println!("{} ({:.2} s)", tracks.summary(), started.elapsed().as_secs_f64());
             if let Some(path) = tracks_json {
                 tracks.write_json(&path)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Job::Fit { observations, out, body_model } => {
+            let model = BodyModel::load(&body_model)?;
+            let obs = mocap::observe::read_cache(&observations)?;
+            let started = Instant::now();
+            let tracks =
+                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+            let config = mocap::fit::FitConfig { method: mocap::fit::Method::Baseline, ..Default::default() };
+            let mut result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
+            result.timings.insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
+            let path = mocap::fit::write_result(&out, &result)?;
+            if verbosity != Verbosity::Quiet {
+                eprintln!(
+                    "mocap: {}; baseline fit of {} people in {:.2} s; wrote {}",
+                    tracks.summary(),
+                    result.people.len(),
+                    started.elapsed().as_secs_f64(),
+                    path.display()
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -903,5 +951,21 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
         obs.masks.as_ref().map(|m| m.shape().to_vec()),
     );
     println!("truth {}", out.join("gt.json").display());
+
+    let model = BodyModel::load(body_model)?;
+    let tracks = mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+    println!("association: {}", tracks.summary());
+    let config = mocap::fit::FitConfig { method: mocap::fit::Method::Baseline, ..Default::default() };
+    let result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
+    let path = mocap::fit::write_result(&out.join("baseline"), &result)?;
+    let truth = synth::Truth::read(&out.join("gt.json"))?;
+    println!(
+        "baseline (regressor + 2D fitting, unit scale) written to {}; against the truth:",
+        path.display()
+    );
+    print!("{}", mocap::eval::evaluate(&result, &truth, &model));
+    println!(
+        "(the full scene-aware optimisation, which corrects the child's size and depth, is not implemented yet)"
+    );
     Ok(())
 }

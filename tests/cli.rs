@@ -266,3 +266,35 @@ fn demo_runs_on_a_fresh_checkout() {
     assert!(text.contains("observations"), "{text}");
     assert!(out.join("video.mp4").is_file());
 }
+
+#[test]
+fn baseline_fit_and_eval_on_a_synthetic_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let s = scene.to_str().unwrap();
+    assert!(mocap(&["synth", "-q", "--out", s, "--frames", "20", "--size", "320x180"]).status.success());
+    let obs = scene.join("obs");
+    let out = dir.path().join("fit");
+    let run = mocap(&["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--baseline"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let result = out.join("result.json");
+    let eval =
+        mocap(&["eval", result.to_str().unwrap(), "--gt", scene.join("gt.json").to_str().unwrap(), "--json"]);
+    assert!(eval.status.success(), "{}", stderr(&eval));
+    let metrics: Value = serde_json::from_str(&stdout(&eval)).unwrap();
+    assert_eq!(metrics["people"].as_array().unwrap().len(), 3);
+    assert!(metrics["mrpe_mm"].as_f64().unwrap() > 0.0);
+    assert_fails(&mocap(&["eval", "nope.json", "--gt", "gt.json"]), 1, "no such file");
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"format\": \"mocap-result\"}").unwrap();
+    assert_fails(
+        &mocap(&["eval", bad.to_str().unwrap(), "--gt", scene.join("gt.json").to_str().unwrap()]),
+        1,
+        "not a mocap result",
+    );
+    assert_fails(
+        &mocap(&["fit", "no-such-cache", "--out", out.to_str().unwrap(), "--baseline"]),
+        1,
+        "no-such-cache",
+    );
+}

@@ -1,0 +1,187 @@
+//! The translation-only start (and the whole of the baseline): each person-frame keeps the
+//! regressor's pose and the person's shape at unit scale, and gets the camera-frame translation Γ
+//! whose projected COCO-17 joints best match the tracked 2D keypoints.
+//!
+//! Γ starts from the regressor's own camera (weak-perspective or crop: the depth at which the body
+//! appears at that size, Z = 2f / (side·s)); then a damped Gauss-Newton solve on the normalised
+//! pixel residuals (π(P_j + Γ) − x_j) ⊘ (W, H) over the confident keypoints, which for three
+//! unknowns converges in a few steps (the reference uses 100 Adam steps). Frames without a 2D
+//! pose take Γ interpolated from their neighbours.
+
+use glam::{DMat3, DVec3};
+
+use crate::associate::Person;
+use crate::body::{BodyModel, BodyParams, JointSet, Vertices};
+use crate::observe::{BodyCamera, CameraOrigin};
+use crate::video::Intrinsics;
+
+/// A person as the start (or the baseline) places them.
+#[derive(Debug, Clone)]
+pub struct FittedPerson {
+    pub betas: Vec<f64>,
+    pub frames: Vec<FittedFrame>,
+}
+
+#[derive(Debug, Clone)]
+pub struct FittedFrame {
+    pub index: usize,
+    pub pose: Vec<f64>,
+    pub transl: DVec3,
+}
+
+const ITERATIONS: usize = 20;
+const MIN_KEYPOINTS: usize = 3;
+
+/// Fits the translations of one tracked person; `None` when they never matched a regressor body.
+pub fn fit_person(
+    person: &Person,
+    model: &BodyModel,
+    coco: &JointSet,
+    k: &Intrinsics,
+    use_betas: bool,
+    min_confidence: f32,
+) -> Option<FittedPerson> {
+    let betas: Vec<f64> = match (&person.betas, use_betas) {
+        (Some(b), true) => b.iter().take(model.num_betas()).map(|&v| f64::from(v)).collect(),
+        _ => vec![0.0; model.num_betas()],
+    };
+    let (width, height) = (2.0 * k.cx, 2.0 * k.cy);
+    let mut frames = Vec::new();
+    let mut fitted = Vec::new();
+    for (t, frame) in person.frames.iter().enumerate() {
+        let Some(body) = &frame.body else { continue };
+        let pose: Vec<f64> = body.pose.iter().map(|&v| f64::from(v)).collect();
+        let params = BodyParams { betas: &betas, pose: &pose, scale: 1.0, transl: DVec3::ZERO };
+        let posed = model.forward(&params, Vertices::Subset(&coco.support));
+        let points = coco.evaluate(&posed.joints, &posed.vertices);
+        let start = initial_translation(&body.camera, posed.joints[0], k, width, height);
+        let targets: Vec<(DVec3, [f64; 2])> = points
+            .iter()
+            .zip(frame.keypoints.iter())
+            .filter(|(_, kp)| frame.valid && kp[2] >= min_confidence)
+            .map(|(p, kp)| (*p, [f64::from(kp[0]), f64::from(kp[1])]))
+            .collect();
+        let transl = if targets.len() >= MIN_KEYPOINTS {
+            Some(gauss_newton(start, &targets, k, width, height))
+        } else {
+            None
+        };
+        fitted.push(transl);
+        frames.push(FittedFrame { index: t, pose, transl: transl.unwrap_or(start) });
+    }
+    if frames.is_empty() {
+        return None;
+    }
+    interpolate_gaps(&mut frames, &fitted);
+    Some(FittedPerson { betas, frames })
+}
+
+/// Γ such that the regressor's camera holds: the pelvis (or model origin) at the depth where the
+/// body has the size the camera says, on the ray through its image position.
+fn initial_translation(camera: &BodyCamera, pelvis: DVec3, k: &Intrinsics, width: f64, height: f64) -> DVec3 {
+    let (side, centre, s, tx, ty, origin) = match *camera {
+        BodyCamera::WeakPerspective { s, tx, ty, origin } => {
+            (width.max(height), [width / 2.0, height / 2.0], s, tx, ty, origin)
+        }
+        BodyCamera::Crop { s, tx, ty, bbox } => {
+            let side = f64::from((bbox[2] - bbox[0]).max(bbox[3] - bbox[1])).max(1.0);
+            let centre = [f64::from(bbox[0] + bbox[2]) / 2.0, f64::from(bbox[1] + bbox[3]) / 2.0];
+            (side, centre, s, tx, ty, CameraOrigin::Pelvis)
+        }
+        BodyCamera::Translation { t } => {
+            return DVec3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]));
+        }
+    };
+    let z = (2.0 * k.fx / (side * f64::from(s))).clamp(0.3, 100.0);
+    let u = side / 2.0 * f64::from(tx) + centre[0];
+    let v = side / 2.0 * f64::from(ty) + centre[1];
+    let anchor = DVec3::new((u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z);
+    match origin {
+        // The pelvis sits at the anchor; with Γ = 0 it is at its rest position.
+        CameraOrigin::Pelvis => anchor - pelvis,
+        CameraOrigin::Model => anchor,
+    }
+}
+
+/// Minimises Σ ‖(π(P_j + Γ) − x_j) ⊘ (W, H)‖² over Γ (Levenberg-damped Gauss-Newton).
+fn gauss_newton(
+    start: DVec3,
+    targets: &[(DVec3, [f64; 2])],
+    k: &Intrinsics,
+    width: f64,
+    height: f64,
+) -> DVec3 {
+    let cost = |g: DVec3| -> f64 {
+        targets
+            .iter()
+            .map(|(p, x)| {
+                let q = *p + g;
+                if q.z <= 0.05 {
+                    return 1e6;
+                }
+                let du = (k.fx * q.x / q.z + k.cx - x[0]) / width;
+                let dv = (k.fy * q.y / q.z + k.cy - x[1]) / height;
+                du * du + dv * dv
+            })
+            .sum()
+    };
+    let mut g = start;
+    let mut current = cost(g);
+    let mut damping = 1e-3;
+    for _ in 0..ITERATIONS {
+        let mut jtj = DMat3::ZERO;
+        let mut jtr = DVec3::ZERO;
+        for (p, x) in targets {
+            let q = *p + g;
+            let z = q.z.max(0.05);
+            let ru = (k.fx * q.x / z + k.cx - x[0]) / width;
+            let rv = (k.fy * q.y / z + k.cy - x[1]) / height;
+            let ju = DVec3::new(k.fx / z, 0.0, -k.fx * q.x / (z * z)) / width;
+            let jv = DVec3::new(0.0, k.fy / z, -k.fy * q.y / (z * z)) / height;
+            jtj += crate::body::rotation::outer(ju, ju) + crate::body::rotation::outer(jv, jv);
+            jtr += ju * ru + jv * rv;
+        }
+        let diagonal = DMat3::from_diagonal(DVec3::new(jtj.x_axis.x, jtj.y_axis.y, jtj.z_axis.z));
+        let step = (jtj + diagonal * damping).inverse() * -jtr;
+        if !step.is_finite() {
+            break;
+        }
+        let candidate = g + step;
+        let next = cost(candidate);
+        if next < current {
+            g = candidate;
+            current = next;
+            damping = (damping * 0.3).max(1e-9);
+            if step.length() < 1e-6 {
+                break;
+            }
+        } else {
+            damping *= 10.0;
+        }
+    }
+    g
+}
+
+/// Frames whose fit had too few keypoints take Γ linearly interpolated between the nearest fitted
+/// frames (or the nearest one at the ends); with none fitted, the cameras' starts stay.
+fn interpolate_gaps(frames: &mut [FittedFrame], fitted: &[Option<DVec3>]) {
+    let known: Vec<(usize, DVec3)> =
+        fitted.iter().enumerate().filter_map(|(i, g)| g.map(|g| (i, g))).collect();
+    if known.is_empty() {
+        return;
+    }
+    for (i, frame) in frames.iter_mut().enumerate() {
+        if fitted[i].is_some() {
+            continue;
+        }
+        let after = known.iter().position(|(j, _)| *j > i);
+        frame.transl = match after {
+            Some(0) => known[0].1,
+            None => known[known.len() - 1].1,
+            Some(a) => {
+                let ((i0, g0), (i1, g1)) = (known[a - 1], known[a]);
+                g0.lerp(g1, (i - i0) as f64 / (i1 - i0) as f64)
+            }
+        };
+    }
+}
