@@ -178,14 +178,56 @@ struct InfoArgs {
 #[derive(Debug, Args)]
 struct PerceiveArgs {
     video: PathBuf,
-    /// The model manifest (TOML).
+    /// The model manifest (TOML; see models/*.toml).
     #[arg(long, short)]
     models: PathBuf,
     /// The observation cache directory to write.
     #[arg(long, short)]
     out: PathBuf,
+    /// Depth and mask grids as a fraction of the video size.
+    #[arg(long, default_value_t = 0.125)]
+    working_scale: f64,
+    /// At most this many people per frame and model.
+    #[arg(long, default_value_t = 16)]
+    max_people: usize,
     #[command(flatten)]
     decode: DecodeArgs,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    runtime: RuntimeArgs,
+}
+
+#[derive(Debug, Args)]
+struct RuntimeArgs {
+    /// The ONNX Runtime library (file or folder); else MOCAP_ORT_LIB, ORT_DYLIB_PATH, .local/onnxruntime.
+    #[arg(long, value_name = "PATH")]
+    ort_lib: Option<PathBuf>,
+    /// Where the models run; gpu uses CUDA when the library has it, else falls back with a warning.
+    #[arg(long, value_enum, default_value = "cpu")]
+    device: DeviceArg,
+    /// ONNX Runtime intra-op threads (default: its own choice).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum DeviceArg {
+    Cpu,
+    Gpu,
+}
+
+impl RuntimeArgs {
+    fn options(&self) -> mocap::perceive::RuntimeOptions {
+        mocap::perceive::RuntimeOptions {
+            ort_lib: self.ort_lib.clone(),
+            device: match self.device {
+                DeviceArg::Cpu => mocap::perceive::Device::Cpu,
+                DeviceArg::Gpu => mocap::perceive::Device::Gpu,
+            },
+            intra_threads: self.threads,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -249,7 +291,11 @@ struct DemoArgs {
 #[derive(Debug, Subcommand)]
 enum ModelsCommand {
     /// Load every model of a manifest and check its inputs and outputs.
-    Check { manifest: PathBuf },
+    Check {
+        manifest: PathBuf,
+        #[command(flatten)]
+        runtime: RuntimeArgs,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -308,6 +354,17 @@ enum Job {
         observations: PathBuf,
         out: PathBuf,
         body_model: PathBuf,
+    },
+    Perceive {
+        video: PathBuf,
+        manifest: PathBuf,
+        out: PathBuf,
+        camera: IntrinsicsSpec,
+        config: mocap::perceive::PerceiveConfig,
+    },
+    ModelsCheck {
+        manifest: PathBuf,
+        runtime: mocap::perceive::RuntimeOptions,
     },
     Eval {
         result: PathBuf,
@@ -396,8 +453,30 @@ impl Config {
             Some(Command::Perceive(args)) => {
                 require_file(&args.video)?;
                 require_file(&args.models)?;
-                resolve_decode(&args.decode)?;
-                not_yet("mocap perceive", "Perception")
+                if !(args.working_scale > 0.0 && args.working_scale <= 1.0) {
+                    bail!(UsageError(format!(
+                        "--working-scale must be in (0, 1], got {}",
+                        args.working_scale
+                    )));
+                }
+                if args.max_people == 0 {
+                    bail!(UsageError("--max-people must be at least 1".into()));
+                }
+                let config = mocap::perceive::PerceiveConfig {
+                    decode: resolve_decode(&args.decode)?,
+                    working_scale: args.working_scale,
+                    max_people: args.max_people,
+                    intrinsics: None,
+                    runtime: args.runtime.options(),
+                    show_progress: verbosity != Verbosity::Quiet,
+                };
+                Job::Perceive {
+                    video: args.video,
+                    manifest: args.models,
+                    out: args.out,
+                    camera: resolve_camera(&args.camera)?,
+                    config,
+                }
             }
             Some(Command::Fit(args)) => {
                 if !args.baseline {
@@ -436,9 +515,9 @@ impl Config {
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 Job::Demo { out: args.out, config, body_model }
             }
-            Some(Command::Models { command: ModelsCommand::Check { manifest } }) => {
+            Some(Command::Models { command: ModelsCommand::Check { manifest, runtime } }) => {
                 require_file(&manifest)?;
-                not_yet("mocap models check", "Perception")
+                Job::ModelsCheck { manifest, runtime: runtime.options() }
             }
             Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
             Some(Command::Associate(args)) => Job::Associate {
@@ -603,6 +682,30 @@ fn run(config: Config) -> Result<ExitCode> {
             println!("{} ({:.2} s)", tracks.summary(), started.elapsed().as_secs_f64());
             if let Some(path) = tracks_json {
                 tracks.write_json(&path)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Job::Perceive { video, manifest, out, camera, mut config } => {
+            let manifest = mocap::perceive::Manifest::load(&manifest)?;
+            if camera != IntrinsicsSpec::Default {
+                let info = video::probe(&video)?;
+                config.intrinsics = Some(camera.resolve(info.width, info.height).0);
+            }
+            let summary = mocap::perceive::perceive(&video, &manifest, &out, &config)?;
+            if verbosity != Verbosity::Quiet {
+                eprintln!("{summary}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Job::ModelsCheck { manifest, runtime } => {
+            let manifest = mocap::perceive::Manifest::load(&manifest)?;
+            let reports = mocap::perceive::check_models(&manifest, &runtime)?;
+            for report in &reports {
+                println!("{report}");
+            }
+            let failed = reports.iter().filter(|r| !r.ok).count();
+            if failed > 0 {
+                bail!("{failed} of {} model(s) do not fit the manifest", reports.len());
             }
             Ok(ExitCode::SUCCESS)
         }

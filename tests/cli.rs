@@ -153,15 +153,7 @@ fn help_and_version_succeed() {
 fn stages_that_have_not_landed_say_so() {
     let video = fixture("square-h264.mp4");
     let video = video.to_str().unwrap();
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
-    let manifest = manifest.to_str().unwrap();
-    for args in [
-        vec![video],
-        vec!["perceive", video, "--models", manifest, "--out", "obs"],
-        vec!["fit", "obs", "--out", "result"],
-        vec!["models", "check", manifest],
-        vec!["bench"],
-    ] {
+    for args in [vec![video], vec!["fit", "obs", "--out", "result"], vec!["bench"]] {
         assert_fails(&mocap(&args), 2, "not implemented yet");
     }
 }
@@ -297,4 +289,50 @@ fn baseline_fit_and_eval_on_a_synthetic_scene() {
         1,
         "no-such-cache",
     );
+}
+
+#[test]
+fn models_check_and_perceive_run_the_real_models() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    if !root.join("../shared/models/movenet-multipose.onnx").is_file() {
+        eprintln!("skipped: ../shared/models is absent");
+        return;
+    }
+    let manifest = root.join("models/real-models.toml");
+    let m = manifest.to_str().unwrap();
+    let out = mocap(&["models", "check", m]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("movenet-multipose ok"), "{}", stdout(&out));
+    assert_fails(&mocap(&["models", "check", m, "--ort-lib", "/no/such/libonnxruntime.so"]), 1, "setup.sh");
+
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.mkv");
+    let made = Command::new("ffmpeg")
+        .args(["-v", "error", "-loop", "1", "-i"])
+        .arg(root.join("../shared/media/basketball1.png"))
+        .args(["-t", "0.2", "-r", "10", "-c:v", "ffv1"])
+        .arg(&clip)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let obs = dir.path().join("obs");
+    let run = mocap(&["perceive", clip.to_str().unwrap(), "--models", m, "--out", obs.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let cache = mocap::observe::read_cache(&obs).unwrap();
+    assert_eq!(cache.meta.num_frames, 2);
+    assert!(cache.detections.iter().all(|f| !f.poses.is_empty()));
+    assert!(cache.meta.models.pose2d.as_ref().unwrap().sha256.is_some());
+}
+
+#[test]
+fn a_malformed_manifest_names_the_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = dir.path().join("models.toml");
+    let text = "[pose2d]\nfamily = \"movenet-multipose\"\nfile = \"x.onnx\"\nfrobnicate = 3\n[pose2d.input]\nsize = [256, 192]\n";
+    std::fs::write(&manifest, text).unwrap();
+    let out = mocap(&["models", "check", manifest.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("frobnicate") && err.contains(":4"), "{err}");
+    assert!(!err.contains("panicked"));
 }

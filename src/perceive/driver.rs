@@ -1,0 +1,291 @@
+//! `mocap perceive`: frames are decoded on their own thread and handed over a bounded channel
+//! (so decoding overlaps inference and at most a few frames are in memory), every model of the
+//! manifest runs on each frame in kind order, and the observations stream into the cache.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+
+use super::PerceiveError;
+use super::families::{FrameInput, FrameState, Grid, run_model};
+use super::manifest::{Kind, Manifest};
+use super::model::Model;
+use super::preprocess::{InputSize, plan_frame};
+use super::runtime::{RuntimeOptions, init_runtime};
+use super::timing::ModelTiming;
+use crate::observe::{
+    CacheSpec, CacheWriter, DepthEncoding, FrameObservation, META_FILE, ModelRecord, ModelSet,
+};
+use crate::video::{DecodeOptions, Decoder, Frame, Intrinsics, VideoError, probe};
+
+/// Frames decoded ahead of inference: enough to hide decoding jitter, few enough to bound memory.
+const DECODE_AHEAD: usize = 3;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerceiveConfig {
+    /// Frame range and stride. Its size is what the models' pre-processing starts from (the
+    /// original size is best; a smaller one decodes faster); outputs are in original pixels anyway.
+    pub decode: DecodeOptions,
+    /// Depth and mask grids as a fraction of the video size. Default 0.125, the reference's 1/8.
+    pub working_scale: f64,
+    /// At most this many people per frame and model (best scores first).
+    pub max_people: usize,
+    /// Recorded in meta.json (perception itself does not need them).
+    pub intrinsics: Option<Intrinsics>,
+    pub runtime: RuntimeOptions,
+    pub show_progress: bool,
+}
+
+impl Default for PerceiveConfig {
+    fn default() -> Self {
+        Self {
+            decode: DecodeOptions::new(),
+            working_scale: 0.125,
+            max_people: 16,
+            intrinsics: None,
+            runtime: RuntimeOptions::default(),
+            show_progress: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct PerceiveSummary {
+    pub out: PathBuf,
+    pub frames: usize,
+    pub seconds: f64,
+    /// Frames per second over the whole run (decode, inference, writing).
+    pub fps: f64,
+    /// Per model, mean ms per frame.
+    pub models: Vec<ModelTiming>,
+    /// Time the inference loop waited for decoded frames, ms per frame.
+    pub decode_wait_ms: f64,
+    /// `(cols, rows)` of the depth/mask grid.
+    pub grid: (usize, usize),
+}
+
+impl fmt::Display for PerceiveSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "perceived {} frames in {:.2} s ({:.2} frames/s) → {}",
+            self.frames,
+            self.seconds,
+            self.fps,
+            self.out.display()
+        )?;
+        for model in &self.models {
+            writeln!(f, "  {model}")?;
+        }
+        write!(
+            f,
+            "  waiting for decoded frames: {:.2} ms/frame; grid {}x{}",
+            self.decode_wait_ms, self.grid.0, self.grid.1
+        )
+    }
+}
+
+pub fn perceive(
+    video: &Path,
+    manifest: &Manifest,
+    out: &Path,
+    config: &PerceiveConfig,
+) -> Result<PerceiveSummary, PerceiveError> {
+    config.decode.validate()?;
+    if !(config.working_scale.is_finite() && config.working_scale > 0.0 && config.working_scale <= 1.0) {
+        return Err(PerceiveError::InvalidOption(format!(
+            "the working scale must be in (0, 1], got {}",
+            config.working_scale
+        )));
+    }
+    if config.max_people == 0 {
+        return Err(PerceiveError::InvalidOption("max people must be at least 1".into()));
+    }
+    let runtime = init_runtime(&config.runtime)?;
+    let info = probe(video)?;
+    let rotated = config.decode.ignore_rotation && info.rotation_deg % 180 == 90;
+    let video_size = if rotated { (info.height, info.width) } else { (info.width, info.height) };
+    let grid = Grid::new(video_size, config.working_scale);
+    let decoded_size = config.decode.size.resolve(video_size.0, video_size.1);
+
+    let mut models = Vec::new();
+    for spec in &manifest.models {
+        let mut model = Model::load(spec, &config.runtime)?;
+        let (w, h) = match spec.input.size {
+            InputSize::Fixed(w, h) => (w, h),
+            size @ InputSize::LongSide { .. } => {
+                plan_frame(decoded_size.0, decoded_size.1, size, spec.input.resize).0
+            }
+        };
+        model.warm_up(w, h)?;
+        models.push(model);
+    }
+
+    let record = |kind: Kind| {
+        models
+            .iter()
+            .find(|m| m.spec.kind == kind)
+            .map(|m| ModelRecord { id: m.spec.id.clone(), sha256: Some(m.sha256.clone()) })
+    };
+    let stride = config.decode.stride.max(1);
+    let spec = CacheSpec {
+        width: video_size.0,
+        height: video_size.1,
+        // The cache's frames are every `stride`-th video frame.
+        fps: info.fps / stride as f64,
+        intrinsics: config.intrinsics,
+        models: ModelSet {
+            depth: record(Kind::Depth),
+            pose2d: record(Kind::Pose2d),
+            regressor: record(Kind::Regressor),
+            segment: record(Kind::Segment),
+        },
+        extra: serde_json::Map::new(),
+        depth: record(Kind::Depth).map(|_| (grid.rows, grid.cols, DepthEncoding::F32)),
+        masks: record(Kind::Segment).map(|_| (grid.rows, grid.cols)),
+    };
+    let mut writer = CacheWriter::create(out, spec)?;
+
+    let expected_frames = expected_frames(info.frame_count, &config.decode);
+    let progress = config.show_progress.then(|| progress_bar(expected_frames));
+    let started = Instant::now();
+    let mut waited = Duration::ZERO;
+    let (sender, receiver) = mpsc::sync_channel::<Result<Frame, VideoError>>(DECODE_AHEAD);
+    let decode_options = config.decode;
+    let video_path = video.to_owned();
+    // The decoder is opened inside its thread: FFmpeg's contexts stay on the thread that uses them.
+    let decoding = thread::spawn(move || match Decoder::open(&video_path, decode_options) {
+        Ok(decoder) => {
+            for frame in decoder {
+                if sender.send(frame).is_err() {
+                    break; // inference stopped (an error); stop decoding too
+                }
+            }
+        }
+        Err(e) => {
+            let _ = sender.send(Err(e));
+        }
+    });
+
+    let mut result = Ok(());
+    loop {
+        let wait = Instant::now();
+        let Ok(frame) = receiver.recv() else { break };
+        waited += wait.elapsed();
+        let frame = match frame {
+            Ok(frame) => frame,
+            Err(e) => {
+                result = Err(e.into());
+                break;
+            }
+        };
+        let input = FrameInput {
+            index: writer.num_frames(),
+            image: &frame.image,
+            video: video_size,
+            grid,
+            max_people: config.max_people,
+        };
+        let mut state = FrameState::default();
+        let step =
+            models.iter_mut().try_for_each(|model| run_model(model, &input, &mut state)).and_then(|()| {
+                writer
+                    .push(FrameObservation {
+                        detections: state.detections,
+                        depth: state.depth.as_ref().map(|d| d.view()),
+                        masks: state.masks.as_ref().map(|m| m.view()),
+                    })
+                    .map_err(PerceiveError::from)
+            });
+        if let Err(e) = step {
+            result = Err(e);
+            break;
+        }
+        if let Some(bar) = &progress {
+            bar.inc(1);
+        }
+    }
+    drop(receiver);
+    let _ = decoding.join();
+    if let Some(bar) = &progress {
+        bar.finish_and_clear();
+    }
+    result?;
+
+    let frames = writer.num_frames();
+    let seconds = started.elapsed().as_secs_f64();
+    let timings: Vec<ModelTiming> = models
+        .iter()
+        .map(|m| ModelTiming::new(m.spec.kind.name(), &m.spec.id, m.provider, &m.times, frames))
+        .collect();
+    let out = writer.finish()?;
+    let summary = PerceiveSummary {
+        out,
+        frames,
+        seconds,
+        fps: frames as f64 / seconds.max(1e-9),
+        models: timings,
+        decode_wait_ms: waited.as_secs_f64() * 1e3 / frames.max(1) as f64,
+        grid: (grid.cols, grid.rows),
+    };
+    let perception = json!({
+        "runtime": { "library": runtime.library, "version": runtime.version, "providers": runtime.providers },
+        "manifest": manifest.path,
+        "source_frames": { "start": config.decode.range.start, "stride": stride },
+        "working_scale": config.working_scale,
+        "max_people": config.max_people,
+        "seconds": summary.seconds,
+        "fps": summary.fps,
+        "decode_wait_ms": summary.decode_wait_ms,
+        "timings_ms_per_frame": summary.models,
+    });
+    add_to_meta(&summary.out, "perception", perception)?;
+    Ok(summary)
+}
+
+/// Adds a top-level entry to a finished cache's meta.json, replacing the file atomically.
+/// (The cache writer fixes meta.json's extra entries before the first frame; timings are only
+/// known at the end.)
+fn add_to_meta(dir: &Path, key: &str, value: serde_json::Value) -> Result<(), PerceiveError> {
+    let path = dir.join(META_FILE);
+    let io = |source: std::io::Error| {
+        PerceiveError::Cache(crate::observe::CacheError::Write { path: path.clone(), source })
+    };
+    let text = std::fs::read_to_string(&path).map_err(io)?;
+    let mut meta: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text)
+        .map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+    meta.insert(key.to_owned(), value);
+    let tmp = dir.join(format!(".{META_FILE}.tmp-{}", std::process::id()));
+    let body = serde_json::to_string(&meta).map_err(|e| io(std::io::Error::other(e)))? + "\n";
+    std::fs::write(&tmp, body).map_err(io)?;
+    std::fs::rename(&tmp, &path).map_err(io)
+}
+
+fn expected_frames(frame_count: u64, decode: &DecodeOptions) -> Option<u64> {
+    if frame_count == 0 {
+        return None;
+    }
+    let end = decode.range.end.map_or(frame_count, |e| (e as u64).min(frame_count));
+    let start = decode.range.start as u64;
+    Some(end.saturating_sub(start).div_ceil(decode.stride.max(1) as u64))
+}
+
+fn progress_bar(total: Option<u64>) -> indicatif::ProgressBar {
+    let bar = match total {
+        Some(n) => indicatif::ProgressBar::new(n),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    let template = if total.is_some() {
+        "perceive {bar:30} {pos}/{len} frames  {per_sec}  eta {eta}"
+    } else {
+        "perceive {spinner} {pos} frames  {per_sec}"
+    };
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style);
+    }
+    bar
+}

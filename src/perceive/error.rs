@@ -1,0 +1,61 @@
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+use crate::observe::CacheError;
+use crate::video::VideoError;
+
+/// Everything perception can refuse or fail at. Messages name the model (by its manifest kind,
+/// e.g. `pose2d`), and the file, key, line or frame where one applies.
+#[derive(Debug, Error)]
+pub enum PerceiveError {
+    /// No ONNX Runtime library could be found or loaded.
+    #[error(
+        "ONNX Runtime: {reason}; hint: run scripts/setup.sh, or point --ort-lib (or MOCAP_ORT_LIB) at libonnxruntime.so"
+    )]
+    Runtime { reason: String },
+
+    #[error("{}: cannot read the manifest", path.display())]
+    ManifestRead {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A manifest that is not valid TOML or does not fit the schema; `key` is the dotted path.
+    #[error("{}:{line}: {key}: {reason}", path.display())]
+    Manifest { path: PathBuf, line: usize, key: String, reason: String },
+
+    #[error("model {model} ({}): {reason}", path.display())]
+    ModelFile { model: String, path: PathBuf, reason: String },
+
+    /// The session could not be built (corrupt file, unsupported operator, ...).
+    #[error("model {model} ({}): ONNX Runtime cannot load it: {reason}", path.display())]
+    ModelLoad { model: String, path: PathBuf, reason: String },
+
+    /// The model's real inputs/outputs do not fit what its manifest family expects.
+    #[error("model {model}: does not fit family {family}: {}", mismatches.join("; "))]
+    Contract { model: String, family: String, mismatches: Vec<String> },
+
+    #[error("model {model}: frame {frame}: inference failed: {reason}")]
+    Inference { model: String, frame: usize, reason: String },
+
+    /// An output with the wrong shape or non-finite values.
+    #[error("model {model}: frame {frame}: output {output}: {reason}")]
+    Output { model: String, frame: usize, output: String, reason: String },
+
+    #[error("{0}")]
+    Video(#[from] VideoError),
+
+    #[error("{0}")]
+    Cache(#[from] CacheError),
+
+    #[error("{0}")]
+    InvalidOption(String),
+}
+
+impl PerceiveError {
+    pub(crate) fn runtime(reason: impl Into<String>) -> Self {
+        Self::Runtime { reason: reason.into() }
+    }
+}

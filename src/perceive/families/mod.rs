@@ -1,0 +1,298 @@
+//! One module per model family (pre-set decoding of its outputs), and [`run_model`], which feeds
+//! a model one frame (or that frame's person crops) and merges what it decodes into the frame's
+//! observations. Every decoded coordinate is in original video pixels.
+
+pub mod depth;
+pub mod detector;
+pub mod pose;
+pub mod regressor;
+pub mod segment;
+
+use std::time::Instant;
+
+use image::RgbImage;
+use ndarray::Array2;
+
+use super::PerceiveError;
+use super::manifest::{BoxSource, Family, KeypointFormat};
+use super::model::Model;
+use super::preprocess::{Affine, TensorBatch, fit_region, plan_frame, square_around};
+use crate::observe::FrameDetections;
+
+/// A person box in video pixels, from the detector or from a 2D pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PersonBox {
+    pub bbox: [f64; 4],
+    pub score: f32,
+    /// The 2D pose it came from, when it came from one.
+    pub pose_index: Option<usize>,
+}
+
+/// The working grid for depth and masks: `cols × rows` cells over the `video` frame, cell
+/// (u, v) centred at ((u+0.5)·W/cols, (v+0.5)·H/rows).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    pub cols: usize,
+    pub rows: usize,
+    pub video: (u32, u32),
+}
+
+impl Grid {
+    /// `scale` × the video size, each side at least 1.
+    pub fn new(video: (u32, u32), scale: f64) -> Self {
+        let side = |v: u32| ((f64::from(v) * scale).round() as usize).max(1);
+        Self { cols: side(video.0), rows: side(video.1), video }
+    }
+
+    pub fn centre(&self, u: usize, v: usize) -> (f64, f64) {
+        (
+            (u as f64 + 0.5) * f64::from(self.video.0) / self.cols as f64,
+            (v as f64 + 0.5) * f64::from(self.video.1) / self.rows as f64,
+        )
+    }
+}
+
+/// One decoded frame as the models see it.
+pub struct FrameInput<'a> {
+    pub index: usize,
+    /// The decoded pixels (possibly smaller than the video).
+    pub image: &'a RgbImage,
+    /// Original video size; every output coordinate is in this frame.
+    pub video: (u32, u32),
+    pub grid: Grid,
+    pub max_people: usize,
+}
+
+impl FrameInput<'_> {
+    /// Decoded pixels → video pixels.
+    fn to_video_scale(&self) -> (f64, f64) {
+        (
+            f64::from(self.video.0) / f64::from(self.image.width()),
+            f64::from(self.video.1) / f64::from(self.image.height()),
+        )
+    }
+}
+
+/// What the models have found in a frame so far.
+#[derive(Debug, Default)]
+pub struct FrameState {
+    /// Detector boxes, best first.
+    pub boxes: Vec<PersonBox>,
+    pub detections: FrameDetections,
+    pub depth: Option<Array2<f32>>,
+    pub masks: Option<Array2<u8>>,
+}
+
+impl FrameState {
+    fn boxes_from(&self, source: BoxSource) -> Vec<PersonBox> {
+        match source {
+            BoxSource::Detector => self.boxes.clone(),
+            BoxSource::Pose2d => self
+                .detections
+                .poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| PersonBox { bbox: p.bbox.map(f64::from), score: p.score, pose_index: Some(i) })
+                .collect(),
+        }
+    }
+}
+
+pub(crate) fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+pub(crate) fn f32_box(b: [f64; 4]) -> [f32; 4] {
+    b.map(|v| v as f32)
+}
+
+/// Bilinear sample of a `w × h` row-major map at continuous coordinates (cell centres at +0.5),
+/// clamped to the edge.
+pub(crate) fn bilinear(map: &[f32], w: usize, h: usize, x: f64, y: f64) -> f32 {
+    let px = (x - 0.5).clamp(0.0, (w - 1) as f64);
+    let py = (y - 0.5).clamp(0.0, (h - 1) as f64);
+    let (x0, y0) = (px.floor() as usize, py.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((px - x0 as f64) as f32, (py - y0 as f64) as f32);
+    let at = |r: usize, c: usize| map[r * w + c];
+    let top = at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx;
+    let bottom = at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// Runs `model` on one frame and adds its observations to `state`.
+pub fn run_model(
+    model: &mut Model,
+    frame: &FrameInput<'_>,
+    state: &mut FrameState,
+) -> Result<(), PerceiveError> {
+    if model.spec.family.box_source().is_some() {
+        return run_top_down(model, frame, state);
+    }
+    let pre = Instant::now();
+    let input = &model.spec.input;
+    let (tensor, affine) = plan_frame(frame.image.width(), frame.image.height(), input.size, input.resize);
+    let mut batch = TensorBatch::new(1, tensor.0, tensor.1, input.format.layout);
+    batch.fill(0, frame.image, &affine, &input.format);
+    let (kx, ky) = frame.to_video_scale();
+    let to_video = affine.then_scale(kx, ky);
+    model.times.pre += pre.elapsed();
+
+    let outputs = model.run(frame.index, batch)?;
+    model.times.runs += 1;
+
+    let post = Instant::now();
+    let max_people = frame.max_people;
+    match &model.spec.family {
+        Family::MovenetMultipose { min_score, .. } => {
+            let mut poses = pose::decode_movenet(&outputs, tensor, &to_video, *min_score)?;
+            poses.truncate(max_people);
+            state.detections.poses = poses;
+        }
+        Family::YoloPose { min_score, iou, .. } => {
+            let mut poses = pose::decode_yolo_pose(&outputs, &to_video, *min_score, *iou)?;
+            poses.truncate(max_people);
+            state.detections.poses = poses;
+        }
+        Family::Nanodet { strides, bins, class, min_score, iou } => {
+            let names: Vec<String> = model.roles.iter().map(|(role, _)| role.clone()).collect();
+            let params = detector::NanodetParams {
+                strides,
+                bins: *bins,
+                class: *class,
+                min_score: *min_score,
+                iou: *iou,
+                names: &names,
+            };
+            let mut boxes = detector::decode_nanodet(&outputs, &params, tensor, &to_video)?;
+            boxes.truncate(max_people);
+            state.boxes = boxes;
+        }
+        Family::DepthMap { metric, normalise, .. } => {
+            state.depth =
+                Some(depth::decode_depth(&outputs, *metric, *normalise, tensor, &to_video, &frame.grid)?);
+        }
+        Family::RegressorSlots { min_score, .. } => {
+            let frame_box = [0.0, 0.0, f64::from(frame.video.0), f64::from(frame.video.1)];
+            let mut bodies = regressor::decode_slot_regressor(&outputs, *min_score, frame_box)?;
+            bodies.truncate(max_people);
+            state.detections.bodies = bodies;
+        }
+        Family::YoloSeg { classes, min_score, iou, threshold, .. } => {
+            let mut painter = segment::LabelPainter::new(&frame.grid);
+            let params = segment::YoloSegParams {
+                classes: *classes,
+                min_score: *min_score,
+                iou: *iou,
+                threshold: *threshold,
+                max_people,
+            };
+            segment::paint_yolo_seg(&mut painter, &outputs, &params, tensor, &to_video, &frame.grid)?;
+            let (labels, instances) = painter.finish();
+            state.masks = Some(labels);
+            state.detections.instances = instances;
+        }
+        Family::LabelMap { .. } => {
+            let (labels, instances) = segment::decode_label_map(&outputs, tensor, &to_video, &frame.grid)?;
+            state.masks = Some(labels);
+            state.detections.instances = instances;
+        }
+        Family::TopdownKeypoints { .. } | Family::RegressorCrop { .. } | Family::SegmentTopdown { .. } => {
+            unreachable!("top-down families run in run_top_down")
+        }
+    }
+    model.times.post += post.elapsed();
+    Ok(())
+}
+
+/// Top-down families: one crop per person box, batched up to the model's `max_batch`.
+fn run_top_down(
+    model: &mut Model,
+    frame: &FrameInput<'_>,
+    state: &mut FrameState,
+) -> Result<(), PerceiveError> {
+    let (family, input) = (model.spec.family.clone(), model.spec.input.clone());
+    let (source, expand) = match &family {
+        Family::TopdownKeypoints { boxes, expand, .. }
+        | Family::RegressorCrop { boxes, expand, .. }
+        | Family::SegmentTopdown { boxes, expand, .. } => (*boxes, *expand),
+        _ => unreachable!("only top-down families have a box source"),
+    };
+    let mut people = state.boxes_from(source);
+    people.truncate(frame.max_people);
+    let super::preprocess::InputSize::Fixed(tw, th) = input.size else {
+        unreachable!("the manifest gives top-down models a fixed size")
+    };
+    let (kx, ky) = frame.to_video_scale();
+    let mut painter = segment::LabelPainter::new(&frame.grid);
+    let mut poses = Vec::new();
+    let mut bodies = Vec::new();
+    for chunk in people.chunks(input.max_batch.max(1)) {
+        let pre = Instant::now();
+        let mut batch = TensorBatch::new(chunk.len(), tw, th, input.format.layout);
+        let mut regions = Vec::with_capacity(chunk.len());
+        let mut crops = Vec::with_capacity(chunk.len());
+        for (i, person) in chunk.iter().enumerate() {
+            let region = square_around(person.bbox, expand);
+            let in_decoded = [region[0] / kx, region[1] / ky, region[2] / kx, region[3] / ky];
+            let affine: Affine = fit_region(in_decoded, tw, th, input.resize);
+            batch.fill(i, frame.image, &affine, &input.format);
+            regions.push(region);
+            crops.push(affine.then_scale(kx, ky));
+        }
+        model.times.pre += pre.elapsed();
+        let outputs = model.run(frame.index, batch)?;
+        model.times.runs += 1;
+        let post = Instant::now();
+        match &family {
+            Family::TopdownKeypoints { format: KeypointFormat::Blazepose33, min_score, .. } => {
+                let decoded = pose::decode_topdown_blazepose(&outputs, chunk, &crops)?;
+                poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
+            }
+            Family::TopdownKeypoints { format: KeypointFormat::Heatmaps, min_score, .. } => {
+                let decoded = pose::decode_topdown_heatmaps(&outputs, chunk, &crops, (tw, th))?;
+                poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
+            }
+            Family::RegressorCrop { rotation, global_orient, .. } => {
+                bodies.extend(regressor::decode_crop_regressor(
+                    &outputs,
+                    *rotation,
+                    global_orient.is_some(),
+                    chunk,
+                    &regions,
+                )?);
+            }
+            Family::SegmentTopdown { threshold, logits, .. } => {
+                segment::paint_topdown_masks(
+                    &mut painter,
+                    &outputs,
+                    chunk,
+                    &crops,
+                    &regions,
+                    (tw, th),
+                    &frame.grid,
+                    *threshold,
+                    *logits,
+                )?;
+            }
+            _ => unreachable!("only top-down families reach here"),
+        }
+        model.times.post += post.elapsed();
+    }
+    let post = Instant::now();
+    match family {
+        Family::TopdownKeypoints { .. } => state.detections.poses = poses,
+        Family::RegressorCrop { .. } => state.detections.bodies = bodies,
+        _ => {
+            let (labels, instances) = painter.finish();
+            state.masks = Some(labels);
+            state.detections.instances = instances;
+        }
+    }
+    model.times.post += post.elapsed();
+    Ok(())
+}
+
+fn mean_confidence(pose: &crate::observe::Pose2d) -> f32 {
+    pose.keypoints.iter().map(|k| k[2]).sum::<f32>() / pose.keypoints.len().max(1) as f32
+}

@@ -1,0 +1,846 @@
+//! The model manifest: which ONNX file plays which part, and how to feed and decode it.
+//!
+//! ```toml
+//! [pose2d]
+//! family = "movenet-multipose"
+//! file = "../../shared/models/movenet-multipose.onnx"   # relative to this manifest
+//! sha256 = "91e851a2..."                                 # optional; checked when given
+//! min_score = 0.2
+//! [pose2d.input]
+//! size = [256, 192]            # [width, height]; or long_side = 256 + multiple_of = 32
+//! resize = "letterbox"         # letterbox | stretch | crop
+//! layout = "nhwc"              # nchw | nhwc
+//! dtype = "i32"                # f32 | u8 | i32
+//! scale = 1.0                  # value = (pixel · scale − mean) / std
+//! [pose2d.outputs]
+//! keypoints = "output_0"
+//! ```
+//!
+//! Sections: `detector`, `pose2d`, `segment`, `regressor`, `depth` (any subset). Every key is
+//! checked: an unknown or mistyped one is an error naming the key and its line.
+
+use std::collections::BTreeSet;
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use toml::de::{DeTable, DeValue};
+
+use super::PerceiveError;
+use super::preprocess::{DType, InputSize, Layout, ResizeMode, TensorFormat};
+
+/// The part a model plays. Models run in this order (later kinds may use earlier ones' boxes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Kind {
+    Detector,
+    Pose2d,
+    Segment,
+    Regressor,
+    Depth,
+}
+
+impl Kind {
+    pub const ALL: [Kind; 5] = [Kind::Detector, Kind::Pose2d, Kind::Segment, Kind::Regressor, Kind::Depth];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Detector => "detector",
+            Kind::Pose2d => "pose2d",
+            Kind::Segment => "segment",
+            Kind::Regressor => "regressor",
+            Kind::Depth => "depth",
+        }
+    }
+}
+
+impl fmt::Display for Kind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Where a top-down model's person boxes come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoxSource {
+    Pose2d,
+    Detector,
+}
+
+/// How to turn a raw depth map into normalised disparity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DepthNormalise {
+    /// min → 0, max → 1 (the reference).
+    MinMax,
+    /// The `low`/`high` percentiles → 0/1, clamped: robust to a few wild pixels.
+    Percentile { low: f64, high: f64 },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rotation {
+    /// 3×3 rotation matrices, row-major.
+    Matrix,
+    /// 6D (the first two columns of the matrix, stored as a 3×2 row-major block, as HMR2/SPIN emit).
+    SixD,
+    AxisAngle,
+}
+
+/// Per-crop keypoint outputs of a top-down pose model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeypointFormat {
+    /// BlazePose `ld_3d`: 39 × (x, y, z, visibility logit, presence logit) in crop pixels.
+    Blazepose33,
+    /// `[N, 17, h, w]` COCO-17 heatmaps (SimpleBaseline, ViTPose, ...): arg-max per joint.
+    Heatmaps,
+}
+
+/// Each family's decoding parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Family {
+    /// Inverse depth (Depth-Anything, MiDaS, DPT) or metric depth (converted to disparity).
+    DepthMap { output: Option<String>, metric: bool, normalise: DepthNormalise },
+    /// MoveNet MultiPose: `[1, 6, 56]` person slots.
+    MovenetMultipose { output: Option<String>, min_score: f32 },
+    /// YOLOv8/11-pose: `[1, 56, N]` (or `[1, N, 56]`) candidates, NMS.
+    YoloPose { output: Option<String>, min_score: f32, iou: f32 },
+    /// Single-person keypoints on person boxes.
+    TopdownKeypoints {
+        output: Option<String>,
+        format: KeypointFormat,
+        boxes: BoxSource,
+        expand: f64,
+        min_score: f32,
+    },
+    /// NanoDet (GFL head) person boxes for the top-down models.
+    Nanodet { strides: Vec<u32>, bins: usize, class: usize, min_score: f32, iou: f32 },
+    /// HMR-style regressor on person crops.
+    RegressorCrop {
+        rotation: Rotation,
+        global_orient: Option<String>,
+        body_pose: String,
+        betas: String,
+        camera: String,
+        boxes: BoxSource,
+        expand: f64,
+    },
+    /// ROMP/BEV-style whole-image person slots.
+    RegressorSlots { pose: String, betas: String, camera: String, score: String, min_score: f32 },
+    /// BlazePose-style per-person masks on person crops.
+    SegmentTopdown { output: Option<String>, boxes: BoxSource, expand: f64, threshold: f32, logits: bool },
+    /// YOLOv8/11-seg: boxes + coefficients, prototypes.
+    YoloSeg { output: String, protos: String, classes: usize, min_score: f32, iou: f32, threshold: f32 },
+    /// A whole-image instance label map (0 = background, k = instance k).
+    LabelMap { output: Option<String> },
+}
+
+impl Family {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Family::DepthMap { metric: false, .. } => "inverse-depth",
+            Family::DepthMap { metric: true, .. } => "metric-depth",
+            Family::MovenetMultipose { .. } => "movenet-multipose",
+            Family::YoloPose { .. } => "yolo-pose",
+            Family::TopdownKeypoints { .. } => "topdown-keypoints",
+            Family::Nanodet { .. } => "nanodet",
+            Family::RegressorCrop { .. } => "crop-regressor",
+            Family::RegressorSlots { .. } => "slot-regressor",
+            Family::SegmentTopdown { .. } => "topdown-mask",
+            Family::YoloSeg { .. } => "yolo-seg",
+            Family::LabelMap { .. } => "label-map",
+        }
+    }
+
+    /// The model's input is a person crop (one batch item per box) rather than the frame.
+    pub fn box_source(&self) -> Option<BoxSource> {
+        match self {
+            Family::TopdownKeypoints { boxes, .. }
+            | Family::RegressorCrop { boxes, .. }
+            | Family::SegmentTopdown { boxes, .. } => Some(*boxes),
+            _ => None,
+        }
+    }
+}
+
+/// The families each kind accepts.
+fn families_of(kind: Kind) -> &'static [&'static str] {
+    match kind {
+        Kind::Detector => &["nanodet"],
+        Kind::Pose2d => &["movenet-multipose", "yolo-pose", "topdown-keypoints"],
+        Kind::Segment => &["topdown-mask", "yolo-seg", "label-map"],
+        Kind::Regressor => &["crop-regressor", "slot-regressor"],
+        Kind::Depth => &["inverse-depth", "metric-depth"],
+    }
+}
+
+/// Input tensor: its name (when the model has several), size and pixel format.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputSpec {
+    pub name: Option<String>,
+    pub size: InputSize,
+    pub resize: ResizeMode,
+    pub format: TensorFormat,
+    /// Largest batch the model accepts for crops (1 = run one crop at a time).
+    pub max_batch: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSpec {
+    pub kind: Kind,
+    /// Recorded in meta.json: the `id` key, else the file's stem.
+    pub id: String,
+    pub file: PathBuf,
+    pub sha256: Option<String>,
+    pub input: InputSpec,
+    pub family: Family,
+    /// Line of the section header, for messages.
+    pub line: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manifest {
+    pub path: PathBuf,
+    /// In run order ([`Kind::ALL`]).
+    pub models: Vec<ModelSpec>,
+}
+
+impl Manifest {
+    pub fn load(path: &Path) -> Result<Self, PerceiveError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| PerceiveError::ManifestRead { path: path.to_owned(), source })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses manifest text; `path` is where it came from (relative model paths start there).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, PerceiveError> {
+        let doc = DeTable::parse(text).map_err(|e| {
+            let line = e.span().map_or(1, |s| line_of(text, s.start));
+            PerceiveError::Manifest {
+                path: path.to_owned(),
+                line,
+                key: "(syntax)".into(),
+                reason: e.message().trim().to_owned(),
+            }
+        })?;
+        let ctx = Ctx { text, path };
+        let root = Section {
+            ctx: &ctx,
+            key: String::new(),
+            table: doc.get_ref(),
+            line: 1,
+            used: Default::default(),
+        };
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut models = Vec::new();
+        for kind in Kind::ALL {
+            if let Some(section) = root.table(kind.name())? {
+                models.push(model_spec(kind, section, base)?);
+            }
+        }
+        root.finish()?;
+        if models.is_empty() {
+            return Err(ctx.error(
+                1,
+                "(manifest)",
+                "names no model: add a [pose2d], [depth], [segment], [regressor] or [detector] section",
+            ));
+        }
+        let manifest = Self { path: path.to_owned(), models };
+        manifest.check_box_sources()?;
+        Ok(manifest)
+    }
+
+    pub fn get(&self, kind: Kind) -> Option<&ModelSpec> {
+        self.models.iter().find(|m| m.kind == kind)
+    }
+
+    fn check_box_sources(&self) -> Result<(), PerceiveError> {
+        for model in &self.models {
+            let Some(source) = model.family.box_source() else { continue };
+            let (needed, name) = match source {
+                BoxSource::Pose2d => (Kind::Pose2d, "pose2d"),
+                BoxSource::Detector => (Kind::Detector, "detector"),
+            };
+            let ok = match self.get(needed) {
+                None => false,
+                // A top-down pose model cannot take its boxes from itself.
+                Some(m) => m.kind != model.kind,
+            };
+            if !ok {
+                return Err(PerceiveError::Manifest {
+                    path: self.path.clone(),
+                    line: model.line,
+                    key: format!("{}.boxes", model.kind),
+                    reason: format!("takes person boxes from [{name}], which this manifest does not define"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, PerceiveError> {
+    let family_name = s.required_str("family")?;
+    if !families_of(kind).contains(&family_name.as_str()) {
+        let line = s.line_of_key("family");
+        return Err(s.ctx.error(
+            line,
+            &s.child_key("family"),
+            &format!(
+                "{family_name:?} is not a {kind} family; expected one of {}",
+                families_of(kind).join(", ")
+            ),
+        ));
+    }
+    let file_text = s.required_str("file")?;
+    let file = base.join(&file_text);
+    let sha256 = s.str("sha256")?.map(|v| v.to_ascii_lowercase());
+    if let Some(sha) = &sha256
+        && (sha.len() != 64 || !sha.bytes().all(|b| b.is_ascii_hexdigit()))
+    {
+        return Err(s.ctx.error(s.line_of_key("sha256"), &s.child_key("sha256"), "is not 64 hex digits"));
+    }
+    let id = match s.str("id")? {
+        Some(id) => id,
+        None => {
+            Path::new(&file_text).file_stem().map_or(file_text.clone(), |t| t.to_string_lossy().into_owned())
+        }
+    };
+    let top_down = matches!(family_name.as_str(), "topdown-keypoints" | "crop-regressor" | "topdown-mask");
+    let input = input_spec(s.table("input")?, &s, top_down)?;
+    let outputs = s.table("outputs")?;
+    let out = |key: &str| -> Result<Option<String>, PerceiveError> {
+        match &outputs {
+            Some(o) => o.str(key),
+            None => Ok(None),
+        }
+    };
+    let required_out = |key: &str| -> Result<String, PerceiveError> {
+        out(key)?.ok_or_else(|| {
+            s.ctx.error(
+                s.line,
+                &format!("{}.outputs.{key}", s.key),
+                "is required for this family (the output's name)",
+            )
+        })
+    };
+    let boxes = |default: BoxSource| -> Result<BoxSource, PerceiveError> {
+        match s.str("boxes")?.as_deref() {
+            None => Ok(default),
+            Some("pose2d") => Ok(BoxSource::Pose2d),
+            Some("detector") => Ok(BoxSource::Detector),
+            Some(other) => Err(s.ctx.error(
+                s.line_of_key("boxes"),
+                &s.child_key("boxes"),
+                &format!("{other:?}: expected \"pose2d\" or \"detector\""),
+            )),
+        }
+    };
+    let family = match family_name.as_str() {
+        "inverse-depth" | "metric-depth" => {
+            let normalise = match s.str("normalise")?.as_deref() {
+                None | Some("minmax") => DepthNormalise::MinMax,
+                Some("percentile") => {
+                    let [low, high] = s.f64_pair("percentiles")?.unwrap_or([2.0, 98.0]);
+                    if !(0.0 <= low && low < high && high <= 100.0) {
+                        return Err(s.ctx.error(
+                            s.line_of_key("percentiles"),
+                            &s.child_key("percentiles"),
+                            "needs 0 <= low < high <= 100",
+                        ));
+                    }
+                    DepthNormalise::Percentile { low, high }
+                }
+                Some(other) => {
+                    return Err(s.ctx.error(
+                        s.line_of_key("normalise"),
+                        &s.child_key("normalise"),
+                        &format!("{other:?}: expected \"minmax\" or \"percentile\""),
+                    ));
+                }
+            };
+            Family::DepthMap { output: out("depth")?, metric: family_name == "metric-depth", normalise }
+        }
+        "movenet-multipose" => Family::MovenetMultipose {
+            output: out("keypoints")?,
+            min_score: s.f32("min_score")?.unwrap_or(0.2),
+        },
+        "yolo-pose" => Family::YoloPose {
+            output: out("predictions")?,
+            min_score: s.f32("min_score")?.unwrap_or(0.25),
+            iou: s.f32("iou")?.unwrap_or(0.5),
+        },
+        "topdown-keypoints" => {
+            let format = match s.required_str("format")?.as_str() {
+                "blazepose33" => KeypointFormat::Blazepose33,
+                "heatmaps" => KeypointFormat::Heatmaps,
+                other => {
+                    return Err(s.ctx.error(
+                        s.line_of_key("format"),
+                        &s.child_key("format"),
+                        &format!("{other:?}: expected \"blazepose33\" or \"heatmaps\""),
+                    ));
+                }
+            };
+            Family::TopdownKeypoints {
+                output: out("keypoints")?,
+                format,
+                boxes: boxes(BoxSource::Detector)?,
+                expand: s.f64("expand")?.unwrap_or(1.25),
+                min_score: s.f32("min_score")?.unwrap_or(0.0),
+            }
+        }
+        "nanodet" => Family::Nanodet {
+            strides: s.u32_list("strides")?.unwrap_or_else(|| vec![8, 16, 32]),
+            bins: s.usize("bins")?.unwrap_or(11),
+            class: s.usize("class")?.unwrap_or(0),
+            min_score: s.f32("min_score")?.unwrap_or(0.35),
+            iou: s.f32("iou")?.unwrap_or(0.5),
+        },
+        "crop-regressor" => {
+            let rotation = match s.str("rotation")?.as_deref() {
+                None | Some("matrix") => Rotation::Matrix,
+                Some("6d") => Rotation::SixD,
+                Some("axis-angle") => Rotation::AxisAngle,
+                Some(other) => {
+                    return Err(s.ctx.error(
+                        s.line_of_key("rotation"),
+                        &s.child_key("rotation"),
+                        &format!("{other:?}: expected \"matrix\", \"6d\" or \"axis-angle\""),
+                    ));
+                }
+            };
+            Family::RegressorCrop {
+                rotation,
+                global_orient: out("global_orient")?,
+                body_pose: required_out("body_pose")?,
+                betas: required_out("betas")?,
+                camera: required_out("camera")?,
+                boxes: boxes(BoxSource::Pose2d)?,
+                expand: s.f64("expand")?.unwrap_or(1.2),
+            }
+        }
+        "slot-regressor" => Family::RegressorSlots {
+            pose: required_out("pose")?,
+            betas: required_out("betas")?,
+            camera: required_out("camera")?,
+            score: required_out("score")?,
+            min_score: s.f32("min_score")?.unwrap_or(0.3),
+        },
+        "topdown-mask" => Family::SegmentTopdown {
+            output: out("mask")?,
+            boxes: boxes(BoxSource::Pose2d)?,
+            expand: s.f64("expand")?.unwrap_or(1.25),
+            threshold: s.f32("threshold")?.unwrap_or(0.5),
+            logits: s.bool("logits")?.unwrap_or(false),
+        },
+        "yolo-seg" => Family::YoloSeg {
+            output: required_out("predictions")?,
+            protos: required_out("protos")?,
+            classes: s.usize("classes")?.unwrap_or(80),
+            min_score: s.f32("min_score")?.unwrap_or(0.25),
+            iou: s.f32("iou")?.unwrap_or(0.5),
+            threshold: s.f32("threshold")?.unwrap_or(0.5),
+        },
+        "label-map" => Family::LabelMap { output: out("labels")? },
+        _ => unreachable!("checked against families_of above"),
+    };
+    if let Some(o) = outputs {
+        o.finish()?;
+    }
+    let line = s.line;
+    s.finish()?;
+    Ok(ModelSpec { kind, id, file, sha256, input, family, line })
+}
+
+fn input_spec(
+    s: Option<Section<'_>>,
+    parent: &Section<'_>,
+    top_down: bool,
+) -> Result<InputSpec, PerceiveError> {
+    let Some(s) = s else {
+        return Err(parent.ctx.error(
+            parent.line,
+            &format!("{}.input", parent.key),
+            "is required: give at least its size (e.g. size = [256, 256])",
+        ));
+    };
+    let size = match (s.u32_pair("size")?, s.u32_opt("long_side")?) {
+        (Some([w, h]), None) if w > 0 && h > 0 => InputSize::Fixed(w, h),
+        (None, Some(long_side)) if long_side > 0 && !top_down => {
+            InputSize::LongSide { long_side, multiple_of: s.u32_opt("multiple_of")?.unwrap_or(1).max(1) }
+        }
+        (Some(_), Some(_)) => {
+            return Err(s.ctx.error(
+                s.line_of_key("long_side"),
+                &s.child_key("long_side"),
+                "give either size or long_side, not both",
+            ));
+        }
+        _ if top_down => {
+            return Err(s.ctx.error(
+                s.line,
+                &s.child_key("size"),
+                "a top-down model needs a fixed size = [width, height]",
+            ));
+        }
+        _ => {
+            return Err(s.ctx.error(
+                s.line,
+                &s.child_key("size"),
+                "is required: size = [width, height], or long_side = N (with multiple_of) for dynamic models",
+            ));
+        }
+    };
+    let resize = match s.str("resize")?.as_deref() {
+        None | Some("letterbox") => ResizeMode::Letterbox,
+        Some("stretch") => ResizeMode::Stretch,
+        Some("crop") => ResizeMode::Crop,
+        Some(other) => {
+            return Err(s.ctx.error(
+                s.line_of_key("resize"),
+                &s.child_key("resize"),
+                &format!("{other:?}: expected \"letterbox\", \"stretch\" or \"crop\""),
+            ));
+        }
+    };
+    let layout = match s.str("layout")?.as_deref() {
+        None | Some("nchw") => Layout::Nchw,
+        Some("nhwc") => Layout::Nhwc,
+        Some(other) => {
+            return Err(s.ctx.error(
+                s.line_of_key("layout"),
+                &s.child_key("layout"),
+                &format!("{other:?}: expected \"nchw\" or \"nhwc\""),
+            ));
+        }
+    };
+    let dtype = match s.str("dtype")?.as_deref() {
+        None | Some("f32") => DType::F32,
+        Some("u8") => DType::U8,
+        Some("i32") => DType::I32,
+        Some(other) => {
+            return Err(s.ctx.error(
+                s.line_of_key("dtype"),
+                &s.child_key("dtype"),
+                &format!("{other:?}: expected \"f32\", \"u8\" or \"i32\""),
+            ));
+        }
+    };
+    let default_scale = if dtype == DType::F32 { 1.0 / 255.0 } else { 1.0 };
+    let std = s.f32_triple("std")?.unwrap_or([1.0; 3]);
+    if std.iter().any(|&v| v == 0.0 || !v.is_finite()) {
+        return Err(s.ctx.error(
+            s.line_of_key("std"),
+            &s.child_key("std"),
+            "every std must be finite and non-zero",
+        ));
+    }
+    let channels = match s.str("channels")?.as_deref() {
+        None | Some("rgb") => false,
+        Some("bgr") => true,
+        Some(other) => {
+            return Err(s.ctx.error(
+                s.line_of_key("channels"),
+                &s.child_key("channels"),
+                &format!("{other:?}: expected \"rgb\" or \"bgr\""),
+            ));
+        }
+    };
+    let pad = s.usize("pad")?.unwrap_or(0);
+    if pad > 255 {
+        return Err(s.ctx.error(s.line_of_key("pad"), &s.child_key("pad"), "is a pixel value, 0..255"));
+    }
+    let format = TensorFormat {
+        layout,
+        dtype,
+        scale: s.f32("scale")?.unwrap_or(default_scale),
+        mean: s.f32_triple("mean")?.unwrap_or([0.0; 3]),
+        std,
+        bgr: channels,
+        pad: pad as u8,
+    };
+    let spec = InputSpec {
+        name: s.str("name")?,
+        size,
+        resize,
+        format,
+        max_batch: s.usize("max_batch")?.unwrap_or(if top_down { 8 } else { 1 }).max(1),
+    };
+    s.finish()?;
+    Ok(spec)
+}
+
+struct Ctx<'a> {
+    text: &'a str,
+    path: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn error(&self, line: usize, key: &str, reason: &str) -> PerceiveError {
+        PerceiveError::Manifest {
+            path: self.path.to_owned(),
+            line,
+            key: key.to_owned(),
+            reason: reason.to_owned(),
+        }
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// A TOML table being read: every key read is marked, and [`finish`](Self::finish) rejects the
+/// rest, so a typo never silently falls back to a default.
+struct Section<'a> {
+    ctx: &'a Ctx<'a>,
+    /// Dotted path of this table (`pose2d.input`), empty at the root.
+    key: String,
+    table: &'a DeTable<'a>,
+    line: usize,
+    used: std::cell::RefCell<BTreeSet<String>>,
+}
+
+impl<'a> Section<'a> {
+    fn child_key(&self, key: &str) -> String {
+        if self.key.is_empty() { key.to_owned() } else { format!("{}.{key}", self.key) }
+    }
+
+    fn entry(&self, key: &str) -> Option<(Range<usize>, &'a DeValue<'a>)> {
+        self.used.borrow_mut().insert(key.to_owned());
+        self.table.iter().find(|(k, _)| k.get_ref().as_ref() == key).map(|(k, v)| (k.span(), v.get_ref()))
+    }
+
+    fn line_of_key(&self, key: &str) -> usize {
+        self.table
+            .iter()
+            .find(|(k, _)| k.get_ref().as_ref() == key)
+            .map_or(self.line, |(k, _)| line_of(self.ctx.text, k.span().start))
+    }
+
+    fn type_error(
+        &self,
+        span: &Range<usize>,
+        key: &str,
+        expected: &str,
+        found: &DeValue<'_>,
+    ) -> PerceiveError {
+        self.ctx.error(
+            line_of(self.ctx.text, span.start),
+            &self.child_key(key),
+            &format!("expected {expected}, found a {}", found.type_str()),
+        )
+    }
+
+    fn table(&self, key: &str) -> Result<Option<Section<'a>>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        match value {
+            DeValue::Table(t) => Ok(Some(Section {
+                ctx: self.ctx,
+                key: self.child_key(key),
+                table: t,
+                line: line_of(self.ctx.text, span.start),
+                used: Default::default(),
+            })),
+            other => Err(self.type_error(&span, key, "a table", other)),
+        }
+    }
+
+    fn str(&self, key: &str) -> Result<Option<String>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        match value {
+            DeValue::String(v) => Ok(Some(v.to_string())),
+            other => Err(self.type_error(&span, key, "a string", other)),
+        }
+    }
+
+    fn required_str(&self, key: &str) -> Result<String, PerceiveError> {
+        self.str(key)?.ok_or_else(|| self.ctx.error(self.line, &self.child_key(key), "is required"))
+    }
+
+    fn bool(&self, key: &str) -> Result<Option<bool>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        match value {
+            DeValue::Boolean(v) => Ok(Some(*v)),
+            other => Err(self.type_error(&span, key, "true or false", other)),
+        }
+    }
+
+    fn number(&self, span: &Range<usize>, key: &str, value: &DeValue<'_>) -> Result<f64, PerceiveError> {
+        let parsed = match value {
+            DeValue::Integer(i) => {
+                i64::from_str_radix(&i.as_str().replace('_', ""), i.radix()).ok().map(|v| v as f64)
+            }
+            DeValue::Float(f) => f.as_str().replace('_', "").parse::<f64>().ok(),
+            _ => None,
+        };
+        parsed.ok_or_else(|| self.type_error(span, key, "a number", value))
+    }
+
+    fn f64(&self, key: &str) -> Result<Option<f64>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        let v = self.number(&span, key, value)?;
+        if !v.is_finite() {
+            return Err(self.ctx.error(
+                line_of(self.ctx.text, span.start),
+                &self.child_key(key),
+                "must be finite",
+            ));
+        }
+        Ok(Some(v))
+    }
+
+    fn f32(&self, key: &str) -> Result<Option<f32>, PerceiveError> {
+        Ok(self.f64(key)?.map(|v| v as f32))
+    }
+
+    fn usize(&self, key: &str) -> Result<Option<usize>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        match value {
+            DeValue::Integer(_) => {
+                let v = self.number(&span, key, value)?;
+                if v < 0.0 {
+                    return Err(self.ctx.error(
+                        line_of(self.ctx.text, span.start),
+                        &self.child_key(key),
+                        "must not be negative",
+                    ));
+                }
+                Ok(Some(v as usize))
+            }
+            other => Err(self.type_error(&span, key, "a whole number", other)),
+        }
+    }
+
+    fn u32_opt(&self, key: &str) -> Result<Option<u32>, PerceiveError> {
+        Ok(self.usize(key)?.map(|v| v.min(u32::MAX as usize) as u32))
+    }
+
+    fn numbers(&self, key: &str, len: Option<usize>, whole: bool) -> Result<Option<Vec<f64>>, PerceiveError> {
+        let Some((span, value)) = self.entry(key) else { return Ok(None) };
+        let expected = match (len, whole) {
+            (Some(n), true) => format!("an array of {n} whole numbers"),
+            (Some(n), false) => format!("an array of {n} numbers"),
+            (None, _) => "an array of whole numbers".to_owned(),
+        };
+        let DeValue::Array(items) = value else { return Err(self.type_error(&span, key, &expected, value)) };
+        let mut out = Vec::with_capacity(items.len());
+        for item in items.iter() {
+            let item = item.get_ref();
+            if whole && !matches!(item, DeValue::Integer(_)) {
+                return Err(self.type_error(&span, key, &expected, item));
+            }
+            out.push(self.number(&span, key, item)?);
+        }
+        if len.is_some_and(|n| n != out.len()) || (whole && out.iter().any(|&v| v < 0.0)) {
+            return Err(self.ctx.error(
+                line_of(self.ctx.text, span.start),
+                &self.child_key(key),
+                &format!("expected {expected}"),
+            ));
+        }
+        Ok(Some(out))
+    }
+
+    fn u32_pair(&self, key: &str) -> Result<Option<[u32; 2]>, PerceiveError> {
+        Ok(self.numbers(key, Some(2), true)?.map(|v| [v[0] as u32, v[1] as u32]))
+    }
+
+    fn u32_list(&self, key: &str) -> Result<Option<Vec<u32>>, PerceiveError> {
+        Ok(self.numbers(key, None, true)?.map(|v| v.into_iter().map(|x| x as u32).collect()))
+    }
+
+    fn f64_pair(&self, key: &str) -> Result<Option<[f64; 2]>, PerceiveError> {
+        Ok(self.numbers(key, Some(2), false)?.map(|v| [v[0], v[1]]))
+    }
+
+    fn f32_triple(&self, key: &str) -> Result<Option<[f32; 3]>, PerceiveError> {
+        Ok(self.numbers(key, Some(3), false)?.map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]))
+    }
+
+    /// Rejects keys nobody read.
+    fn finish(self) -> Result<(), PerceiveError> {
+        let used = self.used.borrow();
+        for (key, _) in self.table.iter() {
+            let name = key.get_ref().as_ref();
+            if !used.contains(name) {
+                let line = line_of(self.ctx.text, key.span().start);
+                let reason = if self.key.is_empty() {
+                    format!("unknown section; expected one of {}", Kind::ALL.map(Kind::name).join(", "))
+                } else {
+                    let known: Vec<&str> = used.iter().map(String::as_str).collect();
+                    format!("unknown key (this table takes: {})", known.join(", "))
+                };
+                return Err(self.ctx.error(line, &self.child_key(name), &reason));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Manifest, PerceiveError> {
+        Manifest::parse(text, Path::new("/m/models.toml"))
+    }
+
+    const MOVENET: &str = r#"
+[pose2d]
+family = "movenet-multipose"
+file = "movenet.onnx"
+[pose2d.input]
+size = [256, 192]
+layout = "nhwc"
+dtype = "i32"
+"#;
+
+    #[test]
+    fn reads_a_minimal_manifest_with_defaults() {
+        let m = parse(MOVENET).unwrap();
+        let spec = m.get(Kind::Pose2d).unwrap();
+        assert_eq!(spec.file, Path::new("/m/movenet.onnx"));
+        assert_eq!(spec.id, "movenet");
+        assert_eq!(spec.input.size, InputSize::Fixed(256, 192));
+        assert_eq!(spec.input.format.scale, 1.0);
+        assert_eq!(spec.family, Family::MovenetMultipose { output: None, min_score: 0.2 });
+    }
+
+    #[test]
+    fn unknown_key_names_key_and_line() {
+        let text = MOVENET.replace("dtype = \"i32\"", "dtype = \"i32\"\nmeen = [0, 0, 0]");
+        let e = parse(&text).unwrap_err().to_string();
+        assert!(e.contains("/m/models.toml:9: pose2d.input.meen: unknown key"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_and_bad_value_name_the_line() {
+        let e = parse(&MOVENET.replace("[256, 192]", "\"256x192\"")).unwrap_err().to_string();
+        assert!(
+            e.contains(":6: pose2d.input.size: expected an array of 2 whole numbers, found a string"),
+            "{e}"
+        );
+        let e = parse(&MOVENET.replace("\"nhwc\"", "\"hwc\"")).unwrap_err().to_string();
+        assert!(e.contains(":7: pose2d.input.layout: \"hwc\""), "{e}");
+        let e = parse(&MOVENET.replace("movenet-multipose", "openpose")).unwrap_err().to_string();
+        assert!(e.contains(":3: pose2d.family: \"openpose\" is not a pose2d family"), "{e}");
+        let e = parse(&format!("{MOVENET}\n[bodies]\nfile = \"x\"\n")).unwrap_err().to_string();
+        assert!(e.contains(":10: bodies: unknown section"), "{e}");
+        let e = parse("[pose2d\nfile=1").unwrap_err().to_string();
+        assert!(e.contains("models.toml:1: (syntax)"), "{e}");
+    }
+
+    #[test]
+    fn top_down_needs_its_box_source() {
+        let text = r#"
+[segment]
+family = "topdown-mask"
+file = "blazepose.onnx"
+boxes = "detector"
+[segment.input]
+size = [256, 256]
+"#;
+        let e = parse(text).unwrap_err().to_string();
+        assert!(e.contains(":2: segment.boxes: takes person boxes from [detector]"), "{e}");
+    }
+}

@@ -1,0 +1,292 @@
+//! Real-model tests with ../shared/models (MoveNet MultiPose, NanoDet, BlazePose). Skipped, with
+//! a message, when that folder is absent.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use image::RgbImage;
+use mocap::perceive::families::{FrameInput, FrameState, Grid, detector, pose, run_model};
+use mocap::perceive::manifest::{Family, Kind, Manifest};
+use mocap::perceive::model::Model;
+use mocap::perceive::preprocess::{Affine, TensorBatch};
+use mocap::perceive::{PerceiveConfig, RuntimeOptions, perceive};
+use serde_json::Value;
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn shared() -> Option<PathBuf> {
+    let dir = repo().join("../shared");
+    if dir.join("models/movenet-multipose.onnx").is_file() {
+        Some(dir)
+    } else {
+        eprintln!("skipped: {} has no real models", dir.display());
+        None
+    }
+}
+
+fn manifest() -> Manifest {
+    Manifest::load(&repo().join("models/real-models.toml")).expect("models/real-models.toml")
+}
+
+fn read_bin(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+}
+
+fn read_bin_i32(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    bytes.chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32).collect()
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol
+}
+
+fn load(kind: Kind) -> Model {
+    let manifest = manifest();
+    Model::load(manifest.get(kind).unwrap(), &RuntimeOptions::default()).unwrap()
+}
+
+#[test]
+fn movenet_golden_tensor_decodes_to_the_recorded_people() {
+    let Some(shared) = shared() else { return };
+    let expected = shared.join("models/expected/movenet-multipose");
+    let mut model = load(Kind::Pose2d);
+    let input = read_bin_i32(&expected.join("in_input.bin"));
+    let outputs = model.run(0, TensorBatch::from_values(vec![1, 384, 512, 3], input)).unwrap();
+    // The raw output is ORT's recorded output exactly.
+    let (_, raw) = outputs.get("keypoints").unwrap();
+    let golden = read_bin(&expected.join("out_output_0.bin"));
+    let worst = raw.data.iter().zip(&golden).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "raw output differs from the golden one by {worst}");
+    // 512x384 tensor from the 768x576 frame: tensor px × 1.5.
+    let to_video = Affine { sx: 1.5, sy: 1.5, ox: 0.0, oy: 0.0 };
+    let poses = pose::decode_movenet(&outputs, (512, 384), &to_video, 0.2).unwrap();
+    let decoded = json(&expected.join("decoded.json"));
+    let people = decoded["people"].as_array().unwrap();
+    assert_eq!(poses.len(), people.len());
+    for person in people {
+        let score = person["score"].as_f64().unwrap();
+        let bbox: Vec<f64> =
+            person["box_px_xyxy"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        // Scores tie to 1e-3, so each recorded person is matched by its box.
+        let distance = |p: &mocap::observe::Pose2d| {
+            (f64::from(p.bbox[0]) - bbox[0]).abs() + (f64::from(p.bbox[1]) - bbox[1]).abs()
+        };
+        let found = poses.iter().min_by(|a, b| distance(a).total_cmp(&distance(b))).unwrap();
+        assert!(close(f64::from(found.score), score, 1e-3), "score {} vs {score}", found.score);
+        for (got, want) in found.bbox.iter().zip(&bbox) {
+            assert!(close(f64::from(*got), *want, 0.11), "box {:?} vs {bbox:?}", found.bbox);
+        }
+        for (got, want) in found.keypoints.iter().zip(person["keypoints_px_xy_score"].as_array().unwrap()) {
+            let want: Vec<f64> = want.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            assert!(
+                close(f64::from(got[0]), want[0], 0.11) && close(f64::from(got[1]), want[1], 0.11),
+                "{got:?} vs {want:?}"
+            );
+            assert!(close(f64::from(got[2]), want[2], 1.1e-3));
+        }
+    }
+}
+
+#[test]
+fn nanodet_golden_tensor_decodes_to_the_recorded_people() {
+    let Some(shared) = shared() else { return };
+    let expected = shared.join("models/expected/nanodet");
+    let mut model = load(Kind::Detector);
+    let input = read_bin(&expected.join("in_input_1_0.bin"));
+    let outputs = model.run(0, TensorBatch::from_values(vec![1, 3, 416, 416], input)).unwrap();
+    let Family::Nanodet { strides, bins, class, min_score, iou } = &model.spec.family else { panic!() };
+    let names: Vec<String> = model.roles.iter().map(|(r, _)| r.clone()).collect();
+    let params = detector::NanodetParams {
+        strides,
+        bins: *bins,
+        class: *class,
+        min_score: *min_score,
+        iou: *iou,
+        names: &names,
+    };
+    let to_video = Affine { sx: 768.0 / 416.0, sy: 576.0 / 416.0, ox: 0.0, oy: 0.0 };
+    let boxes = detector::decode_nanodet(&outputs, &params, (416, 416), &to_video).unwrap();
+    let decoded = json(&expected.join("decoded.json"));
+    let people: Vec<&Value> =
+        decoded["detections"].as_array().unwrap().iter().filter(|d| d["class_id"] == 0).collect();
+    assert_eq!(boxes.len(), people.len(), "{boxes:?}");
+    for (found, want) in boxes.iter().zip(people) {
+        assert!(close(f64::from(found.score), want["score"].as_f64().unwrap(), 1e-3));
+        for (got, w) in found.bbox.iter().zip(want["box_px_xyxy"].as_array().unwrap()) {
+            assert!(close(*got, w.as_f64().unwrap(), 0.11), "{:?} vs {}", found.bbox, want["box_px_xyxy"]);
+        }
+    }
+}
+
+fn basketball(n: u32) -> RgbImage {
+    image::open(repo().join(format!("../shared/media/basketball{n}.png"))).unwrap().to_rgb8()
+}
+
+#[test]
+fn blazepose_masks_give_one_instance_per_person() {
+    let Some(_) = shared() else { return };
+    let mut pose2d = load(Kind::Pose2d);
+    let mut segment = load(Kind::Segment);
+    let image = basketball(1);
+    let grid = Grid::new((640, 480), 0.125);
+    let frame = FrameInput { index: 0, image: &image, video: (640, 480), grid, max_people: 8 };
+    let mut state = FrameState::default();
+    run_model(&mut pose2d, &frame, &mut state).unwrap();
+    run_model(&mut segment, &frame, &mut state).unwrap();
+    let poses = &state.detections.poses;
+    assert_eq!(poses.len(), 2, "MODELS.md: basketball1 at 256x192 holds 2 people: {poses:?}");
+    let labels = state.masks.expect("a label map");
+    assert_eq!(labels.dim(), (60, 80));
+    assert_eq!(state.detections.instances.len(), 2);
+    for (k, pose) in poses.iter().enumerate() {
+        // Instance k+1 is pose k's: most of its cells lie inside the pose's box (expanded a little).
+        let cells: Vec<(f64, f64)> = labels
+            .indexed_iter()
+            .filter(|(_, l)| **l as usize == k + 1)
+            .map(|((v, u), _)| grid.centre(u, v))
+            .collect();
+        assert!(cells.len() >= 20, "instance {} has only {} cells", k + 1, cells.len());
+        let [x0, y0, x1, y1] = pose.bbox.map(f64::from);
+        let (mx, my) = ((x1 - x0) * 0.1, (y1 - y0) * 0.1);
+        let inside = cells
+            .iter()
+            .filter(|(x, y)| *x >= x0 - mx && *x <= x1 + mx && *y >= y0 - my && *y <= y1 + my)
+            .count();
+        assert!(
+            inside as f64 >= 0.9 * cells.len() as f64,
+            "instance {}: {inside}/{} cells in its box",
+            k + 1,
+            cells.len()
+        );
+    }
+}
+
+#[test]
+fn perceive_writes_a_valid_cache_for_the_basketball_clip() {
+    let Some(shared) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("basketball.mkv");
+    let status = Command::new("ffmpeg")
+        .args(["-loglevel", "error", "-y", "-framerate", "5", "-start_number", "1", "-i"])
+        .arg(shared.join("media/basketball%d.png"))
+        .args(["-frames:v", "2", "-c:v", "ffv1", "-pix_fmt", "rgb24"])
+        .arg(&clip)
+        .status()
+        .expect("the ffmpeg CLI (scripts/setup.sh installs it)");
+    assert!(status.success());
+    let out = dir.path().join("obs");
+    let config = PerceiveConfig::default();
+    let summary = perceive(&clip, &manifest(), &out, &config).unwrap();
+    eprintln!("{summary}");
+    assert_eq!(summary.frames, 2);
+    let cache = mocap::observe::read_cache(&out).unwrap();
+    assert_eq!((cache.meta.width, cache.meta.height), (640, 480));
+    assert_eq!(cache.detections.len(), 2);
+    let models = &cache.meta.models;
+    assert_eq!(models.pose2d.as_ref().unwrap().id, "movenet-multipose");
+    assert_eq!(
+        models.segment.as_ref().unwrap().sha256.as_deref(),
+        Some("b6caea86121ef2a7625420d1be54f8ca1c1cf9e6dc9d261d879b5f361c3259b1")
+    );
+    let timings = &cache.meta.extra["perception"]["timings_ms_per_frame"];
+    assert_eq!(timings.as_array().unwrap().len(), 3, "{timings}");
+    assert!(timings[1]["infer_ms"].as_f64().unwrap() > 0.0);
+    let masks = cache.masks.as_ref().unwrap();
+    assert_eq!(masks.dim(), (2, 60, 80));
+    for (t, frame) in cache.detections.iter().enumerate() {
+        assert_eq!(frame.poses.len(), 2, "frame {t}");
+        assert_eq!(frame.instances.len(), 2, "frame {t}");
+    }
+    // Tracked-looking: each person moves little between the two consecutive frames.
+    for p in &cache.detections[0].poses {
+        let centre = |b: [f32; 4]| ((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0);
+        let (x, y) = centre(p.bbox);
+        let nearest = cache.detections[1]
+            .poses
+            .iter()
+            .map(|q| {
+                let (qx, qy) = centre(q.bbox);
+                ((qx - x).powi(2) + (qy - y).powi(2)).sqrt()
+            })
+            .fold(f32::INFINITY, f32::min);
+        assert!(nearest < 30.0, "a person jumped {nearest} px between consecutive frames");
+    }
+}
+
+/// Throughput of MoveNet-multipose + BlazePose masks (and NanoDet) on this machine:
+/// `cargo test --release --test perceive_real -- --ignored --nocapture throughput`.
+#[test]
+#[ignore = "a timing run, not a check"]
+fn throughput() {
+    let Some(shared) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("basketball-loop.mkv");
+    // 40 frames: the two basketball frames alternating.
+    let status = Command::new("ffmpeg")
+        .args([
+            "-loglevel",
+            "error",
+            "-y",
+            "-stream_loop",
+            "19",
+            "-framerate",
+            "25",
+            "-start_number",
+            "1",
+            "-i",
+        ])
+        .arg(shared.join("media/basketball%d.png"))
+        .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"])
+        .arg(&clip)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let manifest = manifest();
+    for kinds in [vec![Kind::Pose2d, Kind::Segment], vec![Kind::Detector, Kind::Pose2d, Kind::Segment]] {
+        let mut m = manifest.clone();
+        m.models.retain(|spec| kinds.contains(&spec.kind));
+        let summary = perceive(&clip, &m, &dir.path().join("obs"), &PerceiveConfig::default()).unwrap();
+        println!("{summary}");
+    }
+}
+
+#[test]
+fn nanodet_boxes_and_blazepose_landmarks_give_top_down_poses() {
+    let Some(_) = shared() else { return };
+    let manifest = Manifest::load(&repo().join("models/detector-topdown-pose.toml")).unwrap();
+    let mut models: Vec<Model> =
+        manifest.models.iter().map(|s| Model::load(s, &RuntimeOptions::default()).unwrap()).collect();
+    let image = basketball(1);
+    let frame = FrameInput {
+        index: 0,
+        image: &image,
+        video: (640, 480),
+        grid: Grid::new((640, 480), 0.125),
+        max_people: 8,
+    };
+    let mut state = FrameState::default();
+    for model in &mut models {
+        run_model(model, &frame, &mut state).unwrap();
+    }
+    assert_eq!(state.boxes.len(), 2, "{:?}", state.boxes);
+    assert_eq!(state.detections.poses.len(), 2);
+    assert_eq!(state.detections.instances.len(), 2);
+    for (pose, person) in state.detections.poses.iter().zip(&state.boxes) {
+        // Landmarks can reach past a loose detector box, not past the crop the model saw.
+        let [x0, y0, x1, y1] = mocap::perceive::preprocess::square_around(person.bbox, 1.25);
+        let (nose, ankle) = (pose.keypoints[0], pose.keypoints[15]);
+        assert!(nose[1] < ankle[1], "the nose is above the ankle: {pose:?}");
+        for k in [nose, ankle] {
+            let (x, y) = (f64::from(k[0]), f64::from(k[1]));
+            assert!(x > x0 && x < x1 && y > y0 && y < y1, "{k:?} outside the crop of {:?}", person.bbox);
+        }
+    }
+}
