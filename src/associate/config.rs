@@ -22,7 +22,9 @@ pub struct AssociateConfig {
     /// Least keypoint similarity (OKS-like, in [0, 1]) for a pose to continue a track. Ours: 0.2.
     pub min_similarity: f64,
     /// Per frame a track has gone unseen, its keypoint tolerance grows by this fraction of
-    /// itself, because the constant-velocity prediction drifts. Ours: 0.2.
+    /// itself, because the constant-velocity prediction drifts. The wider tolerance only gates:
+    /// a match is weighted by its similarity divided by the tolerance factor squared, so that an
+    /// unseen track never outbids a fresh one for the same pose. Ours: 0.2.
     pub gap_tolerance_growth: f64,
     /// A track unseen for more frames than this ends; within it, a pose can re-join it (an
     /// occlusion). Ours: 30 (about a second).
@@ -30,6 +32,23 @@ pub struct AssociateConfig {
     /// Weight of the old velocity when a track's velocity (pixels per frame) is updated.
     /// Reference: 0.5.
     pub velocity_momentum: f64,
+    /// A pose left over after matching that is at least this similar (keypoint similarity at
+    /// the matched pose's scale) to a pose already matched or started in the same frame is a
+    /// duplicate detection of that person: it starts no track and counts as rejected. Ours: 0.7.
+    pub duplicate_similarity: f64,
+    /// Tracks that end and tracks that start later are stitched (a second, offline pass with
+    /// Hungarian assignment) when at most this many frames lie between them and the end,
+    /// carried on by its velocity, is similar enough (`min_similarity`) to the start, or the
+    /// start carried back by its velocity to the end. Ours: 60 (2 s at 30 fps).
+    pub max_stitch_gap_frames: usize,
+    /// The keypoint tolerance of a stitch grows by this fraction of itself per frame between
+    /// the two tracks: smaller than `gap_tolerance_growth`, as both sides' velocities are known
+    /// from several frames. Ours: 0.1.
+    pub stitch_tolerance_growth: f64,
+    /// Poses matched to a track left/right mirrored (the detector swapped the sides: the mirrored
+    /// pose is clearly more like the track's prediction than the pose as detected) are given to
+    /// the person mirrored back, so left is left throughout. Ours: true.
+    pub unswap_left_right: bool,
     /// Tracks observed in fewer than this fraction of the video's frames are dropped (false
     /// detections, passers-by). Reference: 1/8.
     pub min_track_fraction: f64,
@@ -78,6 +97,10 @@ impl Default for AssociateConfig {
             gap_tolerance_growth: 0.2,
             max_gap_frames: 30,
             velocity_momentum: 0.5,
+            duplicate_similarity: 0.7,
+            max_stitch_gap_frames: 60,
+            stitch_tolerance_growth: 0.1,
+            unswap_left_right: true,
             min_track_fraction: 1.0 / 8.0,
             max_body_distance: 0.3,
             betas_max_distance: 0.15,

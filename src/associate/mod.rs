@@ -10,7 +10,8 @@
 //! ```
 //!
 //! * `poses`: which 2D poses count (confident keypoints, size);
-//! * `tracker`: the online tracker (tracker ids, OKS + constant velocity + Hungarian, gaps);
+//! * `tracker`: the tracker (tracker ids, swap-tolerant OKS + constant velocity + Hungarian, gaps,
+//!   duplicates), then stitching of tracks whose end and start agree;
 //! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
 //! * `masks`: instance max-vote and mask morphology;
 //! * `refine`: smoothing, filling frames without observations, β̂;
@@ -61,17 +62,25 @@ pub fn associate(
 
     // 1. Track; keep the tracks seen often enough.
     let (candidates, poses_rejected) = poses::candidates(obs, config)?;
-    let all_tracks = tracker::track(&candidates, config);
+    let tracking = tracker::track(&candidates, config);
+    let (all_tracks, poses_rejected) = (tracking.tracks, poses_rejected + tracking.duplicates);
     let min_frames = ((config.min_track_fraction * num_frames as f64).ceil() as usize).max(1);
     let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);
     let observed: Vec<Observed> = kept
         .iter()
         .map(|track| {
             let mut frames: Observed = vec![None; num_frames];
-            for &(frame, index) in &track.detections {
-                // Every detection of a track is one of that frame's candidates.
-                let candidate = candidates[frame].iter().find(|c| c.index == index);
-                frames[frame] = candidate.map(|c| (index, c.keypoints));
+            for (i, &(frame, index)) in track.detections.iter().enumerate() {
+                // Left/right swaps of the detector mirrored back, if so configured.
+                let keypoints = if config.unswap_left_right {
+                    track.keypoints[i]
+                } else {
+                    candidates[frame]
+                        .iter()
+                        .find(|c| c.index == index)
+                        .map_or(track.keypoints[i], |c| c.keypoints)
+                };
+                frames[frame] = Some((index, keypoints));
             }
             frames
         })

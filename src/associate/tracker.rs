@@ -1,4 +1,4 @@
-//! The 2D pose tracker: online, frame by frame, one track per person.
+//! The 2D pose tracker: online, frame by frame, then an offline stitching pass.
 //!
 //! Per frame:
 //! 1. a pose carrying a tracker id that a track already holds continues that track (the pose
@@ -7,7 +7,15 @@
 //!    `max_gap_frames`) are paired by Hungarian assignment on a keypoint similarity to each
 //!    track's constant-velocity prediction, gated by `min_similarity`; a pair after a gap is a
 //!    re-association (an occlusion bridged);
-//! 3. every pose left over starts a track.
+//! 3. every pose left over starts a track, unless it duplicates a pose of this frame already
+//!    matched or started (two detections of one person).
+//!
+//! Then tracks are stitched: a track's end and a later track's start (at most
+//! `max_stitch_gap_frames` apart) are paired by Hungarian assignment on the similarity of the
+//! end carried forward by its velocity to the start (or the start carried back to the end), and
+//! paired tracks are joined. This repairs what the greedy online pass cannot: a track born
+//! because one pose looked unlike its person (an odd pose, an occlusion) while the person's
+//! track waited, and gaps longer than `max_gap_frames`.
 //!
 //! The similarity is COCO's object keypoint similarity made confidence-aware:
 //!
@@ -16,8 +24,14 @@
 //! ```
 //!
 //! over keypoints confident in both the prediction and the pose; d_j is the pixel distance, a the
-//! area of the track's keypoint extent (pixels²), σ_j COCO's per-keypoint sigmas, and g =
+//! area of the track's keypoint extent (pixels², a slowly decaying maximum over its recent poses,
+//! so a partly hidden pose does not shrink it at once), σ_j COCO's per-keypoint sigmas, and g =
 //! 1 + growth · (frames unseen) widens the tolerance while the prediction drifts through a gap.
+//! g only widens the gate: a pair weighs OKS / g², the peak of a wider likelihood being lower,
+//! so a track unseen for a while never outbids a fresh one (two tracks would otherwise take
+//! turns on one person). The similarity is left/right-swap tolerant: it is the larger of the
+//! pose's and its mirror image's (detectors swap the sides of a pose now and then), and the
+//! track goes on with the pose in the orientation that matched.
 
 use std::collections::HashMap;
 
@@ -31,35 +45,69 @@ const COCO_SIGMAS: [f64; 17] = [
     0.089, 0.089,
 ];
 
+/// COCO-17 with left and right exchanged.
+const MIRROR: [usize; 17] = [0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15];
+
+/// The mirrored pose must beat the pose as detected by this much similarity to count as a
+/// left/right swap (side views are about as similar either way and stay as detected).
+const SWAP_MARGIN: f64 = 0.05;
+
+/// A keypoint unseen for more frames than this is left out of a track's prediction (its last
+/// position says little any more).
+const TEMPLATE_AGE: usize = 15;
+
+/// Detections at either end of a track from which its velocity is estimated for stitching.
+const VELOCITY_WINDOW: usize = 10;
+
 /// What the tracker found for one track.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct TrackRecord {
     /// (frame, index of the pose in that frame's `poses`), in frame order.
     pub detections: Vec<(usize, usize)>,
+    /// Per detection: the pose's keypoints, mirrored back if the detector swapped left and right.
+    pub keypoints: Vec<Keypoints>,
+    /// Per detection: whether the pose was mirrored (a left/right swap of the detector).
+    pub mirrored: Vec<bool>,
     /// The pose model's tracker ids seen on this track, in order of first appearance.
     pub source_tracks: Vec<u64>,
     /// How often the track was re-joined after frames unseen.
     pub gaps_bridged: usize,
 }
 
+/// The tracks, ordered by their first frame, and the poses dropped as duplicates.
+pub(crate) struct Tracking {
+    pub tracks: Vec<TrackRecord>,
+    pub duplicates: usize,
+}
+
 struct Track {
     record: TrackRecord,
-    last: Keypoints,
+    /// Per keypoint, its last confident observation (confidence 0 if none) and the frame it
+    /// was seen in: the person as last seen, also the parts that are hidden now.
+    template: Keypoints,
+    seen: [usize; 17],
     last_frame: usize,
     /// Image motion of the whole pose, pixels per frame.
     velocity: [f64; 2],
 }
 
 impl Track {
-    fn start(frame: usize, candidate: &Candidate) -> Self {
+    fn start(frame: usize, candidate: &Candidate, config: &AssociateConfig) -> Self {
         let mut track = Self {
-            record: TrackRecord { detections: Vec::new(), source_tracks: Vec::new(), gaps_bridged: 0 },
-            last: candidate.keypoints,
+            record: TrackRecord {
+                detections: Vec::new(),
+                keypoints: Vec::new(),
+                mirrored: Vec::new(),
+                source_tracks: Vec::new(),
+                gaps_bridged: 0,
+            },
+            template: [[0.0; 3]; 17],
+            seen: [frame; 17],
             last_frame: frame,
             velocity: [0.0; 2],
         };
-        track.record.detections.push((frame, candidate.index));
-        track.note_source(candidate.source_track);
+        track.remember(frame, &candidate.keypoints, config);
+        track.push(frame, candidate, false);
         track
     }
 
@@ -67,32 +115,61 @@ impl Track {
         frame - self.last_frame - 1
     }
 
-    /// The last pose moved on by the velocity to `frame`.
-    fn predict(&self, frame: usize) -> Keypoints {
-        let steps = (frame - self.last_frame) as f64;
-        let (dx, dy) = ((self.velocity[0] * steps) as f32, (self.velocity[1] * steps) as f32);
-        self.last.map(|[x, y, c]| [x + dx, y + dy, c])
+    fn tolerance(&self, frame: usize, config: &AssociateConfig) -> f64 {
+        1.0 + config.gap_tolerance_growth * self.frames_unseen(frame) as f64
     }
 
-    fn update(&mut self, frame: usize, candidate: &Candidate, config: &AssociateConfig) {
-        let steps = (frame - self.last_frame) as f64;
-        if let Some([dx, dy]) = mean_displacement(&self.last, &candidate.keypoints, config.joint_confidence) {
-            let measured = [dx / steps, dy / steps];
+    /// Every keypoint seen within `TEMPLATE_AGE` frames, moved on by the velocity to `frame`.
+    fn predict(&self, frame: usize) -> Keypoints {
+        std::array::from_fn(|j| {
+            let [x, y, c] = self.template[j];
+            let age = frame - self.seen[j];
+            if age > TEMPLATE_AGE {
+                return [x, y, 0.0];
+            }
+            let steps = age as f64;
+            [x + (self.velocity[0] * steps) as f32, y + (self.velocity[1] * steps) as f32, c]
+        })
+    }
+
+    fn remember(&mut self, frame: usize, keypoints: &Keypoints, config: &AssociateConfig) {
+        for (j, k) in keypoints.iter().enumerate().filter(|(_, k)| k[2] > config.joint_confidence) {
+            self.template[j] = *k;
+            self.seen[j] = frame;
+        }
+    }
+
+    fn update(&mut self, frame: usize, candidate: &Candidate, mirror: bool, config: &AssociateConfig) {
+        let keypoints = oriented(&candidate.keypoints, mirror);
+        // Per keypoint seen before, its motion since, over the frames since.
+        let (mut motion, mut n) = ([0.0; 2], 0usize);
+        for (j, (k, t)) in keypoints.iter().zip(&self.template).enumerate() {
+            if k[2] > config.joint_confidence && t[2] > config.joint_confidence {
+                let steps = (frame - self.seen[j]) as f64;
+                motion[0] += f64::from(k[0] - t[0]) / steps;
+                motion[1] += f64::from(k[1] - t[1]) / steps;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            let measured = motion.map(|m| m / n as f64);
             // The first measurement replaces the initial guess of "still".
             let m = if self.record.detections.len() == 1 { 0.0 } else { config.velocity_momentum };
             self.velocity = [0, 1].map(|i| m * self.velocity[i] + (1.0 - m) * measured[i]);
         }
-        if steps > 1.0 {
+        if frame - self.last_frame > 1 {
             self.record.gaps_bridged += 1;
         }
-        self.last = candidate.keypoints;
+        self.remember(frame, &keypoints, config);
         self.last_frame = frame;
-        self.record.detections.push((frame, candidate.index));
-        self.note_source(candidate.source_track);
+        self.push(frame, candidate, mirror);
     }
 
-    fn note_source(&mut self, source: Option<u64>) {
-        if let Some(id) = source
+    fn push(&mut self, frame: usize, candidate: &Candidate, mirror: bool) {
+        self.record.detections.push((frame, candidate.index));
+        self.record.keypoints.push(oriented(&candidate.keypoints, mirror));
+        self.record.mirrored.push(mirror);
+        if let Some(id) = candidate.source_track
             && !self.record.source_tracks.contains(&id)
         {
             self.record.source_tracks.push(id);
@@ -100,14 +177,15 @@ impl Track {
     }
 }
 
-/// Tracks the candidate poses of every frame (`frames[t]`), returning every track, short ones
-/// included, ordered by their first frame.
-pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Vec<TrackRecord> {
+/// Tracks the candidate poses of every frame (`frames[t]`): the online pass, then stitching.
+pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Tracking {
     let mut tracks: Vec<Track> = Vec::new();
     let mut by_source: HashMap<u64, usize> = HashMap::new();
+    let mut duplicates = 0;
     for (frame, candidates) in frames.iter().enumerate() {
         let mut track_taken = vec![false; tracks.len()];
-        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        // (track, candidate, mirrored)
+        let mut pairs: Vec<(usize, usize, bool)> = Vec::new();
         let mut open: Vec<usize> = Vec::new();
 
         // 1. Tracker ids from the pose model. Should several poses of one frame name the same
@@ -122,14 +200,17 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Vec<
         for (t, claimants) in claims {
             let track = &tracks[t];
             let predicted = track.predict(frame);
-            let area = extent_area(&track.last, config.joint_confidence);
-            let likeness = |&k: &usize| similarity(&predicted, &candidates[k].keypoints, area, 1.0, config);
-            let best =
-                claimants.iter().copied().max_by(|a, b| likeness(a).total_cmp(&likeness(b)).then(b.cmp(a)));
+            let area = extent_area(&predicted, config.joint_confidence);
+            let likeness =
+                |&k: &usize| oriented_similarity(&predicted, &candidates[k].keypoints, area, 1.0, config);
+            let best = claimants
+                .iter()
+                .copied()
+                .max_by(|a, b| likeness(a).0.total_cmp(&likeness(b).0).then(b.cmp(a)));
             for k in claimants {
                 if Some(k) == best {
                     track_taken[t] = true;
-                    pairs.push((t, k));
+                    pairs.push((t, k, likeness(&k).1));
                 } else {
                     open.push(k);
                 }
@@ -141,34 +222,44 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Vec<
         let live: Vec<usize> = (0..tracks.len())
             .filter(|&t| !track_taken[t] && tracks[t].frames_unseen(frame) <= config.max_gap_frames)
             .collect();
-        let weights: Vec<Vec<f64>> = live
+        let scored: Vec<Vec<(f64, bool)>> = live
             .iter()
             .map(|&t| {
                 let track = &tracks[t];
                 let predicted = track.predict(frame);
-                let area = extent_area(&track.last, config.joint_confidence);
-                let tolerance = 1.0 + config.gap_tolerance_growth * track.frames_unseen(frame) as f64;
+                let area = extent_area(&predicted, config.joint_confidence);
+                let tolerance = track.tolerance(frame, config);
                 open.iter()
                     .map(|&k| {
-                        let s = similarity(&predicted, &candidates[k].keypoints, area, tolerance, config);
-                        if s >= config.min_similarity { s } else { 0.0 }
+                        let (s, mirror) = oriented_similarity(
+                            &predicted,
+                            &candidates[k].keypoints,
+                            area,
+                            tolerance,
+                            config,
+                        );
+                        (if s >= config.min_similarity { s / (tolerance * tolerance) } else { 0.0 }, mirror)
                     })
                     .collect()
             })
             .collect();
-        let mut candidate_taken = vec![false; candidates.len()];
+        let weights: Vec<Vec<f64>> = scored.iter().map(|row| row.iter().map(|w| w.0).collect()).collect();
         for (row, column) in assign(&weights).into_iter().enumerate() {
             if let Some(column) = column {
-                pairs.push((live[row], open[column]));
+                pairs.push((live[row], open[column], scored[row][column].1));
             }
         }
-        for &(_, k) in &pairs {
+        let mut candidate_taken = vec![false; candidates.len()];
+        for &(_, k, _) in &pairs {
             candidate_taken[k] = true;
         }
 
         // Updates after all predictions were made from the previous frame's state.
-        for (t, k) in pairs {
-            tracks[t].update(frame, &candidates[k], config);
+        let mut present: Vec<(Keypoints, f64)> = Vec::new();
+        for (t, k, mirror) in pairs {
+            tracks[t].update(frame, &candidates[k], mirror, config);
+            let keypoints = oriented(&candidates[k].keypoints, mirror);
+            present.push((keypoints, extent_area(&keypoints, config.joint_confidence)));
             // An id keeps the track it first named: a second pose with the same id in one
             // frame (a pose-model glitch) must not take it over.
             if let Some(id) = candidates[k].source_track {
@@ -176,15 +267,184 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Vec<
             }
         }
 
-        // 3. Births.
+        // 3. Births, but not of a second detection of someone already present.
         for (_, candidate) in candidates.iter().enumerate().filter(|&(k, _)| !candidate_taken[k]) {
+            let duplicate = candidate.source_track.is_none()
+                && present.iter().any(|(keypoints, area)| {
+                    oriented_similarity(keypoints, &candidate.keypoints, *area, 1.0, config).0
+                        >= config.duplicate_similarity
+                });
+            if duplicate {
+                duplicates += 1;
+                continue;
+            }
             if let Some(id) = candidate.source_track {
                 by_source.entry(id).or_insert(tracks.len());
             }
-            tracks.push(Track::start(frame, candidate));
+            present.push((candidate.keypoints, extent_area(&candidate.keypoints, config.joint_confidence)));
+            tracks.push(Track::start(frame, candidate, config));
         }
     }
-    tracks.into_iter().map(|t| t.record).collect()
+    let records: Vec<TrackRecord> = tracks.into_iter().map(|t| t.record).collect();
+    Tracking { tracks: stitch(records, config), duplicates }
+}
+
+/// One end of a track, as stitching sees it.
+struct End {
+    frame: usize,
+    /// Per keypoint, its observation nearest the end within the window, moved by the velocity
+    /// to `frame`.
+    keypoints: Keypoints,
+    /// Pixels per frame, forward in time.
+    velocity: [f64; 2],
+    /// Whether the velocity is measured over a few frames at least.
+    moving: bool,
+    area: f64,
+}
+
+/// The first (`first`) or last detections' pose, velocity and scale.
+fn end_of(record: &TrackRecord, first: bool, config: &AssociateConfig) -> End {
+    let n = record.detections.len();
+    let window = VELOCITY_WINDOW.min(n);
+    let range = if first { 0..window } else { n - window..n };
+    let (mut motion, mut steps) = ([0.0; 2], 0.0);
+    for i in range.clone().skip(1) {
+        if let Some([dx, dy]) =
+            mean_displacement(&record.keypoints[i - 1], &record.keypoints[i], config.joint_confidence)
+        {
+            motion[0] += dx;
+            motion[1] += dy;
+            steps += (record.detections[i].0 - record.detections[i - 1].0) as f64;
+        }
+    }
+    let velocity = if steps > 0.0 { motion.map(|m| m / steps) } else { [0.0; 2] };
+    let frame = record.detections[if first { 0 } else { n - 1 }].0;
+    // Nearest the end first, so the first confident observation of a keypoint is the one kept.
+    let order: Vec<usize> = if first { range.collect() } else { range.rev().collect() };
+    let mut keypoints = [[0.0f32; 3]; 17];
+    for &i in &order {
+        let steps = frame as f64 - record.detections[i].0 as f64;
+        for (j, k) in record.keypoints[i].iter().enumerate() {
+            if keypoints[j][2] <= config.joint_confidence && k[2] > config.joint_confidence {
+                keypoints[j] =
+                    [k[0] + (velocity[0] * steps) as f32, k[1] + (velocity[1] * steps) as f32, k[2]];
+            }
+        }
+    }
+    let area = extent_area(&keypoints, config.joint_confidence);
+    End { frame, keypoints, velocity, moving: steps >= 3.0, area }
+}
+
+/// The offline pass of the module documentation: joins tracks whose end and start agree.
+fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig) -> Vec<TrackRecord> {
+    let ends: Vec<End> = records.iter().map(|r| end_of(r, false, config)).collect();
+    let starts: Vec<End> = records.iter().map(|r| end_of(r, true, config)).collect();
+    // weights[i][j]: track i's end followed by track j's start; and whether j is mirrored to i.
+    let scored: Vec<Vec<(f64, bool)>> = ends
+        .iter()
+        .map(|end| {
+            starts
+                .iter()
+                .map(|start| {
+                    if start.frame <= end.frame || start.frame - end.frame - 1 > config.max_stitch_gap_frames
+                    {
+                        return (0.0, false);
+                    }
+                    let steps = (start.frame - end.frame) as f64;
+                    let tolerance = 1.0 + config.stitch_tolerance_growth * (steps - 1.0);
+                    let area = end.area.max(start.area);
+                    let forward = shifted(&end.keypoints, end.velocity, steps);
+                    let ahead = oriented_similarity(&forward, &start.keypoints, area, tolerance, config);
+                    let backward = shifted(&start.keypoints, start.velocity, -steps);
+                    let behind = oriented_similarity(&end.keypoints, &backward, area, tolerance, config);
+                    let (s, mirror) = if ahead.0 >= behind.0 { ahead } else { behind };
+                    // Velocities must agree too (people crossing move apart), the more loosely
+                    // the longer the gap: σ = 2 % of the person's scale per frame, growing.
+                    let agreement = if end.moving && start.moving {
+                        let dv2 = (end.velocity[0] - start.velocity[0]).powi(2)
+                            + (end.velocity[1] - start.velocity[1]).powi(2);
+                        let sigma = 0.02 * area.sqrt() * tolerance;
+                        (-dv2 / (2.0 * sigma * sigma)).exp()
+                    } else {
+                        1.0
+                    };
+                    let s = s * agreement;
+                    (if s >= config.min_similarity { s / (tolerance * tolerance) } else { 0.0 }, mirror)
+                })
+                .collect()
+        })
+        .collect();
+    let weights: Vec<Vec<f64>> = scored.iter().map(|row| row.iter().map(|w| w.0).collect()).collect();
+    let mut next: Vec<Option<(usize, bool)>> = vec![None; records.len()];
+    let mut has_previous = vec![false; records.len()];
+    for (i, j) in assign(&weights).into_iter().enumerate() {
+        if let Some(j) = j {
+            next[i] = Some((j, scored[i][j].1));
+            has_previous[j] = true;
+        }
+    }
+    // Chains run forward in time (every link starts after it ends), so they have no cycles.
+    let mut slots: Vec<Option<TrackRecord>> = records.into_iter().map(Some).collect();
+    let mut out: Vec<TrackRecord> = Vec::new();
+    for head in 0..slots.len() {
+        if has_previous[head] {
+            continue;
+        }
+        let mut joined = slots[head].take().expect("each track is in one chain");
+        let (mut link, mut flip) = (next[head], false);
+        while let Some((j, mirror)) = link {
+            let part = slots[j].take().expect("each track is in one chain");
+            flip ^= mirror;
+            let gap = part.detections[0].0 - joined.detections.last().expect("tracks are not empty").0;
+            joined.gaps_bridged += part.gaps_bridged + usize::from(gap > 1);
+            joined.detections.extend(part.detections);
+            joined.keypoints.extend(part.keypoints.iter().map(|k| oriented(k, flip)));
+            joined.mirrored.extend(part.mirrored.iter().map(|&m| m ^ flip));
+            for id in part.source_tracks {
+                if !joined.source_tracks.contains(&id) {
+                    joined.source_tracks.push(id);
+                }
+            }
+            link = next[j];
+        }
+        // A track that began on a swapped pose has it the wrong way round throughout.
+        if 2 * joined.mirrored.iter().filter(|&&m| m).count() > joined.mirrored.len() {
+            joined.keypoints.iter_mut().for_each(|k| *k = mirrored(k));
+            joined.mirrored.iter_mut().for_each(|m| *m = !*m);
+        }
+        out.push(joined);
+    }
+    out.sort_by_key(|r| r.detections[0].0);
+    out
+}
+
+/// `keypoints` moved by `velocity` (pixels per frame) over `steps` frames.
+fn shifted(keypoints: &Keypoints, velocity: [f64; 2], steps: f64) -> Keypoints {
+    let (dx, dy) = ((velocity[0] * steps) as f32, (velocity[1] * steps) as f32);
+    keypoints.map(|[x, y, c]| [x + dx, y + dy, c])
+}
+
+/// The pose with left and right exchanged.
+fn mirrored(keypoints: &Keypoints) -> Keypoints {
+    std::array::from_fn(|j| keypoints[MIRROR[j]])
+}
+
+fn oriented(keypoints: &Keypoints, mirror: bool) -> Keypoints {
+    if mirror { mirrored(keypoints) } else { *keypoints }
+}
+
+/// The similarity of `pose` to `predicted` as detected or left/right mirrored, whichever is
+/// clearly higher (see [`SWAP_MARGIN`]), and whether it is the mirrored one.
+pub(crate) fn oriented_similarity(
+    predicted: &Keypoints,
+    pose: &Keypoints,
+    area_px2: f64,
+    tolerance: f64,
+    config: &AssociateConfig,
+) -> (f64, bool) {
+    let direct = similarity(predicted, pose, area_px2, tolerance, config);
+    let swapped = similarity(predicted, &mirrored(pose), area_px2, tolerance, config);
+    if swapped > direct + SWAP_MARGIN { (swapped, true) } else { (direct, false) }
 }
 
 /// The confidence-aware OKS of the module documentation; 0 with fewer than two keypoints
@@ -264,7 +524,7 @@ mod tests {
                 vec![candidate(0, 100.0 + t as f32, Some(id)), candidate(1, 600.0, Some(3))]
             })
             .collect();
-        let tracks = track(&frames, &c);
+        let tracks = track(&frames, &c).tracks;
         assert_eq!(tracks.len(), 2);
         assert_eq!(tracks[0].source_tracks, vec![7, 8]);
         assert_eq!(tracks[0].detections.len(), 10);
@@ -278,9 +538,83 @@ mod tests {
             (0..6).map(|t| vec![candidate(0, 100.0 + t as f32, Some(7))]).collect();
         // Frame 2: a ghost far away carries the same id, listed first.
         frames[2] = vec![candidate(0, 900.0, Some(7)), candidate(1, 102.0, Some(7))];
-        let tracks = track(&frames, &c);
+        let tracks = track(&frames, &c).tracks;
         assert_eq!(tracks.len(), 2);
         assert_eq!(tracks[0].detections, vec![(0, 0), (1, 0), (2, 1), (3, 0), (4, 0), (5, 0)]);
         assert_eq!(tracks[1].detections, vec![(2, 0)]);
+    }
+
+    /// A pose facing the camera: its left on the image's right, so mirroring moves keypoints.
+    fn facing(x: f32) -> Keypoints {
+        std::array::from_fn(|j| {
+            let side = if j == 0 {
+                0.0
+            } else if j % 2 == 1 {
+                1.0
+            } else {
+                -1.0
+            };
+            [x + 20.0 * side, 100.0 + 12.0 * j as f32, 0.9]
+        })
+    }
+
+    #[test]
+    fn a_left_right_swapped_pose_still_matches_and_is_mirrored_back() {
+        let c = AssociateConfig::default();
+        let p = facing(100.0);
+        let area = extent_area(&p, c.joint_confidence);
+        assert!(similarity(&p, &mirrored(&p), area, 1.0, &c) < c.min_similarity);
+        assert_eq!(oriented_similarity(&p, &mirrored(&p), area, 1.0, &c), (1.0, true));
+        let frames: Vec<Vec<Candidate>> = (0..8)
+            .map(|t| {
+                let k = facing(100.0 + t as f32);
+                let k = if t == 4 { mirrored(&k) } else { k };
+                vec![Candidate { index: 0, keypoints: k, source_track: None }]
+            })
+            .collect();
+        let tracks = track(&frames, &c).tracks;
+        assert_eq!(tracks.len(), 1);
+        assert_eq!(tracks[0].mirrored, vec![false, false, false, false, true, false, false, false]);
+        assert_eq!(tracks[0].keypoints[4], facing(104.0));
+    }
+
+    #[test]
+    fn tracks_broken_by_an_odd_pose_are_stitched_and_duplicates_start_none() {
+        let c = AssociateConfig::default();
+        let frames: Vec<Vec<Candidate>> = (0..40)
+            .map(|t| {
+                let x = 100.0 + 2.0 * t as f32;
+                match t {
+                    // Three frames unseen.
+                    20..=22 => vec![],
+                    // Two detections of the one person.
+                    30 => vec![candidate(0, x, None), candidate(1, x + 1.0, None)],
+                    _ => vec![candidate(0, x, None)],
+                }
+            })
+            .collect();
+        let tracking = track(&frames, &c);
+        assert_eq!(tracking.tracks.len(), 1);
+        assert_eq!(tracking.duplicates, 1);
+        assert_eq!(tracking.tracks[0].detections.len(), 37);
+        // Beyond max_gap_frames the online pass ends the track; stitching joins it again.
+        let gap = c.max_gap_frames + 10;
+        let frames: Vec<Vec<Candidate>> = (0..40 + gap)
+            .map(|t| {
+                if (20..20 + gap).contains(&t) { vec![] } else { vec![candidate(0, 100.0 + t as f32, None)] }
+            })
+            .collect();
+        let tracks = track(&frames, &AssociateConfig::default()).tracks;
+        assert_eq!(tracks.len(), 1);
+        assert_eq!(tracks[0].gaps_bridged, 1);
+        // Not when the two ends disagree.
+        let frames: Vec<Vec<Candidate>> = (0..40 + gap)
+            .map(|t| match t {
+                _ if (20..20 + gap).contains(&t) => vec![],
+                _ if t < 20 => vec![candidate(0, 100.0 + t as f32, None)],
+                _ => vec![candidate(0, 700.0, None)],
+            })
+            .collect();
+        assert_eq!(track(&frames, &AssociateConfig::default()).tracks.len(), 2);
     }
 }

@@ -94,7 +94,8 @@ pub struct PersonCounts {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counts {
     pub poses: usize,
-    /// Poses with too few confident keypoints or too small.
+    /// Poses with too few confident keypoints or too small, and second detections of a person
+    /// in one frame (duplicates).
     pub poses_rejected: usize,
     pub tracks: usize,
     /// Tracks observed in too few frames.
