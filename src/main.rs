@@ -241,6 +241,12 @@ struct FitArgs {
     /// translations fitted to the 2D joints.
     #[arg(long)]
     baseline: bool,
+    /// Iterations of the full method.
+    #[arg(long, default_value_t = 250)]
+    iterations: usize,
+    /// Switch energy terms off (ablations): joints, depth, smpl, scale, speed.
+    #[arg(long, value_delimiter = ',', value_name = "TERM[,TERM]")]
+    disable: Vec<String>,
     #[command(flatten)]
     body: BodyModelArg,
 }
@@ -354,6 +360,7 @@ enum Job {
         observations: PathBuf,
         out: PathBuf,
         body_model: PathBuf,
+        config: mocap::fit::FitConfig,
     },
     Perceive {
         video: PathBuf,
@@ -479,19 +486,29 @@ impl Config {
                 }
             }
             Some(Command::Fit(args)) => {
-                if !args.baseline {
-                    return Ok(Self {
-                        verbosity,
-                        job: not_yet(
-                            "mocap fit (the full method; --baseline works)",
-                            "the optimiser on the CPU",
-                        ),
-                    });
+                let mut config = mocap::fit::FitConfig::default();
+                if args.baseline {
+                    config.method = mocap::fit::Method::Baseline;
+                }
+                config.optimize.iterations = args.iterations;
+                for term in &args.disable {
+                    let w = &mut config.optimize.weights;
+                    match term.as_str() {
+                        "joints" => w.joints = 0.0,
+                        "depth" => w.depth = 0.0,
+                        "smpl" => w.smpl = 0.0,
+                        "scale" => w.scale = 0.0,
+                        "speed" => w.speed = 0.0,
+                        other => bail!(UsageError(format!(
+                            "--disable {other:?}: the terms are joints, depth, smpl, scale, speed"
+                        ))),
+                    }
                 }
                 Job::Fit {
                     body_model: resolve_body_model(&args.body)?,
                     observations: args.observations,
                     out: args.out,
+                    config,
                 }
             }
             Some(Command::Synth(args)) => {
@@ -709,20 +726,20 @@ fn run(config: Config) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Job::Fit { observations, out, body_model } => {
+        Job::Fit { observations, out, body_model, config } => {
             let model = BodyModel::load(&body_model)?;
             let obs = mocap::observe::read_cache(&observations)?;
             let started = Instant::now();
             let tracks =
                 mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
-            let config = mocap::fit::FitConfig { method: mocap::fit::Method::Baseline, ..Default::default() };
             let mut result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
             result.timings.insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
             let path = mocap::fit::write_result(&out, &result)?;
             if verbosity != Verbosity::Quiet {
                 eprintln!(
-                    "mocap: {}; baseline fit of {} people in {:.2} s; wrote {}",
+                    "mocap: {}; {} fit of {} people in {:.2} s; wrote {}",
                     tracks.summary(),
+                    if config.method == mocap::fit::Method::Baseline { "baseline" } else { "full" },
                     result.people.len(),
                     started.elapsed().as_secs_f64(),
                     path.display()

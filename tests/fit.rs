@@ -12,14 +12,25 @@ use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, Truth, synthesize};
 
 fn run(noise: f64, method: Method) -> Result<(Metrics, Truth), FitError> {
+    run_with(noise, method, 40, 250)
+}
+
+fn run_with(
+    noise: f64,
+    method: Method,
+    frames: usize,
+    iterations: usize,
+) -> Result<(Metrics, Truth), FitError> {
     let model =
         BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    synthesize(dir.path(), &SynthConfig { frames: 40, noise, ..SynthConfig::default() }, &model).unwrap();
+    synthesize(dir.path(), &SynthConfig { frames, noise, ..SynthConfig::default() }, &model).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
     let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
-    let result = fit(&obs, &tracks, &model, &FitConfig { method, ..FitConfig::default() })?;
+    let mut config = FitConfig { method, ..FitConfig::default() };
+    config.optimize.iterations = iterations;
+    let result = fit(&obs, &tracks, &model, &config)?;
     Ok((evaluate(&result, &truth, &model), truth))
 }
 
@@ -52,6 +63,31 @@ fn baseline_places_the_adult_sized_child_too_far() {
 }
 
 #[test]
-fn the_full_method_says_it_has_not_landed() {
-    assert!(matches!(run(0.0, Method::Full), Err(FitError::FullNotImplemented)));
+fn the_full_method_beats_the_baseline_where_it_matters() {
+    let (base, _) = run_with(1.0, Method::Baseline, 20, 0).unwrap();
+    let (full, _) = run_with(1.0, Method::Full, 20, 150).unwrap();
+    let child = |m: &Metrics| m.people.iter().find(|p| p.preset == "girl_6y").unwrap().clone();
+    // The depth term brings the adult-sized child closer and makes it smaller.
+    assert!(
+        child(&full).height_error_pct < child(&base).height_error_pct / 2.0,
+        "baseline:\n{base}full:\n{full}"
+    );
+    assert!(child(&full).mrpe_mm < child(&base).mrpe_mm * 0.6, "baseline:\n{base}full:\n{full}");
+    assert!(full.mrpe_mm < base.mrpe_mm * 0.8, "baseline:\n{base}full:\n{full}");
+    // One optimisation over the sequence is far smoother than per-frame fits.
+    assert!(full.e_smooth_mm < base.e_smooth_mm * 0.6, "baseline:\n{base}full:\n{full}");
+}
+
+#[test]
+fn fitting_without_bodies_is_refused() {
+    let model =
+        BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    synthesize(dir.path(), &SynthConfig { frames: 5, noise: 0.0, ..SynthConfig::default() }, &model).unwrap();
+    let mut obs = read_cache(&dir.path().join("obs")).unwrap();
+    for frame in &mut obs.detections {
+        frame.bodies.clear();
+    }
+    let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
+    assert!(matches!(fit(&obs, &tracks, &model, &FitConfig::default()), Err(FitError::NoBodies)));
 }

@@ -1,13 +1,16 @@
 //! The fit: from an observation cache and its tracks to each person's shape, size, pose and
 //! position over the whole video (DESIGN §1).
 //!
-//! What is here so far is the **baseline** of the paper's comparisons ("ROMP + 2D fitting"): the
-//! regressor's pose and shape, unit scale, and per person-frame translations fitted to the 2D
-//! keypoints ([`init`]); it is also the initialisation of the full method. The full optimisation
-//! (depth, silhouette, scale, contact and temporal terms, scene scale) is the next step and is
-//! refused with a clear message until it lands.
+//! Two methods:
+//! * the **baseline** of the paper's comparisons ("ROMP + 2D fitting"): the regressor's pose and
+//!   shape, unit scale, and per person-frame translations fitted to the 2D keypoints ([`init`]);
+//! * the **full** method, from that start: energy I (joints, depth, SMPL prior, scale, speed) over
+//!   the whole video with per-person scale and a per-frame depth range ([`optimize`]). The
+//!   silhouette term and energy II (contact, slip, temporal) are not in it yet.
 
+pub mod energy;
 pub mod init;
+pub mod optimize;
 
 use std::path::Path;
 
@@ -21,8 +24,6 @@ use crate::video::Intrinsics;
 
 #[derive(Debug, Error)]
 pub enum FitError {
-    #[error("the full optimisation is not implemented yet; run the baseline (--baseline)")]
-    FullNotImplemented,
     #[error("no person has a regressor body to start from: the cache needs SMPL-regressor bodies")]
     NoBodies,
     #[error(transparent)]
@@ -54,6 +55,7 @@ pub enum RegressorBetas {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
     pub method: Method,
+    pub optimize: optimize::OptimizeConfig,
     pub regressor_betas: RegressorBetas,
     /// Keypoints below this confidence are left out of the 2D term (the reference: 0.5).
     pub min_confidence: f32,
@@ -61,7 +63,12 @@ pub struct FitConfig {
 
 impl Default for FitConfig {
     fn default() -> Self {
-        Self { method: Method::Full, regressor_betas: RegressorBetas::Auto, min_confidence: 0.5 }
+        Self {
+            method: Method::Full,
+            optimize: optimize::OptimizeConfig::default(),
+            regressor_betas: RegressorBetas::Auto,
+            min_confidence: 0.5,
+        }
     }
 }
 
@@ -77,9 +84,6 @@ pub fn fit(
     model: &BodyModel,
     config: &FitConfig,
 ) -> Result<CaptureResult, FitError> {
-    if config.method == Method::Full {
-        return Err(FitError::FullNotImplemented);
-    }
     let k = camera(obs);
     let coco = JointSet::coco17(model)?;
     let use_betas = match config.regressor_betas {
@@ -90,59 +94,95 @@ pub fn fit(
                 || obs.meta.models.regressor.as_ref().is_some_and(|r| r.id.contains(&model.name))
         }
     };
+    let start: Vec<(usize, init::FittedPerson)> = tracks
+        .people
+        .iter()
+        .enumerate()
+        .filter_map(|(n, person)| {
+            init::fit_person(person, model, &coco, &k, use_betas, config.min_confidence).map(|f| (n, f))
+        })
+        .collect();
+    if start.is_empty() {
+        return Err(FitError::NoBodies);
+    }
     let mut result = CaptureResult::new(obs.meta.fps, k, &model.name, &model.sha256);
-    result.provenance.insert(
-        "method".into(),
-        serde_json::json!(
-            "baseline: regressor pose and shape, unit scale, translations fitted to the 2D keypoints"
-        ),
-    );
     result.provenance.insert("regressor_betas_used".into(), serde_json::json!(use_betas));
-    for person in &tracks.people {
-        let Some(people) = init::fit_person(person, model, &coco, &k, use_betas, config.min_confidence)
-        else {
-            continue;
-        };
+    let mut solved: Vec<optimize::SolvedPerson> = Vec::new();
+    let mut ranges: Option<Vec<(f64, f64)>> = None;
+    match config.method {
+        Method::Baseline => {
+            result.provenance.insert(
+                "method".into(),
+                serde_json::json!(
+                    "baseline: regressor pose and shape, unit scale, translations fitted to the 2D keypoints"
+                ),
+            );
+            for (n, f) in &start {
+                solved.push(optimize::SolvedPerson {
+                    id: tracks.people[*n].id,
+                    betas: f.betas.clone(),
+                    scale: 1.0,
+                    frames: f.frames.iter().map(|x| x.index).collect(),
+                    pose: f.frames.iter().map(|x| x.pose.clone()).collect(),
+                    transl: f.frames.iter().map(|x| x.transl).collect(),
+                });
+            }
+        }
+        Method::Full => {
+            result.provenance.insert(
+                "method".into(),
+                serde_json::json!(
+                    "energy I: joints, depth, smpl prior, scale, speed (no silhouette, no energy II yet)"
+                ),
+            );
+            if obs.depth.is_none() {
+                log::warn!("the cache has no depth: the full method runs without its depth term");
+            }
+            let solution = optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize)?;
+            for (name, value) in &solution.energy {
+                result.energy.insert((*name).into(), serde_json::json!(value));
+            }
+            ranges = Some(solution.z_range);
+            solved = solution.people;
+        }
+    }
+    for p in solved {
         let mut out = PersonResult {
-            id: person.id,
-            scale: 1.0,
-            betas: people.betas.clone(),
-            frames: Vec::new(),
-            pose: Vec::new(),
-            transl: Vec::new(),
+            id: p.id,
+            scale: p.scale,
+            betas: p.betas.clone(),
+            frames: p.frames.clone(),
+            pose: p.pose.clone(),
+            transl: p.transl.iter().map(|t| t.to_array()).collect(),
             joints: Vec::new(),
         };
-        for frame in people.frames {
-            let params =
-                BodyParams { betas: &people.betas, pose: &frame.pose, scale: 1.0, transl: frame.transl };
-            let posed = model.forward(&params, Vertices::None);
-            out.frames.push(frame.index);
-            out.pose.push(frame.pose.clone());
-            out.transl.push(frame.transl.to_array());
-            out.joints.push(posed.joints.iter().map(|j| j.to_array()).collect());
+        for (pose, transl) in p.pose.iter().zip(&p.transl) {
+            let params = BodyParams { betas: &p.betas, pose, scale: p.scale, transl: *transl };
+            out.joints
+                .push(model.forward(&params, Vertices::None).joints.iter().map(|j| j.to_array()).collect());
         }
         result.people.push(out);
     }
-    if result.people.is_empty() {
-        return Err(FitError::NoBodies);
-    }
-    // The baseline has no scene depth; the range spans its people.
-    result.frames = (0..obs.meta.num_frames)
-        .map(|t| {
-            let depths: Vec<f64> = result
-                .people
-                .iter()
-                .filter_map(|p| p.frames.iter().position(|&f| f == t).map(|i| p.transl[i][2]))
-                .collect();
-            let near = depths.iter().copied().fold(f64::INFINITY, f64::min);
-            let far = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if near.is_finite() {
-                FrameRange { z_near: near.max(0.1), z_far: far.max(near) + 1.0 }
-            } else {
-                FrameRange { z_near: 1.0, z_far: 10.0 }
-            }
-        })
-        .collect();
+    result.frames = match ranges {
+        Some(r) => r.into_iter().map(|(z_near, z_far)| FrameRange { z_near, z_far }).collect(),
+        // The baseline has no scene depth; the range spans its people.
+        None => (0..obs.meta.num_frames)
+            .map(|t| {
+                let depths: Vec<f64> = result
+                    .people
+                    .iter()
+                    .filter_map(|p| p.frames.iter().position(|&f| f == t).map(|i| p.transl[i][2]))
+                    .collect();
+                let near = depths.iter().copied().fold(f64::INFINITY, f64::min);
+                let far = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                if near.is_finite() {
+                    FrameRange { z_near: near.max(0.1), z_far: far.max(near) + 1.0 }
+                } else {
+                    FrameRange { z_near: 1.0, z_far: 10.0 }
+                }
+            })
+            .collect(),
+    };
     Ok(result)
 }
 

@@ -1,0 +1,49 @@
+//! E_speed = λ Σ_t ‖Γ_t − Γ_{t−1}‖² over a person's consecutive frames: translations move smoothly.
+//! Metres².
+
+use glam::DVec3;
+
+/// `frames[i]` is the video frame of `transl[i]`; only consecutive video frames are paired.
+pub fn energy(transl: &[DVec3], frames: &[usize], weight: f64, grad: &mut [DVec3]) -> f64 {
+    let mut value = 0.0;
+    for i in 1..transl.len() {
+        if frames[i] != frames[i - 1] + 1 {
+            continue;
+        }
+        let d = transl[i] - transl[i - 1];
+        value += weight * d.length_squared();
+        grad[i] += d * (2.0 * weight);
+        grad[i - 1] -= d * (2.0 * weight);
+    }
+    value
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let t = vec![
+            DVec3::new(0.0, 0.1, 3.0),
+            DVec3::new(0.05, 0.1, 3.1),
+            DVec3::new(0.2, 0.0, 3.0),
+            DVec3::new(0.3, 0.0, 2.9),
+        ];
+        let frames = [0, 1, 2, 5];
+        let mut g = vec![DVec3::ZERO; 4];
+        energy(&t, &frames, 0.05, &mut g);
+        for i in 0..4 {
+            for a in 0..3 {
+                let h = 1e-6;
+                let at = |d: f64| {
+                    let mut p = t.clone();
+                    p[i][a] += d;
+                    energy(&p, &frames, 0.05, &mut [DVec3::ZERO; 4])
+                };
+                assert!((g[i][a] - (at(h) - at(-h)) / (2.0 * h)).abs() < 1e-9);
+            }
+        }
+        assert_eq!(g[3], DVec3::ZERO, "frame 5 does not follow frame 2");
+    }
+}
