@@ -290,7 +290,7 @@ struct DemoArgs {
     /// Where to write the demo's files.
     #[arg(long, short, default_value = "mocap-demo")]
     out: PathBuf,
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 90)]
     frames: usize,
 }
 
@@ -1075,17 +1075,31 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
     let model = BodyModel::load(body_model)?;
     let tracks = mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
     println!("association: {}", tracks.summary());
-    let config = mocap::fit::FitConfig { method: mocap::fit::Method::Baseline, ..Default::default() };
-    let result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
-    let path = mocap::fit::write_result(&out.join("baseline"), &result)?;
     let truth = synth::Truth::read(&out.join("gt.json"))?;
+    let mut rows = Vec::new();
+    for (name, method) in [("baseline", mocap::fit::Method::Baseline), ("full", mocap::fit::Method::Full)] {
+        let started = Instant::now();
+        let config = mocap::fit::FitConfig { method, ..Default::default() };
+        let result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
+        let path = mocap::fit::write_result(&out.join(name), &result)?;
+        println!("{name} fit written to {} in {:.1} s", path.display(), started.elapsed().as_secs_f64());
+        rows.push((name, mocap::eval::evaluate(&result, &truth, &model)));
+    }
+    println!("\n{:<30}{:>11}{:>11}", "against the truth", "baseline", "full");
+    let line = |label: &str, f: &dyn Fn(&mocap::eval::Metrics) -> f64| {
+        println!("{label:<30}{:>11.1}{:>11.1}", f(&rows[0].1), f(&rows[1].1));
+    };
+    line("MRPE (mm)", &|m| m.mrpe_mm);
+    line("MPJPE rel. (mm)", &|m| m.mpjpe_rel_mm);
+    line("PCK rel. @150 (%)", &|m| 100.0 * m.pck_rel_150);
+    line("root recall @25 (%)", &|m| 100.0 * m.root_recall_25);
+    line("e_smooth (mm)", &|m| m.e_smooth_mm);
+    for (i, p) in rows[0].1.people.iter().enumerate() {
+        let label = format!("height error {} (%)", p.preset);
+        line(&label, &|m| m.people[i].height_error_pct);
+    }
     println!(
-        "baseline (regressor + 2D fitting, unit scale) written to {}; against the truth:",
-        path.display()
-    );
-    print!("{}", mocap::eval::evaluate(&result, &truth, &model));
-    println!(
-        "(the full scene-aware optimisation, which corrects the child's size and depth, is not implemented yet)"
+        "(the full method here is energy I: joints, depth, SMPL prior, scale, speed; silhouette and contact terms are still to come)"
     );
     Ok(())
 }

@@ -33,6 +33,10 @@ pub struct OptimizeConfig {
     pub min_confidence: f32,
     /// Erosion of the person masks before the depth term, mask pixels (the reference: 2).
     pub mask_erode_px: i32,
+    /// Re-rasterise the bodies for the depth term every this many iterations; in between the
+    /// fragments (which pixels each body covers, by which triangle) are kept while the depths
+    /// follow the vertices. Bodies move little per iteration; rasterising is most of the cost.
+    pub raster_every: usize,
 }
 
 impl Default for OptimizeConfig {
@@ -46,6 +50,7 @@ impl Default for OptimizeConfig {
             weights: Weights::default(),
             min_confidence: 0.5,
             mask_erode_px: 2,
+            raster_every: 5,
         }
     }
 }
@@ -176,9 +181,24 @@ pub fn optimize(
     let mut learning_rate = config.learning_rate;
     let mut history = Vec::with_capacity(config.iterations);
     let mut last = Vec::new();
-    for _ in 0..config.iterations {
-        let (grad, terms) =
-            evaluate(&x, &layout, &people, obs, model, &coco, k, k_grid, grid, use_betas, config);
+    let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
+    for iteration in 0..config.iterations {
+        let refresh = iteration % config.raster_every.max(1) == 0;
+        let (grad, terms) = evaluate(
+            &x,
+            &layout,
+            &people,
+            obs,
+            model,
+            &coco,
+            k,
+            k_grid,
+            grid,
+            use_betas,
+            config,
+            &mut fragments,
+            refresh,
+        );
         history.push(terms.iter().map(|t| t.1).sum());
         last = terms;
         // RMSprop with momentum (PyTorch's formulation).
@@ -189,7 +209,21 @@ pub fn optimize(
         }
         learning_rate *= config.decay;
     }
-    let (_, terms) = evaluate(&x, &layout, &people, obs, model, &coco, k, k_grid, grid, use_betas, config);
+    let (_, terms) = evaluate(
+        &x,
+        &layout,
+        &people,
+        obs,
+        model,
+        &coco,
+        k,
+        k_grid,
+        grid,
+        use_betas,
+        config,
+        &mut fragments,
+        true,
+    );
     if !terms.is_empty() {
         last = terms;
     }
@@ -281,13 +315,21 @@ fn evaluate(
     grid: Option<(usize, usize)>,
     use_betas: bool,
     config: &OptimizeConfig,
+    fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
+    refresh: bool,
 ) -> (Vec<f64>, Vec<(&'static str, f64)>) {
     let w = config.weights;
     let tasks: Vec<(usize, usize)> =
         people.iter().enumerate().flat_map(|(n, p)| (0..p.frames.len()).map(move |i| (n, i))).collect();
-    let results: Vec<FrameTerms> = tasks
+    let refresh = refresh || fragment_cache.len() != tasks.len();
+    if fragment_cache.len() != tasks.len() {
+        *fragment_cache = vec![None; tasks.len()];
+    }
+    let cache: &[Option<Vec<depth::Fragment>>] = fragment_cache;
+    let results: Vec<(FrameTerms, Option<Vec<depth::Fragment>>)> = tasks
         .par_iter()
-        .map(|&(n, i)| {
+        .enumerate()
+        .map(|(task, &(n, i))| {
             let p = &people[n];
             let t = p.frames[i];
             let o = layout.frame(n, i);
@@ -322,15 +364,19 @@ fn evaluate(
 
             let mut d_range = depth::RangeGradient::default();
             let mut depth_value = 0.0;
+            let mut fresh = None;
             if let (Some(mask), Some(kg), Some((gw, gh)), Some(disparity), true) =
                 (&p.masks[i], k_grid, grid, obs.depth.as_ref(), w.depth > 0.0)
             {
-                let frags = depth::fragments(&posed.vertices, &model.faces, &kg, gw, gh, mask);
+                let frags = match (&cache[task], refresh) {
+                    (Some(kept), false) => kept,
+                    _ => fresh.insert(depth::fragments(&posed.vertices, &model.faces, &kg, gw, gh, mask)),
+                };
                 let frame = disparity.index_axis(ndarray::Axis(0), t);
                 let frame = frame.as_standard_layout();
                 let ((zn, zf), _) = range_of(x, layout, t);
                 depth_value = depth::energy(
-                    &frags,
+                    frags,
                     &posed.vertices,
                     &model.faces,
                     frame.as_slice().expect("standard layout"),
@@ -342,7 +388,7 @@ fn evaluate(
                 );
             }
             let g = model.backward(&params, Vertices::All, &d_vertices, &d_joints);
-            FrameTerms {
+            let terms = FrameTerms {
                 joints,
                 depth: depth_value,
                 d_pose: g.pose,
@@ -351,7 +397,18 @@ fn evaluate(
                 d_scale: g.scale,
                 frame: t,
                 d_range,
+            };
+            (terms, fresh)
+        })
+        .collect();
+    let results: Vec<FrameTerms> = results
+        .into_iter()
+        .enumerate()
+        .map(|(task, (terms, fresh))| {
+            if let Some(f) = fresh {
+                fragment_cache[task] = Some(f);
             }
+            terms
         })
         .collect();
 
