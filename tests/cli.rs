@@ -153,7 +153,7 @@ fn help_and_version_succeed() {
 fn stages_that_have_not_landed_say_so() {
     let video = fixture("square-h264.mp4");
     let video = video.to_str().unwrap();
-    for args in [vec![video], vec!["fit", "obs", "--out", "result"], vec!["bench"]] {
+    for args in [vec![video], vec!["bench"]] {
         assert_fails(&mocap(&args), 2, "not implemented yet");
     }
 }
