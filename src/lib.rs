@@ -16,6 +16,7 @@
 //! * [`filter`]: signal filters shared by the stages (the 1€ filter).
 
 pub mod associate;
+pub mod atomic;
 pub mod body;
 pub mod eval;
 pub mod export;

@@ -1,6 +1,5 @@
 //! The association result: a fixed set of people, each with one record per video frame.
 
-use std::io::Write;
 use std::path::Path;
 
 use image::GrayImage;
@@ -150,26 +149,14 @@ impl Tracks {
             #[serde(flatten)]
             tracks: &'a Tracks,
         }
-        let write_error = |source| AssociateError::Write { path: path.to_owned(), source };
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "tracks.json".into());
-        let temporary = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-        let result = (|| {
-            let file = std::fs::File::create(&temporary).map_err(write_error)?;
-            let mut writer = std::io::BufWriter::new(file);
-            let contents = File { format: TRACKS_FORMAT, version: TRACKS_VERSION, tracks: self };
-            serde_json::to_writer(&mut writer, &contents)
-                .map_err(|source| AssociateError::Serialise { path: path.to_owned(), source })?;
-            writer.write_all(b"\n").map_err(write_error)?;
-            writer.into_inner().map_err(|e| write_error(e.into_error()))?.sync_all().map_err(write_error)?;
-            std::fs::rename(&temporary, path).map_err(write_error)
-        })();
-        if result.is_err() {
-            let _ = std::fs::remove_file(&temporary);
-        }
-        result
+        let contents = File { format: TRACKS_FORMAT, version: TRACKS_VERSION, tracks: self };
+        let text = serde_json::to_vec(&contents)
+            .map_err(|source| AssociateError::Serialise { path: path.to_owned(), source })?;
+        crate::atomic::write_with(path, |out| {
+            out.write_all(&text)?;
+            out.write_all(b"\n")
+        })
+        .map_err(|source| AssociateError::Write { path: path.to_owned(), source })
     }
 
     /// The person's mask in `frame` at mask resolution (255 = the person): the union of the

@@ -129,12 +129,8 @@ impl CaptureResult {
 
     /// Writes through a temporary file renamed into place.
     pub fn write(&self, path: &Path) -> Result<(), ResultError> {
-        let write_error = |source| ResultError::Write { path: path.to_owned(), source };
-        let partial = path.with_extension(format!("json.partial-{}", std::process::id()));
-        let text = serde_json::to_string(self).map_err(|e| write_error(e.into()))?;
-        std::fs::write(&partial, text).and_then(|()| std::fs::rename(&partial, path)).map_err(|e| {
-            let _ = std::fs::remove_file(&partial);
-            write_error(e)
-        })
+        let text = serde_json::to_string(self).map_err(std::io::Error::from);
+        text.and_then(|t| crate::atomic::write(path, t.as_bytes()))
+            .map_err(|source| ResultError::Write { path: path.to_owned(), source })
     }
 }
