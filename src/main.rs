@@ -244,6 +244,9 @@ struct FitArgs {
     /// Iterations of the full method.
     #[arg(long, default_value_t = 250)]
     iterations: usize,
+    /// Write each energy term's value per iteration to this CSV file.
+    #[arg(long, value_name = "FILE.csv")]
+    log: Option<PathBuf>,
     /// Switch energy terms off (ablations): joints, depth, smpl, scale, speed.
     #[arg(long, value_delimiter = ',', value_name = "TERM[,TERM]")]
     disable: Vec<String>,
@@ -491,6 +494,7 @@ impl Config {
                     config.method = mocap::fit::Method::Baseline;
                 }
                 config.optimize.iterations = args.iterations;
+                config.energy_log = args.log;
                 for term in &args.disable {
                     let w = &mut config.optimize.weights;
                     match term.as_str() {

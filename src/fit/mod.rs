@@ -28,6 +28,12 @@ pub enum FitError {
     NoBodies,
     #[error(transparent)]
     Body(#[from] BodyError),
+    #[error("{}: cannot write the energy log", path.display())]
+    Log {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Which method to run.
@@ -59,6 +65,8 @@ pub struct FitConfig {
     pub regressor_betas: RegressorBetas,
     /// Keypoints below this confidence are left out of the 2D term (the reference: 0.5).
     pub min_confidence: f32,
+    /// Write every term's value per iteration to this CSV file (full method).
+    pub energy_log: Option<std::path::PathBuf>,
 }
 
 impl Default for FitConfig {
@@ -68,6 +76,7 @@ impl Default for FitConfig {
             optimize: optimize::OptimizeConfig::default(),
             regressor_betas: RegressorBetas::Auto,
             min_confidence: 0.5,
+            energy_log: None,
         }
     }
 }
@@ -142,6 +151,10 @@ pub fn fit(
             for (name, value) in &solution.energy {
                 result.energy.insert((*name).into(), serde_json::json!(value));
             }
+            if let Some(path) = &config.energy_log {
+                write_energy_log(path, &solution)
+                    .map_err(|source| FitError::Log { path: path.clone(), source })?;
+            }
             ranges = Some(solution.z_range);
             solved = solution.people;
         }
@@ -184,6 +197,19 @@ pub fn fit(
             .collect(),
     };
     Ok(result)
+}
+
+/// `iteration,joints,depth,...,total`, one row per iteration.
+fn write_energy_log(path: &Path, solution: &optimize::Solution) -> std::io::Result<()> {
+    crate::atomic::write_with(path, |out| {
+        let names: Vec<&str> = solution.energy.iter().map(|(n, _)| *n).collect();
+        writeln!(out, "iteration,{},total", names.join(","))?;
+        for (i, row) in solution.history.iter().enumerate() {
+            let values: Vec<String> = row.iter().map(|v| format!("{v:.9e}")).collect();
+            writeln!(out, "{i},{},{:.9e}", values.join(","), row.iter().sum::<f64>())?;
+        }
+        Ok(())
+    })
 }
 
 /// Writes `result.json` into `dir` (created if needed).

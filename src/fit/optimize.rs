@@ -74,8 +74,8 @@ pub struct Solution {
     pub z_range: Vec<(f64, f64)>,
     /// Final value of each term.
     pub energy: Vec<(&'static str, f64)>,
-    /// Total energy after each iteration.
-    pub history: Vec<f64>,
+    /// Each term's value at every iteration (before its step), in the order of `energy`.
+    pub history: Vec<Vec<f64>>,
 }
 
 pub struct SolvedPerson {
@@ -199,7 +199,7 @@ pub fn optimize(
             &mut fragments,
             refresh,
         );
-        history.push(terms.iter().map(|t| t.1).sum());
+        history.push(terms.iter().map(|t| t.1).collect());
         last = terms;
         // RMSprop with momentum (PyTorch's formulation).
         for i in 0..layout.len {
