@@ -124,7 +124,10 @@ enum BodyCommand {
 struct RunArgs {
     /// The video to capture (all stages).
     video: Option<PathBuf>,
-    /// Where to write the results.
+    /// The model manifest for perception (see models/*.toml).
+    #[arg(long, short)]
+    models: Option<PathBuf>,
+    /// Where to write the results (default: the video's name with .mocap).
     #[arg(long, short)]
     out: Option<PathBuf>,
     #[command(flatten)]
@@ -376,6 +379,15 @@ enum Job {
         manifest: PathBuf,
         runtime: mocap::perceive::RuntimeOptions,
     },
+    /// `mocap VIDEO`: perceive, associate, fit.
+    Capture {
+        video: PathBuf,
+        manifest: PathBuf,
+        out: PathBuf,
+        camera: IntrinsicsSpec,
+        config: mocap::perceive::PerceiveConfig,
+        body_model: PathBuf,
+    },
     Eval {
         result: PathBuf,
         gt: PathBuf,
@@ -444,8 +456,27 @@ impl Config {
                         )));
                     }
                     require_file(&video)?;
-                    resolve_camera(&cli.run.camera)?;
-                    not_yet("mocap VIDEO (all stages)", "the optimiser on the CPU")
+                    let camera = resolve_camera(&cli.run.camera)?;
+                    let Some(manifest) = cli.run.models else {
+                        bail!(UsageError(
+                            "mocap VIDEO needs --models MANIFEST (see models/*.toml); `mocap demo` runs without models"
+                                .into()
+                        ));
+                    };
+                    require_file(&manifest)?;
+                    let out = cli.run.out.unwrap_or_else(|| video.with_extension("mocap"));
+                    let config = mocap::perceive::PerceiveConfig {
+                        show_progress: verbosity != Verbosity::Quiet,
+                        ..Default::default()
+                    };
+                    Job::Capture {
+                        video,
+                        manifest,
+                        out,
+                        camera,
+                        config,
+                        body_model: resolve_body_model(&BodyModelArg { body_model: None })?,
+                    }
                 }
                 None => {
                     bail!(UsageError("give a video (mocap VIDEO) or a subcommand; see mocap --help".into()))
@@ -716,6 +747,29 @@ fn run(config: Config) -> Result<ExitCode> {
             if verbosity != Verbosity::Quiet {
                 eprintln!("{summary}");
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Job::Capture { video, manifest, out, camera, mut config, body_model } => {
+            let manifest = mocap::perceive::Manifest::load(&manifest)?;
+            if camera != IntrinsicsSpec::Default {
+                let info = video::probe(&video)?;
+                config.intrinsics = Some(camera.resolve(info.width, info.height).0);
+            }
+            std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+            let summary = mocap::perceive::perceive(&video, &manifest, &out.join("obs"), &config)?;
+            if verbosity != Verbosity::Quiet {
+                eprintln!("{summary}");
+            }
+            let model = BodyModel::load(&body_model)?;
+            let obs = mocap::observe::read_cache(&out.join("obs"))?;
+            let tracks =
+                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+            if verbosity != Verbosity::Quiet {
+                eprintln!("mocap: {}", tracks.summary());
+            }
+            let result = mocap::fit::fit(&obs, &tracks, &model, &mocap::fit::FitConfig::default())?;
+            let path = mocap::fit::write_result(&out, &result)?;
+            println!("wrote {} ({} people)", path.display(), result.people.len());
             Ok(ExitCode::SUCCESS)
         }
         Job::ModelsCheck { manifest, runtime } => {

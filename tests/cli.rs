@@ -153,9 +153,8 @@ fn help_and_version_succeed() {
 fn stages_that_have_not_landed_say_so() {
     let video = fixture("square-h264.mp4");
     let video = video.to_str().unwrap();
-    for args in [vec![video], vec!["bench"]] {
-        assert_fails(&mocap(&args), 2, "not implemented yet");
-    }
+    assert_fails(&mocap(&["bench"]), 2, "not implemented yet");
+    assert_fails(&mocap(&[video]), 2, "needs --models");
 }
 
 #[test]
@@ -322,6 +321,13 @@ fn models_check_and_perceive_run_the_real_models() {
     assert_eq!(cache.meta.num_frames, 2);
     assert!(cache.detections.iter().all(|f| !f.poses.is_empty()));
     assert!(cache.meta.models.pose2d.as_ref().unwrap().sha256.is_some());
+
+    // All stages: perception runs, then the fit says what it lacks (these models have no SMPL
+    // regressor) instead of failing obscurely.
+    let out = dir.path().join("capture");
+    let run = mocap(&[clip.to_str().unwrap(), "--models", m, "--out", out.to_str().unwrap(), "-q"]);
+    assert_fails(&run, 1, "regressor");
+    assert!(out.join("obs/meta.json").is_file());
 }
 
 #[test]
