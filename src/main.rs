@@ -790,7 +790,14 @@ fn run(config: Config) -> Result<ExitCode> {
             let started = Instant::now();
             let tracks =
                 mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
-            let mut result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
+            let bar = fit_progress_bar(&config, verbosity);
+            let report = |i: usize, terms: &[(&'static str, f64)]| {
+                bar.set_position(i as u64 + 1);
+                let text: Vec<String> = terms.iter().map(|(n, v)| format!("{n} {v:.3e}")).collect();
+                bar.set_message(text.join("  "));
+            };
+            let mut result = mocap::fit::fit_with_progress(&obs, &tracks, &model, &config, Some(&report))?;
+            bar.finish_and_clear();
             result.timings.insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
             let path = mocap::fit::write_result(&out, &result)?;
             if verbosity != Verbosity::Quiet {
@@ -981,6 +988,22 @@ fn expected_selected(frame_count: u64, options: &DecodeOptions) -> u64 {
     let end = options.range.end.map_or(frame_count, |e| (e as u64).min(frame_count));
     let start = options.range.start as u64;
     if end <= start { 0 } else { (end - start).div_ceil(options.stride as u64) }
+}
+
+/// Iterations of the full method, with the current energies.
+fn fit_progress_bar(config: &mocap::fit::FitConfig, verbosity: Verbosity) -> ProgressBar {
+    if config.method != mocap::fit::Method::Full
+        || verbosity == Verbosity::Quiet
+        || !std::io::stderr().is_terminal()
+    {
+        return ProgressBar::hidden();
+    }
+    let bar =
+        ProgressBar::with_draw_target(Some(config.optimize.iterations as u64), ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template("fitting [{bar:30}] {pos}/{len} it, eta {eta}  {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
 }
 
 fn progress_bar(len: u64, verbosity: Verbosity) -> ProgressBar {

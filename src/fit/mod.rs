@@ -93,6 +93,17 @@ pub fn fit(
     model: &BodyModel,
     config: &FitConfig,
 ) -> Result<CaptureResult, FitError> {
+    fit_with_progress(obs, tracks, model, config, None)
+}
+
+/// [`fit`], reporting every iteration of the full method to `progress`.
+pub fn fit_with_progress(
+    obs: &Observations,
+    tracks: &Tracks,
+    model: &BodyModel,
+    config: &FitConfig,
+    progress: Option<optimize::Progress<'_>>,
+) -> Result<CaptureResult, FitError> {
     let k = camera(obs);
     let coco = JointSet::coco17(model)?;
     let use_betas = match config.regressor_betas {
@@ -147,7 +158,8 @@ pub fn fit(
             if obs.depth.is_none() {
                 log::warn!("the cache has no depth: the full method runs without its depth term");
             }
-            let solution = optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize)?;
+            let solution =
+                optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;
             for (name, value) in &solution.energy {
                 result.energy.insert((*name).into(), serde_json::json!(value));
             }

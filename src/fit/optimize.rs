@@ -138,6 +138,10 @@ struct FrameTerms {
 }
 
 /// Runs the optimisation from `start` (the baseline's people, in `tracks.people` order).
+/// Called after every iteration with its index and each term's value.
+pub type Progress<'a> = &'a (dyn Fn(usize, &[(&'static str, f64)]) + Sync);
+
+#[allow(clippy::too_many_arguments)]
 pub fn optimize(
     obs: &Observations,
     tracks: &Tracks,
@@ -146,6 +150,7 @@ pub fn optimize(
     k: &Intrinsics,
     use_betas: bool,
     config: &OptimizeConfig,
+    progress: Option<Progress<'_>>,
 ) -> Result<Solution, crate::body::BodyError> {
     let coco = JointSet::coco17(model)?;
     let grid = obs.depth.as_ref().map(|d| (d.shape()[2], d.shape()[1]));
@@ -200,6 +205,9 @@ pub fn optimize(
             refresh,
         );
         history.push(terms.iter().map(|t| t.1).collect());
+        if let Some(report) = progress {
+            report(iteration, &terms);
+        }
         last = terms;
         // RMSprop with momentum (PyTorch's formulation).
         for i in 0..layout.len {
