@@ -187,23 +187,21 @@ pub fn optimize(
     let mut history = Vec::with_capacity(config.iterations);
     let mut last = Vec::new();
     let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
+    let problem = Problem {
+        layout: &layout,
+        people: &people,
+        obs,
+        model,
+        coco: &coco,
+        k,
+        k_grid,
+        grid,
+        use_betas,
+        config,
+    };
     for iteration in 0..config.iterations {
         let refresh = iteration % config.raster_every.max(1) == 0;
-        let (grad, terms) = evaluate(
-            &x,
-            &layout,
-            &people,
-            obs,
-            model,
-            &coco,
-            k,
-            k_grid,
-            grid,
-            use_betas,
-            config,
-            &mut fragments,
-            refresh,
-        );
+        let (grad, terms) = evaluate(&problem, &x, &mut fragments, refresh);
         history.push(terms.iter().map(|t| t.1).collect());
         if let Some(report) = progress {
             report(iteration, &terms);
@@ -217,21 +215,7 @@ pub fn optimize(
         }
         learning_rate *= config.decay;
     }
-    let (_, terms) = evaluate(
-        &x,
-        &layout,
-        &people,
-        obs,
-        model,
-        &coco,
-        k,
-        k_grid,
-        grid,
-        use_betas,
-        config,
-        &mut fragments,
-        true,
-    );
+    let (_, terms) = evaluate(&problem, &x, &mut fragments, true);
     if !terms.is_empty() {
         last = terms;
     }
@@ -310,22 +294,30 @@ fn range_of(x: &[f64], layout: &Layout, t: usize) -> ((f64, f64), (f64, f64)) {
     ((near, near + 1.0 + gap), (d_near, d_gap))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn evaluate(
-    x: &[f64],
-    layout: &Layout,
-    people: &[PersonTerms],
-    obs: &Observations,
-    model: &BodyModel,
-    coco: &JointSet,
-    k: &Intrinsics,
+/// What every evaluation of the energy reads, fixed for the whole optimisation.
+struct Problem<'a> {
+    layout: &'a Layout,
+    people: &'a [PersonTerms],
+    obs: &'a Observations,
+    model: &'a BodyModel,
+    coco: &'a JointSet,
+    k: &'a Intrinsics,
+    /// The intrinsics and size of the depth grid, when the cache has depth.
     k_grid: Option<Intrinsics>,
     grid: Option<(usize, usize)>,
     use_betas: bool,
-    config: &OptimizeConfig,
+    config: &'a OptimizeConfig,
+}
+
+/// The energy's terms at `x` and its gradient. Fragments are re-rasterised when `refresh` (or on
+/// the first call) and kept in `fragment_cache` otherwise.
+fn evaluate(
+    problem: &Problem<'_>,
+    x: &[f64],
     fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
     refresh: bool,
 ) -> (Vec<f64>, Vec<(&'static str, f64)>) {
+    let Problem { layout, people, obs, model, coco, k, k_grid, grid, use_betas, config } = *problem;
     let w = config.weights;
     let tasks: Vec<(usize, usize)> =
         people.iter().enumerate().flat_map(|(n, p)| (0..p.frames.len()).map(move |i| (n, i))).collect();
