@@ -56,7 +56,7 @@ enum Command {
         #[command(subcommand)]
         command: ModelsCommand,
     },
-    /// Measure the speed of the pipeline's stages.
+    /// Reproducible comparisons on synthetic scenes: baseline, full method and ablations.
     Bench(BenchArgs),
     /// Track the people of an observation cache and print the association summary.
     Associate(AssociateArgs),
@@ -312,8 +312,33 @@ enum ModelsCommand {
 
 #[derive(Debug, Args)]
 struct BenchArgs {
-    /// Which stage to measure.
-    what: Option<String>,
+    #[command(subcommand)]
+    command: BenchCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Fit synthetic scenes with several methods and seeds; print the metrics as a Markdown table.
+    Fit(BenchFitArgs),
+}
+
+#[derive(Debug, Args)]
+struct BenchFitArgs {
+    /// Where the scenes and a bench.json of every row are written.
+    #[arg(long, short, default_value = "mocap-bench")]
+    out: PathBuf,
+    /// Synthetic scenes (family, crowd, static).
+    #[arg(long, value_delimiter = ',', default_value = "family,crowd,static")]
+    scenes: Vec<String>,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    #[arg(long, default_value_t = 250)]
+    iterations: usize,
+    /// baseline, full, or no-TERM[+TERM] for the full method without those terms.
+    #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale")]
+    variants: Vec<String>,
 }
 
 fn parse_focal(s: &str) -> Result<f64, String> {
@@ -399,16 +424,16 @@ enum Job {
         config: SynthConfig,
         body_model: PathBuf,
     },
+    BenchFit {
+        out: PathBuf,
+        config: mocap::eval::bench::BenchConfig,
+        body_model: PathBuf,
+    },
     BodyObj {
         file: PathBuf,
         out: PathBuf,
         shape: ShapeChoice,
         pose: Vec<f64>,
-    },
-    /// A stage whose issue has not landed.
-    NotYet {
-        command: &'static str,
-        issue: &'static str,
     },
 }
 
@@ -434,7 +459,6 @@ impl Config {
             (false, 0) => Verbosity::Normal,
             (false, n) => Verbosity::Verbose(n),
         };
-        let not_yet = |command, issue| Job::NotYet { command, issue };
         let run = &cli.run;
         let run_flags_given = run.video.is_some()
             || run.out.is_some()
@@ -527,15 +551,11 @@ impl Config {
                 config.optimize.iterations = args.iterations;
                 config.energy_log = args.log;
                 for term in &args.disable {
-                    let w = &mut config.optimize.weights;
-                    match term.as_str() {
-                        "joints" => w.joints = 0.0,
-                        "depth" => w.depth = 0.0,
-                        "smpl" => w.smpl = 0.0,
-                        "scale" => w.scale = 0.0,
-                        "speed" => w.speed = 0.0,
-                        other => bail!(UsageError(format!(
-                            "--disable {other:?}: the terms are joints, depth, smpl, scale, speed"
+                    match config.optimize.weights.get_mut(term) {
+                        Some(w) => *w = 0.0,
+                        None => bail!(UsageError(format!(
+                            "--disable {term:?}: the terms are {}",
+                            mocap::fit::energy::Weights::NAMES.join(", ")
                         ))),
                     }
                 }
@@ -571,7 +591,34 @@ impl Config {
                 require_file(&manifest)?;
                 Job::ModelsCheck { manifest, runtime: runtime.options() }
             }
-            Some(Command::Bench(_)) => not_yet("mocap bench", "the stage benchmarks"),
+            Some(Command::Bench(BenchArgs { command: BenchCommand::Fit(args) })) => {
+                let variants = args
+                    .variants
+                    .iter()
+                    .map(|v| mocap::eval::bench::Variant::parse(v))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(UsageError)?;
+                for scene in &args.scenes {
+                    if !mocap::synth::SCENE_NAMES.contains(&scene.as_str()) {
+                        bail!(UsageError(format!(
+                            "--scenes {scene:?}: the scenes are {}",
+                            mocap::synth::SCENE_NAMES.join(", ")
+                        )));
+                    }
+                }
+                if args.seeds.is_empty() || args.frames < 2 {
+                    bail!(UsageError("mocap bench fit needs a seed and at least 2 frames".into()));
+                }
+                let config = mocap::eval::bench::BenchConfig {
+                    scenes: args.scenes,
+                    seeds: args.seeds,
+                    frames: args.frames,
+                    iterations: args.iterations,
+                    variants,
+                };
+                let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                Job::BenchFit { out: args.out, config, body_model }
+            }
             Some(Command::Associate(args)) => Job::Associate {
                 body_model: resolve_body_model(&args.body)?,
                 observations: args.observations,
@@ -830,12 +877,11 @@ fn run(config: Config) -> Result<ExitCode> {
         Job::Demo { out, config, body_model } => {
             demo(&out, &config, &body_model, verbosity).map(|()| ExitCode::SUCCESS)
         }
+        Job::BenchFit { out, config, body_model } => {
+            bench_fit(&out, &config, &body_model, verbosity).map(|()| ExitCode::SUCCESS)
+        }
         Job::BodyObj { file, out, shape, pose } => {
             body_obj(&file, &out, &shape, &pose, verbosity).map(|()| ExitCode::SUCCESS)
-        }
-        Job::NotYet { command, issue } => {
-            eprintln!("mocap: {command} is not implemented yet (it arrives with the issue \"{issue}\")");
-            Ok(ExitCode::from(2))
         }
     }
 }
@@ -1127,6 +1173,36 @@ fn synth(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosi
     Ok(summary)
 }
 
+/// `mocap bench fit`: every scene × seed × variant, a row printed as each finishes, the table at
+/// the end and every row's metrics in OUT/bench.json.
+fn bench_fit(
+    out: &Path,
+    config: &mocap::eval::bench::BenchConfig,
+    body_model: &Path,
+    verbosity: Verbosity,
+) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let rows = mocap::eval::bench::run(config, &model, out, &mut |row| {
+        if verbosity != Verbosity::Quiet {
+            eprintln!(
+                "mocap: {} seed {} {}: MRPE {:.0} mm, root AP@25 {:.1} %, worst height {:+.1} % ({:.1} s)",
+                row.scene,
+                row.seed,
+                row.variant,
+                row.metrics.mrpe_mm,
+                100.0 * row.metrics.root_ap_25,
+                mocap::eval::bench::worst_height_error(&row.metrics),
+                row.seconds
+            );
+        }
+    })?;
+    let json = out.join("bench.json");
+    mocap::atomic::write(&json, serde_json::to_string_pretty(&rows)?.as_bytes())
+        .with_context(|| format!("{}: cannot write", json.display()))?;
+    print!("{}", mocap::eval::bench::markdown(&rows));
+    Ok(())
+}
+
 /// The built-in default job: a synthetic family scene (no downloads), then every stage that has
 /// landed on it.
 fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
@@ -1174,6 +1250,7 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
     line("MPJPE rel. (mm)", &|m| m.mpjpe_rel_mm);
     line("PCK rel. @150 (%)", &|m| 100.0 * m.pck_rel_150);
     line("root recall @25 (%)", &|m| 100.0 * m.root_recall_25);
+    line("root AP @25 (%)", &|m| 100.0 * m.root_ap_25);
     line("e_smooth (mm)", &|m| m.e_smooth_mm);
     for (i, p) in rows[0].1.people.iter().enumerate() {
         let label = format!("height error {} (%)", p.preset);

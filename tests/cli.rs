@@ -150,10 +150,11 @@ fn help_and_version_succeed() {
 }
 
 #[test]
-fn stages_that_have_not_landed_say_so() {
+fn bad_bench_options_and_a_video_without_models_are_usage_errors() {
     let video = fixture("square-h264.mp4");
     let video = video.to_str().unwrap();
-    assert_fails(&mocap(&["bench"]), 2, "not implemented yet");
+    assert_fails(&mocap(&["bench", "fit", "--scenes", "moon"]), 2, "the scenes are");
+    assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
     assert_fails(&mocap(&[video]), 2, "needs --models");
 }
 

@@ -6,6 +6,8 @@
 //! neck, shoulders, elbows, wrists, hips, knees, ankles); the root is the pelvis. A ground-truth
 //! person-frame counts when at least 4 keypoints are visible. All lengths are millimetres.
 
+pub mod bench;
+
 use std::fmt;
 
 use glam::DVec3;
@@ -52,6 +54,10 @@ pub struct Metrics {
     pub root_recall_25: f64,
     /// Predictions within 25 cm of a ground-truth root.
     pub root_precision_25: f64,
+    /// Score-ranked average precision of the predicted roots at 25 cm (3DMPPE's AP_root^25, see
+    /// [`root_average_precision`]). Without `scores` in the result every prediction scores 1 and
+    /// this is precision × recall at that single operating point.
+    pub root_ap_25: f64,
     /// The reference's e_smooth: |‖g_t − g_{t−1}‖ − ‖p_t − p_{t−1}‖| averaged over joints and frames.
     pub e_smooth_mm: f64,
     /// Mean ‖Δ²p‖ of the predicted joints (mm per frame²).
@@ -175,6 +181,23 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         }
     }
 
+    let truth_roots: Vec<Vec<DVec3>> = (0..truth.frames.len())
+        .map(|t| (0..n_gt).filter(|&n| gt_valid(n, t)).map(|n| gt_joint(n, t, 0)).collect())
+        .collect();
+    let scored: Vec<ScoredRoot> = result
+        .people
+        .iter()
+        .flat_map(|p| {
+            p.frames.iter().enumerate().filter(|&(_, &t)| t < truth.frames.len()).map(|(i, &t)| ScoredRoot {
+                frame: t,
+                person: p.id,
+                score: p.scores.get(i).copied().unwrap_or(1.0),
+                root_mm: DVec3::from_array(p.joints[i][0]) * 1000.0,
+            })
+        })
+        .collect();
+    let root_ap_25 = root_average_precision(&truth_roots, &scored, ROOT_THRESHOLD_MM);
+
     let (accel_mm, foot_skating, floor_penetration_mm) = motion_quality(result, truth, model);
     Metrics {
         mrpe_mm: mean(&root_errors),
@@ -183,6 +206,7 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         pck_abs_150: ratio(pck_abs, pck_total),
         root_recall_25: ratio(tp, gt_frames),
         root_precision_25: ratio(tp, predictions),
+        root_ap_25,
         e_smooth_mm: if smooth_count == 0 { f64::NAN } else { smooth_sum / smooth_count as f64 },
         accel_mm,
         foot_skating,
@@ -190,6 +214,91 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         coverage: ratio(root_errors.len(), gt_frames),
         people,
     }
+}
+
+/// A predicted root with its detection confidence, the input of [`root_average_precision`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoredRoot {
+    /// 0-based frame.
+    pub frame: usize,
+    /// The predicted person's id; breaks ties between equal scores.
+    pub person: usize,
+    /// Confidence, higher first.
+    pub score: f64,
+    /// Camera frame, millimetres.
+    pub root_mm: DVec3,
+}
+
+/// Score-ranked average precision of root detections, the AP_root^25 of 3DMPPE
+/// (research/evaluation.md §C.2) with two deliberate differences, both of detection AP as COCO
+/// computes it:
+///
+/// 1. Predictions over all frames are ranked by score (highest first; equal scores by person id,
+///    then frame). In that order each takes the nearest *untaken* ground-truth root of its frame
+///    closer than `threshold_mm` and is a true positive, or else a false positive (a duplicate of a
+///    person already taken, a root too far, a person not in the truth). 3DMPPE looks only at the
+///    nearest root, taken or not, so there a prediction between two close people can be a false
+///    positive although a free root lies within the threshold.
+/// 2. Precision p_k and recall r_k are taken after each distinct score (a threshold cannot split
+///    equal scores), recall over all valid ground-truth person-frames, and AP is the area under the
+///    all-point interpolated curve (VOC 2010+, COCO): AP = Σ_k (r_k − r_{k−1})·max_{j≥k} p_j with
+///    r_0 = 0. 3DMPPE sums the raw precision per prediction, Σ_n p_{n+1}·(r_{n+1} − r_n), which
+///    leaves out the first prediction's step and makes tied scores depend on their order.
+///
+/// So with every score equal AP is precision × recall; missed people lower it through recall and
+/// duplicates through precision, and it is 1 only when every ground-truth root is found and
+/// every false positive scores below the lowest true positive.
+///
+/// `truth_mm`: [T] the valid ground-truth roots of each frame, camera frame, millimetres; a
+/// prediction in a frame past the end is a false positive. NaN without ground truth, 0 without
+/// predictions.
+pub fn root_average_precision(truth_mm: &[Vec<DVec3>], predictions: &[ScoredRoot], threshold_mm: f64) -> f64 {
+    let positives: usize = truth_mm.iter().map(Vec::len).sum();
+    if positives == 0 {
+        return f64::NAN;
+    }
+    let mut ranked: Vec<&ScoredRoot> = predictions.iter().collect();
+    ranked.sort_by(|a, b| {
+        b.score.total_cmp(&a.score).then(a.person.cmp(&b.person)).then(a.frame.cmp(&b.frame))
+    });
+    let mut taken: Vec<Vec<bool>> = truth_mm.iter().map(|g| vec![false; g.len()]).collect();
+    // (recall, precision) after each distinct score.
+    let mut curve: Vec<(f64, f64)> = Vec::new();
+    let (mut tp, mut fp) = (0usize, 0usize);
+    for (k, p) in ranked.iter().enumerate() {
+        let nearest = truth_mm.get(p.frame).and_then(|gts| {
+            gts.iter()
+                .enumerate()
+                .filter(|&(g, _)| !taken[p.frame][g])
+                .map(|(g, root)| (g, (p.root_mm - *root).length()))
+                .filter(|&(_, d)| d < threshold_mm)
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+        });
+        match nearest {
+            Some((g, _)) => {
+                taken[p.frame][g] = true;
+                tp += 1;
+            }
+            None => fp += 1,
+        }
+        let last_of_score = ranked.get(k + 1).is_none_or(|next| next.score.total_cmp(&p.score).is_ne());
+        if last_of_score {
+            curve.push((tp as f64 / positives as f64, tp as f64 / (tp + fp) as f64));
+        }
+    }
+    // Interpolate: the precision at a recall is the best precision at that recall or beyond.
+    let mut best = 0.0f64;
+    for point in curve.iter_mut().rev() {
+        best = best.max(point.1);
+        point.1 = best;
+    }
+    let mut previous_recall = 0.0;
+    let mut ap = 0.0;
+    for (recall, precision) in curve {
+        ap += (recall - previous_recall) * precision;
+        previous_recall = recall;
+    }
+    ap
 }
 
 /// Acceleration of the predicted joints, foot skating and floor penetration (against the true
@@ -272,6 +381,7 @@ impl fmt::Display for Metrics {
         writeln!(f, "{:<22}{:>10.1}", "PCK abs. @150 (%)", 100.0 * self.pck_abs_150)?;
         writeln!(f, "{:<22}{:>10.1}", "root recall @25 (%)", 100.0 * self.root_recall_25)?;
         writeln!(f, "{:<22}{:>10.1}", "root precision @25 (%)", 100.0 * self.root_precision_25)?;
+        writeln!(f, "{:<22}{:>10.1}", "root AP @25 (%)", 100.0 * self.root_ap_25)?;
         writeln!(f, "{:<22}{:>10.2}", "e_smooth (mm)", self.e_smooth_mm)?;
         writeln!(f, "{:<22}{:>10.2}", "accel (mm/frame²)", self.accel_mm)?;
         writeln!(f, "{:<22}{:>10.1}", "foot skating (%)", 100.0 * self.foot_skating)?;

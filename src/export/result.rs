@@ -26,6 +26,9 @@ pub enum ResultError {
     },
     #[error("{}: not a mocap result: {reason}", path.display())]
     Malformed { path: PathBuf, reason: String },
+    /// A person's `scores` that do not give one finite confidence in [0, 1] per frame.
+    #[error("{}: person {person}: bad scores: {reason}", path.display())]
+    Scores { path: PathBuf, person: usize, reason: String },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -72,6 +75,11 @@ pub struct PersonResult {
     pub transl: Vec<[f64; 3]>,
     /// [F][24][3] SMPL-24 joints, camera frame, metres.
     pub joints: Vec<Vec<[f64; 3]>>,
+    /// [F] optional confidence in [0, 1] that this person is really there in each frame; ranks the
+    /// predictions for the root AP (`eval`). Empty (and left out of the file) when the fit has none,
+    /// which the metrics read as 1 everywhere.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scores: Vec<f64>,
 }
 
 impl CaptureResult {
@@ -122,6 +130,14 @@ impl CaptureResult {
                 && p.joints.iter().flatten().flatten().all(|v| v.is_finite());
             if !finite {
                 return malformed(format!("person {}: non-finite values", p.id));
+            }
+            let bad_scores =
+                |reason: String| Err(ResultError::Scores { path: path.to_owned(), person: p.id, reason });
+            if !p.scores.is_empty() && p.scores.len() != n {
+                return bad_scores(format!("{} scores for {n} frames", p.scores.len()));
+            }
+            if let Some((i, s)) = p.scores.iter().enumerate().find(|(_, s)| !(0.0..=1.0).contains(*s)) {
+                return bad_scores(format!("{s} at frame {} is not a confidence in [0, 1]", p.frames[i]));
             }
         }
         Ok(result)

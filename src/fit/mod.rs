@@ -180,6 +180,7 @@ pub fn fit_with_progress(
             pose: p.pose.clone(),
             transl: p.transl.iter().map(|t| t.to_array()).collect(),
             joints: Vec::new(),
+            scores: p.frames.iter().map(|&t| frame_score(&tracks.people[p.id].frames[t])).collect(),
         };
         for (pose, transl) in p.pose.iter().zip(&p.transl) {
             let params = BodyParams { betas: &p.betas, pose, scale: p.scale, transl: *transl };
@@ -209,6 +210,16 @@ pub fn fit_with_progress(
             .collect(),
     };
     Ok(result)
+}
+
+/// A person-frame's confidence for score-ranked metrics: the mean confidence of its observed
+/// keypoints, 0 where the person was not seen (the frame is bridged).
+fn frame_score(frame: &crate::associate::PersonFrame) -> f64 {
+    if !frame.valid {
+        return 0.0;
+    }
+    let sum: f64 = frame.keypoints.iter().map(|k| f64::from(k[2]).clamp(0.0, 1.0)).sum();
+    sum / frame.keypoints.len() as f64
 }
 
 /// `iteration,joints,depth,...,total`, one row per iteration.

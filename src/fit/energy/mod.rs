@@ -2,11 +2,14 @@
 //! to what it reads directly (posed joints and vertices, the depth range, the variables), and has
 //! a finite-difference test. Weights are the paper's and the reference's (DESIGN §1).
 
+pub mod contact;
 pub mod depth;
 pub mod joints;
 pub mod prior;
 pub mod scale;
+pub mod slip;
 pub mod speed;
+pub mod temporal;
 
 /// The weights of the terms; `0` switches a term off.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,11 +19,47 @@ pub struct Weights {
     pub smpl: f64,
     pub scale: f64,
     pub speed: f64,
+    pub silhouette: f64,
+    pub contact: f64,
+    pub slip: f64,
+    pub temporal: f64,
 }
 
 impl Default for Weights {
     fn default() -> Self {
-        Self { joints: 1.0, depth: 0.05, smpl: 0.002, scale: 1e-4, speed: 0.05 }
+        Self {
+            joints: 1.0,
+            depth: 0.05,
+            smpl: 0.002,
+            scale: 1e-4,
+            speed: 0.05,
+            silhouette: 0.1,
+            contact: 0.001,
+            slip: 0.01,
+            temporal: 0.002,
+        }
+    }
+}
+
+impl Weights {
+    /// The terms' names, as `--disable` and the energy log spell them.
+    pub const NAMES: [&'static str; 9] =
+        ["joints", "depth", "silhouette", "smpl", "scale", "speed", "contact", "slip", "temporal"];
+
+    /// The weight of the term called `name`.
+    pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
+        Some(match name {
+            "joints" => &mut self.joints,
+            "depth" => &mut self.depth,
+            "silhouette" => &mut self.silhouette,
+            "smpl" => &mut self.smpl,
+            "scale" => &mut self.scale,
+            "speed" => &mut self.speed,
+            "contact" => &mut self.contact,
+            "slip" => &mut self.slip,
+            "temporal" => &mut self.temporal,
+            _ => return None,
+        })
     }
 }
 

@@ -1,0 +1,202 @@
+//! `mocap bench fit`: the method's comparison tables on synthetic scenes, reproducibly. For each
+//! scene and seed a scene is synthesised (at the default noise), associated once, and fitted by
+//! every variant — the baseline, the full method, and ablations with one or more terms switched
+//! off — and each result is scored against the truth. Everything is seeded: the same command on
+//! the same machine and thread count gives the same table.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::{Metrics, evaluate};
+use crate::associate::{AssociateConfig, associate};
+use crate::body::BodyModel;
+use crate::fit::{FitConfig, Method, fit};
+use crate::synth::{SynthConfig, Truth, synthesize};
+
+/// One fitted configuration: a name and the terms it switches off.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Variant {
+    pub name: String,
+    pub baseline: bool,
+    pub disabled: Vec<String>,
+}
+
+impl Variant {
+    /// `baseline`, `full`, or `no-TERM[+TERM]` (the full method without those terms).
+    pub fn parse(name: &str) -> Result<Self, String> {
+        let variant = |baseline, disabled: Vec<String>| Self { name: name.to_owned(), baseline, disabled };
+        match name {
+            "baseline" => Ok(variant(true, Vec::new())),
+            "full" => Ok(variant(false, Vec::new())),
+            _ => {
+                let terms = name.strip_prefix("no-").ok_or_else(|| {
+                    format!("variant {name:?}: expected baseline, full or no-TERM[+TERM] (e.g. no-depth)")
+                })?;
+                let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
+                let mut weights = crate::fit::energy::Weights::default();
+                for term in &disabled {
+                    if weights.get_mut(term).is_none() {
+                        return Err(format!(
+                            "variant {name:?}: no term {term:?}; the terms are {}",
+                            crate::fit::energy::Weights::NAMES.join(", ")
+                        ));
+                    }
+                }
+                Ok(variant(false, disabled))
+            }
+        }
+    }
+
+    fn config(&self, iterations: usize) -> FitConfig {
+        let mut config = FitConfig {
+            method: if self.baseline { Method::Baseline } else { Method::Full },
+            ..Default::default()
+        };
+        config.optimize.iterations = iterations;
+        for term in &self.disabled {
+            if let Some(w) = config.optimize.weights.get_mut(term) {
+                *w = 0.0;
+            }
+        }
+        config
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchConfig {
+    pub scenes: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub frames: usize,
+    pub iterations: usize,
+    pub variants: Vec<Variant>,
+}
+
+/// One fit of one scene and seed.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub scene: String,
+    pub seed: u64,
+    pub variant: String,
+    pub seconds: f64,
+    pub metrics: Metrics,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Synth(#[from] crate::synth::SynthError),
+    #[error(transparent)]
+    Cache(#[from] crate::observe::CacheError),
+    #[error(transparent)]
+    Associate(#[from] crate::associate::AssociateError),
+    #[error(transparent)]
+    Fit(#[from] crate::fit::FitError),
+}
+
+/// Runs every scene × seed × variant, synthesising into `work` (one subdirectory per scene and
+/// seed); `report` sees each row as it is done.
+pub fn run(
+    config: &BenchConfig,
+    model: &BodyModel,
+    work: &Path,
+    report: &mut dyn FnMut(&BenchRow),
+) -> Result<Vec<BenchRow>, BenchError> {
+    let mut rows = Vec::new();
+    for scene in &config.scenes {
+        for &seed in &config.seeds {
+            let dir = work.join(format!("{scene}-{seed}"));
+            let synth =
+                SynthConfig { scene: scene.clone(), frames: config.frames, seed, ..Default::default() };
+            synthesize(&dir, &synth, model)?;
+            let obs = crate::observe::read_cache(&dir.join("obs"))?;
+            let truth = Truth::read(&dir.join("gt.json"))?;
+            let tracks = associate(&obs, model, &AssociateConfig::default())?;
+            for variant in &config.variants {
+                let started = Instant::now();
+                let result = fit(&obs, &tracks, model, &variant.config(config.iterations))?;
+                let row = BenchRow {
+                    scene: scene.clone(),
+                    seed,
+                    variant: variant.name.clone(),
+                    seconds: started.elapsed().as_secs_f64(),
+                    metrics: evaluate(&result, &truth, model),
+                };
+                report(&row);
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// The rows as a Markdown table: one line per scene, seed and variant, then the mean over seeds
+/// of each scene and variant.
+pub fn markdown(rows: &[BenchRow]) -> String {
+    let mut out = String::from(
+        "| scene | seed | variant | MRPE mm | MPJPE mm | PCK abs % | root AP@25 % | recall@25 % | e_smooth mm | skating % | worst height err % | s |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let line = |scene: &str, seed: &str, variant: &str, rows: &[&BenchRow]| {
+        let mean = |f: &dyn Fn(&BenchRow) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
+        format!(
+            "| {scene} | {seed} | {variant} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} | {:.1} |\n",
+            mean(&|r| r.metrics.mrpe_mm),
+            mean(&|r| r.metrics.mpjpe_rel_mm),
+            mean(&|r| 100.0 * r.metrics.pck_abs_150),
+            mean(&|r| 100.0 * r.metrics.root_ap_25),
+            mean(&|r| 100.0 * r.metrics.root_recall_25),
+            mean(&|r| r.metrics.e_smooth_mm),
+            mean(&|r| 100.0 * r.metrics.foot_skating),
+            mean(&|r| worst_height_error(&r.metrics)),
+            mean(&|r| r.seconds),
+        )
+    };
+    for r in rows {
+        out += &line(&r.scene, &r.seed.to_string(), &r.variant, &[r]);
+    }
+    let mut groups: Vec<(&str, &str)> = Vec::new();
+    for r in rows {
+        if !groups.contains(&(r.scene.as_str(), r.variant.as_str())) {
+            groups.push((&r.scene, &r.variant));
+        }
+    }
+    for (scene, variant) in groups {
+        let members: Vec<&BenchRow> =
+            rows.iter().filter(|r| r.scene == scene && r.variant == variant).collect();
+        if members.len() > 1 {
+            out += &line(scene, "mean", variant, &members);
+        }
+    }
+    out
+}
+
+/// The signed height error of the person whose height is furthest off, percent.
+pub fn worst_height_error(metrics: &Metrics) -> f64 {
+    metrics
+        .people
+        .iter()
+        .map(|p| p.height_error_pct)
+        .filter(|e| e.is_finite())
+        .max_by(|a, b| a.abs().total_cmp(&b.abs()))
+        .unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_parse() {
+        assert!(Variant::parse("baseline").unwrap().baseline);
+        let v = Variant::parse("no-depth+scale").unwrap();
+        assert_eq!(v.disabled, ["depth", "scale"]);
+        let config = v.config(10);
+        assert_eq!(config.optimize.weights.depth, 0.0);
+        assert_eq!(config.optimize.weights.scale, 0.0);
+        assert_eq!(config.optimize.weights.joints, 1.0);
+        assert!(Variant::parse("no-colour").unwrap_err().contains("no term"));
+        assert!(Variant::parse("fast").is_err());
+    }
+}

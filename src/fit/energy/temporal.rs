@@ -1,0 +1,82 @@
+//! E_temporal = λ · (V_ref / V) Σ_v ‖(V_t[v] − V_{t−1}[v]) − Δ̄_t[v]‖² over a person's consecutive
+//! frames, where Δ̄_t = V̄_t − V̄_{t−1} is the velocity of a 1€-filtered copy V̄ of the vertices:
+//! the bodies move as smoothly as their filtered motion, without being pulled back to the lagging
+//! filtered positions (a velocity match, as the reference; metres² per frame²).
+//!
+//! The fit poses a decimated subset of V vertices rather than SMPL's V_ref = 6890; the factor
+//! V_ref / V keeps the paper's weight meaning what it means over SMPL's full mesh. The targets
+//! are refreshed every few iterations by the optimiser (with a constant time step and a
+//! forward-backward filter, unlike the reference's growing step and causal pass — see
+//! `crate::filter`).
+
+use glam::DVec3;
+
+/// SMPL's vertex count, the reference for the term's weight.
+pub const REFERENCE_VERTICES: f64 = 6890.0;
+
+/// Value for one pair of frames; `target` is Δ̄_t, [V] × 3 flattened, metres. Adds the gradients
+/// into `d_now` (frame t) and `d_before` (frame t − 1).
+pub fn energy(
+    now: &[DVec3],
+    before: &[DVec3],
+    target: &[f32],
+    weight: f64,
+    d_now: &mut [DVec3],
+    d_before: &mut [DVec3],
+) -> f64 {
+    debug_assert_eq!(target.len(), 3 * now.len());
+    let w = weight * REFERENCE_VERTICES / now.len().max(1) as f64;
+    let mut value = 0.0;
+    for (v, (n, b)) in now.iter().zip(before).enumerate() {
+        let t =
+            DVec3::new(f64::from(target[3 * v]), f64::from(target[3 * v + 1]), f64::from(target[3 * v + 2]));
+        let r = *n - *b - t;
+        value += r.length_squared();
+        let g = r * (2.0 * w);
+        d_now[v] += g;
+        d_before[v] -= g;
+    }
+    w * value
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let now = vec![DVec3::new(0.1, 1.0, 4.0), DVec3::new(0.3, 0.2, 4.2)];
+        let before = vec![DVec3::new(0.12, 1.01, 3.98), DVec3::new(0.28, 0.21, 4.15)];
+        let target = [0.01f32, -0.02, 0.03, -0.01, 0.0, 0.02];
+        let (mut gn, mut gb) = (vec![DVec3::ZERO; 2], vec![DVec3::ZERO; 2]);
+        energy(&now, &before, &target, 0.002, &mut gn, &mut gb);
+        let e = |n: &[DVec3], b: &[DVec3]| {
+            energy(n, b, &target, 0.002, &mut [DVec3::ZERO; 2], &mut [DVec3::ZERO; 2])
+        };
+        let h = 1e-7;
+        for v in 0..2 {
+            for a in 0..3 {
+                let (mut p, mut m) = (now.clone(), now.clone());
+                p[v][a] += h;
+                m[v][a] -= h;
+                let numeric = (e(&p, &before) - e(&m, &before)) / (2.0 * h);
+                assert!((gn[v][a] - numeric).abs() < 1e-8, "now {v}.{a}: {} vs {numeric}", gn[v][a]);
+                let (mut p, mut m) = (before.clone(), before.clone());
+                p[v][a] += h;
+                m[v][a] -= h;
+                let numeric = (e(&now, &p) - e(&now, &m)) / (2.0 * h);
+                assert!((gb[v][a] - numeric).abs() < 1e-8, "before {v}.{a}: {} vs {numeric}", gb[v][a]);
+            }
+        }
+    }
+
+    #[test]
+    fn moving_with_the_target_costs_nothing() {
+        let before = vec![DVec3::new(0.1, 1.0, 4.0); 3];
+        let step = DVec3::new(0.02, 0.0, -0.01);
+        let now: Vec<DVec3> = before.iter().map(|b| *b + step).collect();
+        let target: Vec<f32> = (0..3).flat_map(|_| [0.02f32, 0.0, -0.01]).collect();
+        let e = energy(&now, &before, &target, 1.0, &mut [DVec3::ZERO; 3], &mut [DVec3::ZERO; 3]);
+        assert!(e < 1e-12, "{e}");
+    }
+}
