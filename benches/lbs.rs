@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 use mocap::body::synthetic::{synthetic_smpl, uniform};
-use mocap::body::{BodyModel, BodyParams, NUM_POSE_FEATURES, Vertices};
+use mocap::body::{BodyModel, BodyParams, DEFAULT_CELL_M, NUM_POSE_FEATURES, Vertices, decimate};
 
 const BODIES: usize = 256;
 
@@ -92,6 +92,37 @@ fn bench(name: &str, model: &BodyModel, peak_gflops: f64) {
     }
 }
 
+/// Forward+backward over all vertices against the default render mesh's subset (what the fit's
+/// depth and silhouette terms pose), all cores.
+fn bench_render_mesh(model: &BodyModel) {
+    let mesh = decimate(model, DEFAULT_CELL_M);
+    // The same bodies as `bench`'s.
+    let inputs: Vec<(Vec<f64>, Vec<f64>)> = (0..BODIES)
+        .map(|n| {
+            let betas =
+                (0..model.num_betas()).map(|k| 2.0 * uniform(20, (n * 16 + k) as u64) - 1.0).collect();
+            let pose = (0..72).map(|k| 1.2 * (uniform(21, (n * 72 + k) as u64) - 0.5)).collect();
+            (betas, pose)
+        })
+        .collect();
+    let params: Vec<BodyParams> = inputs
+        .iter()
+        .map(|(b, t)| BodyParams { betas: b, pose: t, scale: 1.0, transl: DVec3::new(0.0, 0.0, 3.0) })
+        .collect();
+    let d_joints: Vec<Vec<DVec3>> = vec![vec![DVec3::splat(1e-3); 24]; BODIES];
+    for (what, vertices) in
+        [("all vertices", Vertices::All), ("render mesh", Vertices::Subset(&mesh.vertices))]
+    {
+        let n = model.forward(&params[0], vertices).vertices.len();
+        let d_vertices: Vec<Vec<DVec3>> = vec![vec![DVec3::splat(1e-3); n]; BODIES];
+        let seconds = time_per_iteration(|| {
+            std::hint::black_box(model.forward_batch(&params, vertices));
+            std::hint::black_box(model.backward_batch(&params, vertices, &d_vertices, &d_joints));
+        });
+        println!("  forward+backward, {what} ({n} vertices): {:>9.0} bodies/s", BODIES as f64 / seconds);
+    }
+}
+
 fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
     let clock_ghz = std::fs::read_to_string("/proc/cpuinfo")
@@ -111,7 +142,10 @@ fn main() {
     );
     let open = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz");
     match BodyModel::load(&open) {
-        Ok(model) => bench("open-body", &model, peak),
+        Ok(model) => {
+            bench("open-body", &model, peak);
+            bench_render_mesh(&model);
+        }
         Err(e) => println!("open-body: skipped ({e})"),
     }
     bench("synthetic-smpl (with correctives)", &synthetic_smpl(), peak);

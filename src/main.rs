@@ -117,6 +117,10 @@ enum BodyCommand {
         /// A named pose: tpose, apose, walk, sit, arms_up.
         #[arg(long, default_value = "tpose")]
         pose: String,
+        /// Write the coarse render mesh the fit draws instead, with clustering cells of this side
+        /// in metres (the fit's default is 0.045).
+        #[arg(long, value_name = "CELL_M")]
+        decimate: Option<f64>,
     },
 }
 
@@ -434,6 +438,7 @@ enum Job {
         out: PathBuf,
         shape: ShapeChoice,
         pose: Vec<f64>,
+        decimate: Option<f64>,
     },
 }
 
@@ -638,7 +643,9 @@ impl Config {
                 require_file(&file)?;
                 Job::BodyInfo { file, json }
             }
-            Some(Command::Body { command: BodyCommand::Obj { file, out, preset, betas, pose } }) => {
+            Some(Command::Body {
+                command: BodyCommand::Obj { file, out, preset, betas, pose, decimate },
+            }) => {
                 require_file(&file)?;
                 let Some(pose) = body::named_pose(&pose) else {
                     bail!(UsageError(format!(
@@ -653,7 +660,10 @@ impl Config {
                     (Some(name), _) => ShapeChoice::Preset(name),
                     (None, betas) => ShapeChoice::Betas(betas.unwrap_or_default()),
                 };
-                Job::BodyObj { file, out, shape, pose }
+                if decimate.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+                    bail!(UsageError("--decimate must be a positive cell size in metres".into()));
+                }
+                Job::BodyObj { file, out, shape, pose, decimate }
             }
         };
         Ok(Self { verbosity, job })
@@ -880,8 +890,8 @@ fn run(config: Config) -> Result<ExitCode> {
         Job::BenchFit { out, config, body_model } => {
             bench_fit(&out, &config, &body_model, verbosity).map(|()| ExitCode::SUCCESS)
         }
-        Job::BodyObj { file, out, shape, pose } => {
-            body_obj(&file, &out, &shape, &pose, verbosity).map(|()| ExitCode::SUCCESS)
+        Job::BodyObj { file, out, shape, pose, decimate } => {
+            body_obj(&file, &out, &shape, &pose, decimate, verbosity).map(|()| ExitCode::SUCCESS)
         }
     }
 }
@@ -1126,7 +1136,14 @@ fn body_info(file: &Path, json: bool) -> Result<()> {
     Ok(())
 }
 
-fn body_obj(file: &Path, out: &Path, shape: &ShapeChoice, pose: &[f64], verbosity: Verbosity) -> Result<()> {
+fn body_obj(
+    file: &Path,
+    out: &Path,
+    shape: &ShapeChoice,
+    pose: &[f64],
+    decimate: Option<f64>,
+    verbosity: Verbosity,
+) -> Result<()> {
     let model = BodyModel::load(file)?;
     let betas = match shape {
         ShapeChoice::Preset(name) => match model.preset(name) {
@@ -1146,10 +1163,17 @@ fn body_obj(file: &Path, out: &Path, shape: &ShapeChoice, pose: &[f64], verbosit
         ShapeChoice::Betas(b) => b.clone(),
     };
     let params = BodyParams { betas: &betas, pose, scale: 1.0, transl: glam::DVec3::ZERO };
-    let posed = model.forward(&params, Vertices::All);
-    body::write_obj(out, &posed.vertices, &model.faces)?;
+    let mesh =
+        decimate.map_or_else(|| body::RenderMesh::full(&model), |cell_m| body::decimate(&model, cell_m));
+    let posed = model.forward(&params, Vertices::Subset(&mesh.vertices));
+    body::write_obj(out, &posed.vertices, &mesh.faces)?;
     if verbosity != Verbosity::Quiet {
-        eprintln!("mocap: wrote {} ({} vertices)", out.display(), posed.vertices.len());
+        eprintln!(
+            "mocap: wrote {} ({} vertices, {} triangles)",
+            out.display(),
+            posed.vertices.len(),
+            mesh.faces.len()
+        );
     }
     Ok(())
 }

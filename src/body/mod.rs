@@ -5,6 +5,7 @@
 //! person's scale, Γ the translation. The model's canonical frame is y-up, facing +z, the body's
 //! left at +x (SMPL's); metres.
 
+pub mod decimate;
 mod error;
 mod file;
 mod joints;
@@ -15,6 +16,7 @@ mod poses;
 pub mod rotation;
 pub mod synthetic;
 
+pub use decimate::{DEFAULT_CELL_M, RenderMesh, cell_for_target, decimate, decimate_to};
 pub use error::BodyError;
 pub use file::{DEFAULT_NUM_BETAS, NpzPrecision};
 pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, SMPL_JOINT_NAMES, foot_vertices};

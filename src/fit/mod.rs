@@ -11,6 +11,7 @@
 pub mod energy;
 pub mod init;
 pub mod optimize;
+pub mod scene;
 
 use std::path::Path;
 
