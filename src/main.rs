@@ -824,9 +824,9 @@ fn run(config: Config) -> Result<ExitCode> {
             if verbosity != Verbosity::Quiet {
                 eprintln!("mocap: {}", tracks.summary());
             }
-            let result = mocap::fit::fit(&obs, &tracks, &model, &mocap::fit::FitConfig::default())?;
-            let path = mocap::fit::write_result(&out, &result)?;
-            println!("wrote {} ({} people)", path.display(), result.people.len());
+            let fitted = mocap::fit::fit(&obs, &tracks, &model, &mocap::fit::FitConfig::default())?;
+            let paths = mocap::fit::write_outputs(&out, &fitted)?;
+            println!("wrote {} ({} people)", display_paths(&paths), fitted.result.people.len());
             Ok(ExitCode::SUCCESS)
         }
         Job::ModelsCheck { manifest, runtime } => {
@@ -853,10 +853,14 @@ fn run(config: Config) -> Result<ExitCode> {
                 let text: Vec<String> = terms.iter().map(|(n, v)| format!("{n} {v:.3e}")).collect();
                 bar.set_message(text.join("  "));
             };
-            let mut result = mocap::fit::fit_with_progress(&obs, &tracks, &model, &config, Some(&report))?;
+            let mut fitted = mocap::fit::fit_with_progress(&obs, &tracks, &model, &config, Some(&report))?;
             bar.finish_and_clear();
-            result.timings.insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
-            let path = mocap::fit::write_result(&out, &result)?;
+            fitted
+                .result
+                .timings
+                .insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
+            let paths = mocap::fit::write_outputs(&out, &fitted)?;
+            let result = &fitted.result;
             if verbosity != Verbosity::Quiet {
                 eprintln!(
                     "mocap: {}; {} fit of {} people in {:.2} s; wrote {}",
@@ -864,7 +868,7 @@ fn run(config: Config) -> Result<ExitCode> {
                     if config.method == mocap::fit::Method::Baseline { "baseline" } else { "full" },
                     result.people.len(),
                     started.elapsed().as_secs_f64(),
-                    path.display()
+                    display_paths(&paths)
                 );
             }
             Ok(ExitCode::SUCCESS)
@@ -1197,6 +1201,10 @@ fn synth(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosi
     Ok(summary)
 }
 
+fn display_paths(paths: &[PathBuf]) -> String {
+    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" and ")
+}
+
 /// `mocap bench fit`: every scene × seed × variant, a row printed as each finishes, the table at
 /// the end and every row's metrics in OUT/bench.json.
 fn bench_fit(
@@ -1261,10 +1269,14 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
     for (name, method) in [("baseline", mocap::fit::Method::Baseline), ("full", mocap::fit::Method::Full)] {
         let started = Instant::now();
         let config = mocap::fit::FitConfig { method, ..Default::default() };
-        let result = mocap::fit::fit(&obs, &tracks, &model, &config)?;
-        let path = mocap::fit::write_result(&out.join(name), &result)?;
-        println!("{name} fit written to {} in {:.1} s", path.display(), started.elapsed().as_secs_f64());
-        rows.push((name, mocap::eval::evaluate(&result, &truth, &model)));
+        let fitted = mocap::fit::fit(&obs, &tracks, &model, &config)?;
+        let paths = mocap::fit::write_outputs(&out.join(name), &fitted)?;
+        println!(
+            "{name} fit written to {} in {:.1} s",
+            display_paths(&paths),
+            started.elapsed().as_secs_f64()
+        );
+        rows.push((name, mocap::eval::evaluate(&fitted.result, &truth, &model)));
     }
     println!("\n{:<30}{:>11}{:>11}", "against the truth", "baseline", "full");
     let line = |label: &str, f: &dyn Fn(&mocap::eval::Metrics) -> f64| {
@@ -1280,8 +1292,6 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
         let label = format!("height error {} (%)", p.preset);
         line(&label, &|m| m.people[i].height_error_pct);
     }
-    println!(
-        "(the full method here is energy I: joints, depth, SMPL prior, scale, speed; silhouette and contact terms are still to come)"
-    );
+    println!("(`mocap bench fit` compares over scenes, seeds and ablations)");
     Ok(())
 }

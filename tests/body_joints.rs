@@ -130,3 +130,31 @@ fn keypoint_gradients_flow_through_the_joint_set_and_lbs() {
     let numeric = (loss(&pose, 1.1 + h) - loss(&pose, 1.1 - h)) / (2.0 * h);
     assert!((grad.scale - numeric).abs() < 1e-6 * (1.0 + numeric.abs()));
 }
+
+#[test]
+fn a_sparsified_keypoint_regressor_puts_the_points_where_the_dense_one_does() {
+    let model = open_body();
+    let dense = JointSet::coco17(&model).unwrap();
+    let sparse = dense.sparsified(32);
+    assert!(sparse.support.len() <= 17 * 32, "{} support vertices", sparse.support.len());
+    assert!(
+        sparse.support.len() * 10 < dense.support.len(),
+        "{} vs {}",
+        sparse.support.len(),
+        dense.support.len()
+    );
+    let mut worst: f64 = 0.0;
+    for preset in ["adult_male", "girl_6y", "tall_male"] {
+        let betas = model.preset(preset).unwrap().betas.clone();
+        for pose in ["tpose", "walk", "sit", "arms_up"] {
+            let pose = named_pose(pose).unwrap();
+            let a = keypoints(&model, &dense, &betas, &pose);
+            let b = keypoints(&model, &sparse, &betas, &pose);
+            for (p, q) in a.iter().zip(&b) {
+                worst = worst.max((*p - *q).length());
+            }
+        }
+    }
+    println!("worst keypoint shift {:.2} mm", worst * 1000.0);
+    assert!(worst < 0.01, "sparsifying moved a keypoint by {:.1} mm", worst * 1000.0);
+}

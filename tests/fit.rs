@@ -30,8 +30,28 @@ fn run_with(
     let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
     let mut config = FitConfig { method, ..FitConfig::default() };
     config.optimize.iterations = iterations;
-    let result = fit(&obs, &tracks, &model, &config)?;
-    Ok((evaluate(&result, &truth, &model), truth))
+    let fitted = fit(&obs, &tracks, &model, &config)?;
+    Ok((evaluate(&fitted.result, &truth, &model), truth))
+}
+
+/// A synthetic scene in a temporary directory, its cache, truth and tracks.
+struct Scene {
+    _dir: tempfile::TempDir,
+    model: BodyModel,
+    obs: mocap::observe::Observations,
+    truth: Truth,
+    tracks: mocap::associate::Tracks,
+}
+
+fn scene(frames: usize, seed: u64) -> Scene {
+    let model =
+        BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    synthesize(dir.path(), &SynthConfig { frames, seed, ..SynthConfig::default() }, &model).unwrap();
+    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
+    let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
+    Scene { _dir: dir, model, obs, truth, tracks }
 }
 
 #[test]
@@ -90,4 +110,66 @@ fn fitting_without_bodies_is_refused() {
     }
     let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
     assert!(matches!(fit(&obs, &tracks, &model, &FitConfig::default()), Err(FitError::NoBodies)));
+}
+
+#[test]
+fn the_gradient_does_not_depend_on_the_chunking_or_the_threads() {
+    // Chunks of 3 frames put a chunk boundary (and its re-posed overlap frame) inside every pair
+    // term; one chunk per person has none. The energies after a few steps must agree.
+    let s = scene(12, 1);
+    let energies = |chunk: usize, threads: usize| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 8;
+        config.optimize.chunk_frames = chunk;
+        // Energy II from the start, so every term is in the comparison.
+        config.optimize.scene_from = 1;
+        config.optimize.temporal_from = 2;
+        config.optimize.temporal_every = 3;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let fitted = pool.install(|| fit(&s.obs, &s.tracks, &s.model, &config).unwrap());
+        fitted.result.energy.clone()
+    };
+    let one_chunk = energies(64, 2);
+    let small_chunks = energies(3, 2);
+    for (name, value) in &one_chunk {
+        let other = small_chunks[name].as_f64().unwrap();
+        let value = value.as_f64().unwrap();
+        assert!((value - other).abs() <= 1e-9 * value.abs().max(1e-6), "{name}: {value} vs {other}");
+    }
+    for name in ["contact", "slip", "temporal", "silhouette", "depth"] {
+        assert!(one_chunk[name].as_f64().unwrap() > 0.0, "{name} did not take part: {one_chunk:?}");
+    }
+    // The same chunks on one thread: the same bits.
+    assert_eq!(energies(3, 1), small_chunks);
+}
+
+#[test]
+fn energy_two_plants_the_feet_and_the_scene_has_the_true_floor() {
+    let s = scene(30, 2);
+    let mut config = FitConfig::default();
+    config.optimize.iterations = 150;
+    let full = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+    for term in ["contact", "slip", "temporal"] {
+        *config.optimize.weights.get_mut(term).unwrap() = 0.0;
+    }
+    let energy_one = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+    let (full_m, one_m) =
+        (evaluate(&full.result, &s.truth, &s.model), evaluate(&energy_one.result, &s.truth, &s.model));
+    assert!(full_m.foot_skating < one_m.foot_skating * 0.75, "energy I:\n{one_m}with energy II:\n{full_m}");
+    assert!(full_m.e_smooth_mm < one_m.e_smooth_mm * 0.5, "energy I:\n{one_m}with energy II:\n{full_m}");
+
+    // The scene under the fitted depth ranges: its floor is the truth's, in metres.
+    let scene = full.scene.as_ref().expect("a cache with depth has a scene");
+    let floor = scene.floor_plane().expect("the room's floor is found");
+    let truth = &s.truth.floor;
+    let normal = glam::DVec3::from_array(truth.normal);
+    let angle = floor.normal.angle_between(normal).to_degrees();
+    assert!(angle < 5.0, "floor normal {} vs {normal}: {angle:.1}°", floor.normal);
+    assert!((floor.offset - truth.offset).abs() < 0.15, "camera height {} vs {}", floor.offset, truth.offset);
+    // And scene.ply is written beside result.json.
+    let out = tempfile::tempdir().unwrap();
+    let paths = mocap::fit::write_outputs(out.path(), &full).unwrap();
+    assert_eq!(paths.len(), 2);
+    let cloud = mocap::export::ply::read_ply(&out.path().join("scene.ply")).unwrap();
+    assert_eq!(cloud.points.len(), scene.points.len());
 }

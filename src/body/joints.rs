@@ -226,6 +226,36 @@ impl JointSet {
             .collect()
     }
 
+    /// The same points from fewer vertices: each row keeps its `max_vertices` heaviest vertex
+    /// terms, rescaled so that the row's vertex weights keep their sum (a keypoint regressor's
+    /// rows sum to one, which makes the point follow the body's translation and scale exactly).
+    /// A dense learned regressor spreads tiny weights over thousands of vertices; the fit poses
+    /// only what its terms read, so this is what keeps the keypoints cheap.
+    pub fn sparsified(&self, max_vertices: usize) -> JointSet {
+        let mut b = Builder::new();
+        for row in &self.rows {
+            let mut vertices: Vec<(usize, f64)> = row
+                .iter()
+                .filter_map(|&(term, w)| match term {
+                    Term::Vertex(i) => Some((i, w)),
+                    Term::Joint(_) => None,
+                })
+                .collect();
+            let total: f64 = vertices.iter().map(|v| v.1).sum();
+            vertices.sort_by(|a, c| c.1.abs().total_cmp(&a.1.abs()).then(a.0.cmp(&c.0)));
+            vertices.truncate(max_vertices);
+            let kept: f64 = vertices.iter().map(|v| v.1).sum();
+            let rescale = if kept.abs() > 1e-12 { total / kept } else { 1.0 };
+            let mut terms: Vec<(Term, f64)> =
+                row.iter().filter(|(term, _)| matches!(term, Term::Joint(_))).copied().collect();
+            for (i, w) in vertices {
+                terms.push((b.vertex(self.support[i]), w * rescale));
+            }
+            b.row(terms);
+        }
+        JointSet { name: self.name, names: self.names.clone(), support: b.support, rows: b.rows }
+    }
+
     /// Adds dL/d(joints) and dL/d(support vertices) given dL/d(points).
     pub fn backward(&self, d_points: &[DVec3], d_joints: &mut [DVec3], d_support: &mut [DVec3]) {
         for (row, &d) in self.rows.iter().zip(d_points) {

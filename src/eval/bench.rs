@@ -121,7 +121,7 @@ pub fn run(
                     seed,
                     variant: variant.name.clone(),
                     seconds: started.elapsed().as_secs_f64(),
-                    metrics: evaluate(&result, &truth, model),
+                    metrics: evaluate(&result.result, &truth, model),
                 };
                 report(&row);
                 rows.push(row);

@@ -4,9 +4,9 @@
 //! Two methods:
 //! * the **baseline** of the paper's comparisons ("ROMP + 2D fitting"): the regressor's pose and
 //!   shape, unit scale, and per person-frame translations fitted to the 2D keypoints ([`init`]);
-//! * the **full** method, from that start: energy I (joints, depth, SMPL prior, scale, speed) over
-//!   the whole video with per-person scale and a per-frame depth range ([`optimize`]). The
-//!   silhouette term and energy II (contact, slip, temporal) are not in it yet.
+//! * the **full** method, from that start: energy I (joints, depth, silhouette, SMPL prior, scale,
+//!   speed) over the whole video with per-person scale and a per-frame depth range, and energy II
+//!   (contact, slip, temporal) against the static scene ([`scene`]) once it exists ([`optimize`]).
 
 pub mod energy;
 pub mod init;
@@ -29,6 +29,10 @@ pub enum FitError {
     NoBodies,
     #[error(transparent)]
     Body(#[from] BodyError),
+    #[error(transparent)]
+    Result(#[from] crate::export::ResultError),
+    #[error(transparent)]
+    Ply(#[from] crate::export::ply::PlyError),
     #[error("{}: cannot write the energy log", path.display())]
     Log {
         path: std::path::PathBuf,
@@ -36,6 +40,20 @@ pub enum FitError {
         source: std::io::Error,
     },
 }
+
+/// Where the fit knowingly departs from the authors' code (research/reference-implementation.md),
+/// recorded in every result's provenance.
+pub const DEVIATIONS: &[&str] = &[
+    "E_slip pairs consecutive video frames (the reference pairs neighbours of a shuffled batch)",
+    "1€ filters use a constant time step and run forward and backward (the reference's step grows)",
+    "E_scale pins the median person's scale, not the sum of deviations (a child does not inflate the adults)",
+    "E_temporal acts on the articulated pose only, over every 8th vertex of the render mesh",
+    "E_contact pulls the lowest vertex along the floor's gravity, gated by zeta = 20 cm, through the whole body",
+    "z_far's gradient reaches z_near",
+    "no +0.2 m offset on rendered depth; masked means over |M| pixels",
+    "soft silhouette edges about a pixel wide (sigma in pixels squared)",
+    "bodies posed and rendered over a decimated mesh (about 1 600 vertices)",
+];
 
 /// Which method to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -87,13 +105,20 @@ pub fn camera(obs: &Observations) -> Intrinsics {
     obs.meta.intrinsics.unwrap_or_else(|| Intrinsics::default_for(obs.meta.width, obs.meta.height))
 }
 
-/// Runs the fit and assembles the result (SMPL-24 joints posed per person-frame).
+/// What a fit produces: the result (SMPL-24 joints posed per person-frame) and, for the full
+/// method on a cache with depth, the static scene under the final depth ranges.
+pub struct Fitted {
+    pub result: CaptureResult,
+    pub scene: Option<scene::SceneCloud>,
+}
+
+/// Runs the fit and assembles the result.
 pub fn fit(
     obs: &Observations,
     tracks: &Tracks,
     model: &BodyModel,
     config: &FitConfig,
-) -> Result<CaptureResult, FitError> {
+) -> Result<Fitted, FitError> {
     fit_with_progress(obs, tracks, model, config, None)
 }
 
@@ -104,7 +129,7 @@ pub fn fit_with_progress(
     model: &BodyModel,
     config: &FitConfig,
     progress: Option<optimize::Progress<'_>>,
-) -> Result<CaptureResult, FitError> {
+) -> Result<Fitted, FitError> {
     let k = camera(obs);
     let coco = JointSet::coco17(model)?;
     let use_betas = match config.regressor_betas {
@@ -130,6 +155,7 @@ pub fn fit_with_progress(
     result.provenance.insert("regressor_betas_used".into(), serde_json::json!(use_betas));
     let mut solved: Vec<optimize::SolvedPerson> = Vec::new();
     let mut ranges: Option<Vec<(f64, f64)>> = None;
+    let mut scene = None;
     match config.method {
         Method::Baseline => {
             result.provenance.insert(
@@ -153,14 +179,31 @@ pub fn fit_with_progress(
             result.provenance.insert(
                 "method".into(),
                 serde_json::json!(
-                    "energy I: joints, depth, smpl prior, scale, speed (no silhouette, no energy II yet)"
+                    "energy I (joints, depth, silhouette, smpl prior, scale, speed) and, once the scene exists, \
+                     energy II (contact, slip, temporal)"
                 ),
             );
+            result.provenance.insert("deviations_from_reference".into(), serde_json::json!(DEVIATIONS));
+            let w = &config.optimize.weights;
+            let weights: serde_json::Map<String, serde_json::Value> = energy::Weights::NAMES
+                .iter()
+                .map(|name| {
+                    let mut copy = *w;
+                    let value = *copy.get_mut(name).expect("a named term");
+                    ((*name).to_owned(), serde_json::json!(value))
+                })
+                .collect();
+            result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
+            result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             if obs.depth.is_none() {
                 log::warn!("the cache has no depth: the full method runs without its depth term");
             }
             let solution =
                 optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;
+            result.timings.insert("iterations_s".into(), serde_json::json!(solution.seconds));
+            for (name, value) in solution.times.named() {
+                result.timings.insert(name.into(), serde_json::json!(value));
+            }
             for (name, value) in &solution.energy {
                 result.energy.insert((*name).into(), serde_json::json!(value));
             }
@@ -169,6 +212,7 @@ pub fn fit_with_progress(
                     .map_err(|source| FitError::Log { path: path.clone(), source })?;
             }
             ranges = Some(solution.z_range);
+            scene = solution.scene;
             solved = solution.people;
         }
     }
@@ -210,7 +254,7 @@ pub fn fit_with_progress(
             })
             .collect(),
     };
-    Ok(result)
+    Ok(Fitted { result, scene })
 }
 
 /// A person-frame's confidence for score-ranked metrics: the mean confidence of its observed
@@ -236,14 +280,20 @@ fn write_energy_log(path: &Path, solution: &optimize::Solution) -> std::io::Resu
     })
 }
 
-/// Writes `result.json` into `dir` (created if needed).
-pub fn write_result(
-    dir: &Path,
-    result: &CaptureResult,
-) -> Result<std::path::PathBuf, crate::export::ResultError> {
+/// Writes `result.json` and, when there is a scene, `scene.ply` (coloured by height, as the
+/// cache has no colours) into `dir` (created if needed); each file appears whole or not at all.
+/// Returns the paths written.
+pub fn write_outputs(dir: &Path, fitted: &Fitted) -> Result<Vec<std::path::PathBuf>, FitError> {
     std::fs::create_dir_all(dir)
         .map_err(|source| crate::export::ResultError::Write { path: dir.to_owned(), source })?;
     let path = dir.join("result.json");
-    result.write(&path)?;
-    Ok(path)
+    fitted.result.write(&path)?;
+    let mut written = vec![path];
+    if let Some(scene) = fitted.scene.as_ref().filter(|s| !s.is_empty()) {
+        let path = dir.join("scene.ply");
+        let colors = crate::export::ply::height_colors(&scene.points, scene.gravity());
+        crate::export::ply::write_ply(&path, &scene.points, Some(&colors))?;
+        written.push(path);
+    }
+    Ok(written)
 }

@@ -1,13 +1,22 @@
-//! Energy I of the paper over the whole video: joints, depth, the SMPL prior, scale and speed,
-//! minimised by RMSprop from the baseline's start. Every iteration evaluates every person-frame
-//! (in parallel), sums the gradient over the sequence, and takes one step.
+//! The whole-video optimisation of the paper: energy I (joints, depth, silhouette, SMPL prior,
+//! scale, speed) from the first iteration, energy II (contact, slip, temporal) once the scene
+//! exists, minimised by RMSprop from the baseline's start. Every iteration evaluates every
+//! person-frame, sums the gradient over the sequence, and takes one step.
 //!
 //! Variables: per person β (the model's shape coefficients) and x with scale s = 1.1ˣ; per
 //! person-frame θ (72) and Γ (3); per frame a, b with z_near = softplus(a) and
 //! z_far = z_near + 1 + softplus(b). Unlike the reference, z_far's gradient reaches z_near too
 //! (the reference detaches it): the range moves as one when the far end needs it.
 //!
-//! Not here yet: the silhouette term and energy II (contact, slip, temporal), the scene cloud.
+//! Memory stays bounded by the thread count, not the video: the gradient is accumulated over
+//! chunks of consecutive frames of one person, each posed, scored and differentiated on its own
+//! (with the frame before it posed again for the terms that pair consecutive frames). What lives
+//! for the whole video is the flat state (75 values per person-frame and its optimiser moments),
+//! the depth fragments between re-rasterisations and the temporal term's target velocities.
+//!
+//! The bodies are posed over a decimated subset of the model's vertices (`crate::body::decimate`)
+//! and rendered with the matching coarse mesh: at the working resolution a person is a few dozen
+//! pixels tall, and posing every vertex of the model would be nearly all of the time.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -15,7 +24,8 @@ use rayon::prelude::*;
 use super::energy::{self, Weights, depth, softplus};
 use super::init::FittedPerson;
 use crate::associate::Tracks;
-use crate::body::{BodyModel, BodyParams, JointSet, Vertices};
+use crate::body::{BodyGradient, BodyModel, BodyParams, JointSet, Vertices};
+use crate::filter::{OneEuroParams, one_euro_forward_backward};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -35,8 +45,41 @@ pub struct OptimizeConfig {
     pub mask_erode_px: i32,
     /// Re-rasterise the bodies for the depth term every this many iterations; in between the
     /// fragments (which pixels each body covers, by which triangle) are kept while the depths
-    /// follow the vertices. Bodies move little per iteration; rasterising is most of the cost.
+    /// follow the vertices. Bodies move little per iteration; rasterising is costly.
     pub raster_every: usize,
+    /// Frames of one person evaluated together; the unit of parallel work and of memory.
+    pub chunk_frames: usize,
+    /// Energy II starts at this iteration: the scene cloud is built, contact and slip switch on.
+    pub scene_from: usize,
+    /// The scene cloud is rebuilt from the current depth ranges every this many iterations.
+    pub scene_every: usize,
+    /// The temporal term starts here, and its 1€-filtered targets are refreshed every
+    /// `temporal_every` iterations after (the reference: 50 and 25).
+    pub temporal_from: usize,
+    pub temporal_every: usize,
+    /// The 1€ filter of the temporal term's targets, on vertex positions in metres (the
+    /// reference's: 0.001 Hz, β 0.5, 1 Hz), run forward and backward with a constant step.
+    pub temporal_filter: OneEuroParams,
+    /// ζ: a body's lowest vertex is in contact when within this of the scene, metres.
+    pub contact_zeta_m: f64,
+    /// Scene points averaged for the contact target (the reference: 32).
+    pub contact_neighbours: usize,
+    /// Softness of the silhouette's edges, pixels² (see `energy::silhouette`).
+    pub silhouette_sigma_px2: f64,
+    /// Cell side of the coarser mesh the silhouette term draws, metres: its cost grows with the
+    /// triangles (about 0.26 µs each per call), and at the working resolution 8 cm still keeps an
+    /// IoU of 0.90 with the full body's outline (0.93 at 6 cm for twice the time).
+    pub silhouette_cell_m: f64,
+    /// The silhouette term reads every this-many-th video frame, with its weight multiplied to
+    /// match: it is the costliest term per frame, and what it fixes beyond the depth and joints
+    /// terms — size, shape, the limbs' outline — changes slowly over frames (1 = every frame).
+    pub silhouette_frame_stride: usize,
+    /// People whose mask covers less than this fraction of the grid sit the silhouette term out
+    /// (the reference: 0.5 %).
+    pub silhouette_min_area: f64,
+    /// Cell side of the decimated mesh the fit poses and renders, metres (see
+    /// `crate::body::decimate`); 0 poses and renders the model's full mesh.
+    pub mesh_cell_m: f64,
 }
 
 impl Default for OptimizeConfig {
@@ -51,6 +94,19 @@ impl Default for OptimizeConfig {
             min_confidence: 0.5,
             mask_erode_px: 2,
             raster_every: 5,
+            chunk_frames: 16,
+            scene_from: 30,
+            scene_every: 10,
+            temporal_from: 50,
+            temporal_every: 25,
+            temporal_filter: OneEuroParams { min_cutoff_hz: 0.001, beta: 0.5, d_cutoff_hz: 1.0 },
+            contact_zeta_m: 0.2,
+            contact_neighbours: 32,
+            silhouette_sigma_px2: 1.0,
+            silhouette_min_area: 0.005,
+            silhouette_cell_m: 0.08,
+            silhouette_frame_stride: 3,
+            mesh_cell_m: crate::body::decimate::DEFAULT_CELL_M,
         }
     }
 }
@@ -59,12 +115,14 @@ impl Default for OptimizeConfig {
 struct PersonTerms {
     id: usize,
     /// Video frames with a body, and per such frame: the regressor pose, whether it was matched
-    /// there (not filled), the keypoints and the eroded mask on the depth grid.
+    /// there (not filled), the keypoints, the eroded mask (depth term) and the whole mask
+    /// (silhouette term) on the depth grid.
     frames: Vec<usize>,
     pose_hat: Vec<Vec<f64>>,
     matched: Vec<bool>,
     keypoints: Vec<[[f32; 3]; 17]>,
     masks: Vec<Option<Vec<bool>>>,
+    silhouettes: Vec<Option<Vec<bool>>>,
     betas_hat: Vec<f64>,
 }
 
@@ -76,6 +134,11 @@ pub struct Solution {
     pub energy: Vec<(&'static str, f64)>,
     /// Each term's value at every iteration (before its step), in the order of `energy`.
     pub history: Vec<Vec<f64>>,
+    /// The scene at the end, when the cache has depth.
+    pub scene: Option<SceneCloud>,
+    pub times: PartTimes,
+    /// Wall time of the iterations.
+    pub seconds: f64,
 }
 
 pub struct SolvedPerson {
@@ -123,24 +186,166 @@ impl Layout {
     fn frame(&self, n: usize, i: usize) -> usize {
         self.person[n].1 + FRAME_BLOCK * i
     }
+
+    fn translation(&self, x: &[f64], n: usize, i: usize) -> DVec3 {
+        DVec3::from_slice(&x[self.frame(n, i) + 72..self.frame(n, i) + 75])
+    }
 }
 
-/// One person-frame's contribution.
-struct FrameTerms {
+/// The vertices the fit poses: the decimated render mesh's, then the keypoint regressor's
+/// support that the mesh lacks.
+struct PoseSubset {
+    ids: Vec<u32>,
+    /// Render triangles, indices into `ids`.
+    faces: Vec<[u32; 3]>,
+    /// Where each of the COCO set's support vertices is in `ids`.
+    support: Vec<usize>,
+    /// The temporal term's vertices: every `TEMPORAL_STRIDE`-th of the render mesh's, as model
+    /// ids and as positions in `ids`.
+    temporal_ids: Vec<u32>,
+    temporal: Vec<usize>,
+    /// The silhouette term's coarser mesh, indices into `ids`, with its edge table.
+    outline: energy::silhouette::MeshEdges,
+}
+
+/// The temporal term reads every this-many-th vertex of the render mesh (about 200 of 1 600):
+/// velocities of neighbouring vertices hardly differ, and the term's own backward pass costs
+/// in proportion.
+const TEMPORAL_STRIDE: usize = 8;
+
+impl PoseSubset {
+    fn new(model: &BodyModel, coco: &JointSet, cell_m: f64, outline_cell_m: f64) -> Self {
+        let decimated = |cell: f64| {
+            if cell > 0.0 {
+                crate::body::decimate::decimate(model, cell)
+            } else {
+                crate::body::decimate::RenderMesh::full(model)
+            }
+        };
+        let mesh = decimated(cell_m);
+        let coarse = decimated(outline_cell_m);
+        let render = mesh.vertices.len();
+        let mut ids = mesh.vertices;
+        let mut position: std::collections::HashMap<u32, usize> =
+            ids.iter().enumerate().map(|(i, &v)| (v, i)).collect();
+        let mut place = |v: u32| {
+            *position.entry(v).or_insert_with(|| {
+                ids.push(v);
+                ids.len() - 1
+            })
+        };
+        let support = coco.support.iter().map(|&v| place(v)).collect();
+        let coarse_index: Vec<u32> = coarse.vertices.iter().map(|&v| place(v) as u32).collect();
+        let outline_faces: Vec<[u32; 3]> =
+            coarse.faces.iter().map(|f| f.map(|c| coarse_index[c as usize])).collect();
+        let outline = energy::silhouette::MeshEdges::new(&outline_faces);
+        let temporal: Vec<usize> = (0..render).step_by(TEMPORAL_STRIDE).collect();
+        let temporal_ids = temporal.iter().map(|&i| ids[i]).collect();
+        Self { ids, faces: mesh.faces, support, temporal_ids, temporal, outline }
+    }
+}
+
+/// A contiguous run of one person's frames (indices into `PersonTerms::frames`).
+#[derive(Debug, Clone, Copy)]
+struct Chunk {
+    person: usize,
+    start: usize,
+    end: usize,
+}
+
+/// The terms' values summed over what one evaluation covered.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
     joints: f64,
     depth: f64,
-    d_pose: Vec<f64>,
-    d_transl: DVec3,
-    d_betas: Vec<f64>,
-    d_scale: f64,
-    frame: usize,
-    d_range: depth::RangeGradient,
+    silhouette: f64,
+    contact: f64,
+    slip: f64,
+    temporal: f64,
 }
 
-/// Runs the optimisation from `start` (the baseline's people, in `tracks.people` order).
+impl std::ops::AddAssign for Sums {
+    fn add_assign(&mut self, o: Self) {
+        self.joints += o.joints;
+        self.depth += o.depth;
+        self.silhouette += o.silhouette;
+        self.contact += o.contact;
+        self.slip += o.slip;
+        self.temporal += o.temporal;
+    }
+}
+
+/// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PartTimes {
+    /// LBS forward over the posed subset.
+    pub pose: f64,
+    pub joints: f64,
+    /// Rasterising the bodies into depth fragments (every `raster_every` iterations).
+    pub raster: f64,
+    pub depth: f64,
+    pub silhouette: f64,
+    /// Nearest scene points and the contact term.
+    pub contact: f64,
+    /// Slip and temporal, the terms over consecutive frames.
+    pub pairs: f64,
+    /// LBS backward.
+    pub backward: f64,
+    /// Scene cloud rebuilds and temporal target refreshes (wall time).
+    pub scene: f64,
+    pub targets: f64,
+}
+
+impl std::ops::AddAssign for PartTimes {
+    fn add_assign(&mut self, o: Self) {
+        self.pose += o.pose;
+        self.joints += o.joints;
+        self.raster += o.raster;
+        self.depth += o.depth;
+        self.silhouette += o.silhouette;
+        self.contact += o.contact;
+        self.pairs += o.pairs;
+        self.backward += o.backward;
+        self.scene += o.scene;
+        self.targets += o.targets;
+    }
+}
+
+impl PartTimes {
+    /// (name, seconds) pairs, for result.json's timings.
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("pose_cpu_s", self.pose),
+            ("joints_cpu_s", self.joints),
+            ("raster_cpu_s", self.raster),
+            ("depth_cpu_s", self.depth),
+            ("silhouette_cpu_s", self.silhouette),
+            ("contact_cpu_s", self.contact),
+            ("pairs_cpu_s", self.pairs),
+            ("backward_cpu_s", self.backward),
+            ("scene_s", self.scene),
+            ("targets_s", self.targets),
+        ]
+    }
+}
+
+/// One chunk's contribution: the values, each posed body's gradient (by frame index, the frame
+/// before the chunk included when it was posed), the depth-range gradient per video frame, and
+/// freshly rasterised fragments.
+struct ChunkResult {
+    sums: Sums,
+    times: PartTimes,
+    bodies: Vec<(usize, BodyGradient)>,
+    range: Vec<(usize, depth::RangeGradient)>,
+    fragments: Vec<(usize, Vec<depth::Fragment>)>,
+}
+
 /// Called after every iteration with its index and each term's value.
 pub type Progress<'a> = &'a (dyn Fn(usize, &[(&'static str, f64)]) + Sync);
 
+use super::scene::{Background, SceneCloud, SceneConfig};
+
+/// Runs the optimisation from `start` (the baseline's people, in `tracks.people` order).
 #[allow(clippy::too_many_arguments)]
 pub fn optimize(
     obs: &Observations,
@@ -152,7 +357,9 @@ pub fn optimize(
     config: &OptimizeConfig,
     progress: Option<Progress<'_>>,
 ) -> Result<Solution, crate::body::BodyError> {
-    let coco = JointSet::coco17(model)?;
+    // 32 vertices per keypoint move no keypoint of the open body by more than 5 mm (see
+    // tests/body_joints.rs) and pose 500 vertices instead of its regressor's 8 000.
+    let coco = JointSet::coco17(model)?.sparsified(32);
     let grid = obs.depth.as_ref().map(|d| (d.shape()[2], d.shape()[1]));
     let k_grid = grid
         .map(|(w, h)| k.scaled(w as f64 / f64::from(obs.meta.width), h as f64 / f64::from(obs.meta.height)));
@@ -161,6 +368,29 @@ pub fn optimize(
         .map(|(n, fitted)| person_terms(obs, tracks, *n, fitted, grid, config.mask_erode_px))
         .collect();
     let layout = Layout::new(&people, model.num_betas(), obs.meta.num_frames);
+    let subset = PoseSubset::new(model, &coco, config.mesh_cell_m, config.silhouette_cell_m);
+    // Which pixels are background in which frame does not change during the fit; only the depth
+    // ranges that turn disparity into depth do.
+    let scene_config = SceneConfig { k_nearest: config.contact_neighbours, ..SceneConfig::default() };
+    let background = Background::from_observations(obs, &scene_config);
+    let mut frame_people = vec![Vec::new(); obs.meta.num_frames];
+    for (n, p) in people.iter().enumerate() {
+        for (i, &t) in p.frames.iter().enumerate() {
+            frame_people[t].push((n, i));
+        }
+    }
+    let chunk = config.chunk_frames.max(1);
+    let chunks: Vec<Chunk> = people
+        .iter()
+        .enumerate()
+        .flat_map(|(n, p)| {
+            (0..p.frames.len()).step_by(chunk).map(move |s| Chunk {
+                person: n,
+                start: s,
+                end: (s + chunk).min(p.frames.len()),
+            })
+        })
+        .collect();
 
     // The start: the baseline's values; the depth range as the reference starts it.
     let mut x = vec![0.0; layout.len];
@@ -181,15 +411,14 @@ pub fn optimize(
         x[layout.range + 2 * t + 1] = 2.0 * far;
     }
 
-    let mut square = vec![0.0; layout.len];
-    let mut velocity = vec![0.0; layout.len];
-    let mut learning_rate = config.learning_rate;
-    let mut history = Vec::with_capacity(config.iterations);
-    let mut last = Vec::new();
-    let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
     let problem = Problem {
         layout: &layout,
         people: &people,
+        frame_people: &frame_people,
+        subset: &subset,
+        chunks: &chunks,
+        background: background.as_ref(),
+        scene_config: &scene_config,
         obs,
         model,
         coco: &coco,
@@ -199,9 +428,37 @@ pub fn optimize(
         use_betas,
         config,
     };
+    let mut square = vec![0.0; layout.len];
+    let mut velocity = vec![0.0; layout.len];
+    let mut learning_rate = config.learning_rate;
+    let mut history = Vec::with_capacity(config.iterations);
+    let mut last = Vec::new();
+    let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
+    let mut scene: Option<SceneCloud> = None;
+    let mut targets: Option<Vec<Vec<f32>>> = None;
+    let energy_two = config.weights.contact > 0.0 || config.weights.slip > 0.0;
+    let mut times = PartTimes::default();
+    let started = std::time::Instant::now();
     for iteration in 0..config.iterations {
-        let refresh = iteration % config.raster_every.max(1) == 0;
-        let (grad, terms) = evaluate(&problem, &x, &mut fragments, refresh);
+        if energy_two
+            && iteration >= config.scene_from
+            && (iteration - config.scene_from).is_multiple_of(config.scene_every.max(1))
+        {
+            let clock = std::time::Instant::now();
+            scene = problem.scene(&x);
+            times.scene += clock.elapsed().as_secs_f64();
+        }
+        if config.weights.temporal > 0.0
+            && iteration >= config.temporal_from
+            && (iteration - config.temporal_from).is_multiple_of(config.temporal_every.max(1))
+        {
+            let clock = std::time::Instant::now();
+            targets = Some(problem.temporal_targets(&x));
+            times.targets += clock.elapsed().as_secs_f64();
+        }
+        let refresh = iteration.is_multiple_of(config.raster_every.max(1));
+        let state = IterationState { scene: scene.as_ref(), targets: targets.as_deref() };
+        let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times);
         history.push(terms.iter().map(|t| t.1).collect());
         if let Some(report) = progress {
             report(iteration, &terms);
@@ -215,10 +472,14 @@ pub fn optimize(
         }
         learning_rate *= config.decay;
     }
-    let (_, terms) = evaluate(&problem, &x, &mut fragments, true);
+    let seconds = started.elapsed().as_secs_f64();
+    let state = IterationState { scene: scene.as_ref(), targets: targets.as_deref() };
+    let (_, terms) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
     if !terms.is_empty() {
         last = terms;
     }
+    // The scene under the final depth ranges (built even when energy II is off: it is an output).
+    let scene = problem.scene(&x);
 
     let solved = people
         .iter()
@@ -231,13 +492,24 @@ pub fn optimize(
             pose: (0..p.frames.len())
                 .map(|i| x[layout.frame(n, i)..layout.frame(n, i) + 72].to_vec())
                 .collect(),
-            transl: (0..p.frames.len())
-                .map(|i| DVec3::from_slice(&x[layout.frame(n, i) + 72..layout.frame(n, i) + 75]))
-                .collect(),
+            transl: (0..p.frames.len()).map(|i| layout.translation(&x, n, i)).collect(),
         })
         .collect();
     let z_range = (0..obs.meta.num_frames).map(|t| range_of(&x, &layout, t).0).collect();
-    Ok(Solution { people: solved, z_range, energy: last, history })
+    Ok(Solution { people: solved, z_range, energy: last, history, scene, times, seconds })
+}
+
+/// Nearest-neighbour resampling of a mask onto the depth grid (pixel centres).
+fn resample(mask: &image::GrayImage, (w, h): (usize, usize)) -> Vec<bool> {
+    let (mw, mh) = mask.dimensions();
+    (0..w * h)
+        .map(|i| {
+            let (c, r) = (i % w, i / w);
+            let mc = (((c as f64 + 0.5) * f64::from(mw) / w as f64) as u32).min(mw - 1);
+            let mr = (((r as f64 + 0.5) * f64::from(mh) / h as f64) as u32).min(mh - 1);
+            mask.get_pixel(mc, mr).0[0] > 0
+        })
+        .collect()
 }
 
 fn person_terms(
@@ -250,29 +522,14 @@ fn person_terms(
 ) -> PersonTerms {
     let person = &tracks.people[n];
     let frames: Vec<usize> = fitted.frames.iter().map(|f| f.index).collect();
-    let masks = frames
-        .iter()
-        .map(|&t| {
-            let (w, h) = grid?;
-            let frame = &person.frames[t];
-            if !frame.valid || frame.instances.is_empty() {
-                return None;
-            }
-            let mask = tracks.person_mask(obs, n, t, erode_px)?;
-            // Nearest mask pixel for each depth-grid pixel centre (the grids may differ).
-            let (mw, mh) = mask.dimensions();
-            Some(
-                (0..w * h)
-                    .map(|i| {
-                        let (c, r) = (i % w, i / w);
-                        let mc = (((c as f64 + 0.5) * f64::from(mw) / w as f64) as u32).min(mw - 1);
-                        let mr = (((r as f64 + 0.5) * f64::from(mh) / h as f64) as u32).min(mh - 1);
-                        mask.get_pixel(mc, mr).0[0] > 0
-                    })
-                    .collect(),
-            )
-        })
-        .collect();
+    let mask_at = |t: usize, erode: i32| {
+        let grid = grid?;
+        let frame = &person.frames[t];
+        if !frame.valid || frame.instances.is_empty() {
+            return None;
+        }
+        Some(resample(&tracks.person_mask(obs, n, t, erode)?, grid))
+    };
     PersonTerms {
         id: person.id,
         pose_hat: fitted.frames.iter().map(|f| f.pose.clone()).collect(),
@@ -281,7 +538,8 @@ fn person_terms(
             .iter()
             .map(|&t| if person.frames[t].valid { person.frames[t].keypoints } else { [[0.0; 3]; 17] })
             .collect(),
-        masks,
+        masks: frames.iter().map(|&t| mask_at(t, erode_px)).collect(),
+        silhouettes: frames.iter().map(|&t| mask_at(t, 0)).collect(),
         betas_hat: fitted.betas.clone(),
         frames,
     }
@@ -298,6 +556,12 @@ fn range_of(x: &[f64], layout: &Layout, t: usize) -> ((f64, f64), (f64, f64)) {
 struct Problem<'a> {
     layout: &'a Layout,
     people: &'a [PersonTerms],
+    /// Per video frame, the (person, frame index) pairs present.
+    frame_people: &'a [Vec<(usize, usize)>],
+    subset: &'a PoseSubset,
+    chunks: &'a [Chunk],
+    background: Option<&'a Background>,
+    scene_config: &'a SceneConfig,
     obs: &'a Observations,
     model: &'a BodyModel,
     coco: &'a JointSet,
@@ -309,46 +573,143 @@ struct Problem<'a> {
     config: &'a OptimizeConfig,
 }
 
-/// The energy's terms at `x` and its gradient. Fragments are re-rasterised when `refresh` (or on
-/// the first call) and kept in `fragment_cache` otherwise.
-fn evaluate(
-    problem: &Problem<'_>,
-    x: &[f64],
-    fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
-    refresh: bool,
-) -> (Vec<f64>, Vec<(&'static str, f64)>) {
-    let Problem { layout, people, obs, model, coco, k, k_grid, grid, use_betas, config } = *problem;
-    let w = config.weights;
-    let tasks: Vec<(usize, usize)> =
-        people.iter().enumerate().flat_map(|(n, p)| (0..p.frames.len()).map(move |i| (n, i))).collect();
-    let refresh = refresh || fragment_cache.len() != tasks.len();
-    if fragment_cache.len() != tasks.len() {
-        *fragment_cache = vec![None; tasks.len()];
-    }
-    let cache: &[Option<Vec<depth::Fragment>>] = fragment_cache;
-    let results: Vec<(FrameTerms, Option<Vec<depth::Fragment>>)> = tasks
-        .par_iter()
-        .enumerate()
-        .map(|(task, &(n, i))| {
-            let p = &people[n];
-            let t = p.frames[i];
-            let o = layout.frame(n, i);
-            let betas = &x[layout.betas(n)];
-            let scale = 1.1f64.powf(x[layout.scale(n)]);
-            let params = BodyParams {
-                betas,
-                pose: &x[o..o + 72],
-                scale,
-                transl: DVec3::from_slice(&x[o + 72..o + 75]),
-            };
-            let posed = model.forward(&params, Vertices::All);
-            let mut d_vertices = vec![DVec3::ZERO; posed.vertices.len()];
-            let mut d_joints = vec![DVec3::ZERO; posed.joints.len()];
+/// What changes from iteration to iteration besides the state: the scene (energy II) and the
+/// temporal term's target velocities (per person, [frames][subset][3]; zero where a frame has
+/// no predecessor).
+struct IterationState<'a> {
+    scene: Option<&'a SceneCloud>,
+    targets: Option<&'a [Vec<f32>]>,
+}
 
-            let support: Vec<DVec3> = coco.support.iter().map(|&v| posed.vertices[v as usize]).collect();
-            let points = coco.evaluate(&posed.joints, &support);
+impl Problem<'_> {
+    fn params<'x>(&self, x: &'x [f64], n: usize, i: usize) -> BodyParams<'x> {
+        let o = self.layout.frame(n, i);
+        BodyParams {
+            betas: &x[self.layout.betas(n)],
+            pose: &x[o..o + 72],
+            scale: 1.1f64.powf(x[self.layout.scale(n)]),
+            transl: DVec3::from_slice(&x[o + 72..o + 75]),
+        }
+    }
+
+    /// The scene cloud under the current depth ranges.
+    fn scene(&self, x: &[f64]) -> Option<SceneCloud> {
+        let ranges: Vec<(f64, f64)> =
+            (0..self.obs.meta.num_frames).map(|t| range_of(x, self.layout, t).0).collect();
+        Some(SceneCloud::from_background(self.background?, &ranges, &self.k_grid?, self.scene_config))
+    }
+
+    /// The temporal term's targets: each person's posed subset over their frames, 1€-filtered
+    /// per coordinate (forward and backward, constant step), differenced between consecutive frames.
+    fn temporal_targets(&self, x: &[f64]) -> Vec<Vec<f32>> {
+        let count = self.subset.temporal.len();
+        let dt = 1.0 / self.obs.meta.fps.max(1.0);
+        self.people
+            .iter()
+            .enumerate()
+            .map(|(n, p)| {
+                let frames = p.frames.len();
+                let params: Vec<BodyParams<'_>> = (0..frames).map(|i| self.params(x, n, i)).collect();
+                let posed = self.model.forward_batch(&params, Vertices::Subset(&self.subset.temporal_ids));
+                let mut filtered = vec![0.0f64; frames * count * 3];
+                filtered.par_chunks_mut(frames).enumerate().for_each(|(channel, out)| {
+                    let (v, a) = (channel / 3, channel % 3);
+                    let samples: Vec<f64> = posed.iter().map(|b| b.vertices[v][a]).collect();
+                    out.copy_from_slice(&one_euro_forward_backward(
+                        &samples,
+                        None,
+                        dt,
+                        self.config.temporal_filter,
+                    ));
+                });
+                // `filtered` is [channel][frame]; the targets are [frame][vertex][axis].
+                let mut targets = vec![0.0f32; frames * count * 3];
+                for i in 1..frames {
+                    if p.frames[i] != p.frames[i - 1] + 1 {
+                        continue;
+                    }
+                    for channel in 0..count * 3 {
+                        let f = &filtered[channel * frames..(channel + 1) * frames];
+                        targets[i * count * 3 + channel] = (f[i] - f[i - 1]) as f32;
+                    }
+                }
+                targets
+            })
+            .collect()
+    }
+
+    /// Row-major mask of the pixels covered by the observed masks of the people nearer to the
+    /// camera than person `n` in its frame `i` (by current translation depth).
+    fn nearer_masks(&self, x: &[f64], n: usize, i: usize, len: usize) -> Vec<bool> {
+        let t = self.people[n].frames[i];
+        let z = self.layout.translation(x, n, i).z;
+        let mut excluded = vec![false; len];
+        for &(m, j) in &self.frame_people[t] {
+            if m == n || self.layout.translation(x, m, j).z >= z {
+                continue;
+            }
+            if let Some(mask) = &self.people[m].silhouettes[j] {
+                for (e, &covered) in excluded.iter_mut().zip(mask) {
+                    *e |= covered;
+                }
+            }
+        }
+        excluded
+    }
+
+    /// Poses, scores and differentiates one chunk of one person's frames.
+    fn evaluate_chunk(
+        &self,
+        state: &IterationState<'_>,
+        x: &[f64],
+        chunk: Chunk,
+        kept: &[Option<Vec<depth::Fragment>>],
+        refresh: bool,
+    ) -> ChunkResult {
+        let Problem { people, subset, obs, model, coco, k, k_grid, grid, config, .. } = *self;
+        let w = config.weights;
+        let p = &people[chunk.person];
+        let n = chunk.person;
+        // The frame before the chunk is posed again when a pair term needs it.
+        let first = if chunk.start > 0 && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1 {
+            chunk.start - 1
+        } else {
+            chunk.start
+        };
+        let indices: Vec<usize> = (first..chunk.end).collect();
+        let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| self.params(x, n, i)).collect();
+        let vertices = Vertices::Subset(&subset.ids);
+        let mut times = PartTimes::default();
+        let mut clock = std::time::Instant::now();
+        // Adds the time since the last lap to `slot`.
+        let mut lap = |slot: &mut f64| {
+            let now = std::time::Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
+        let posed: Vec<crate::body::PosedBody> = params.iter().map(|q| model.forward(q, vertices)).collect();
+        lap(&mut times.pose);
+        let mut d_vertices: Vec<Vec<DVec3>> =
+            posed.iter().map(|b| vec![DVec3::ZERO; b.vertices.len()]).collect();
+        let mut d_joints: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.joints.len()]).collect();
+        let mut sums = Sums::default();
+        let mut range = Vec::new();
+        let mut fresh = Vec::new();
+        let gravity = state.scene.map_or(DVec3::Y, SceneCloud::gravity);
+        // Per posed body: its lowest vertex, when in contact with the scene.
+        let mut contact: Vec<Option<usize>> = vec![None; posed.len()];
+
+        for (b, &i) in indices.iter().enumerate() {
+            if i < chunk.start {
+                continue;
+            }
+            let t = p.frames[i];
+            let body = &posed[b];
+            // E_joints.
+            let support: Vec<DVec3> = subset.support.iter().map(|&s| body.vertices[s]).collect();
+            let points = coco.evaluate(&body.joints, &support);
             let mut d_points = vec![DVec3::ZERO; points.len()];
-            let joints = energy::joints::energy(
+            sums.joints += energy::joints::energy(
                 &points,
                 &p.keypoints[i],
                 config.min_confidence,
@@ -357,82 +718,227 @@ fn evaluate(
                 &mut d_points,
             );
             let mut d_support = vec![DVec3::ZERO; support.len()];
-            coco.backward(&d_points, &mut d_joints, &mut d_support);
-            for (&v, d) in coco.support.iter().zip(&d_support) {
-                d_vertices[v as usize] += *d;
+            coco.backward(&d_points, &mut d_joints[b], &mut d_support);
+            for (&s, d) in subset.support.iter().zip(&d_support) {
+                d_vertices[b][s] += *d;
             }
 
-            let mut d_range = depth::RangeGradient::default();
-            let mut depth_value = 0.0;
-            let mut fresh = None;
-            if let (Some(mask), Some(kg), Some((gw, gh)), Some(disparity), true) =
-                (&p.masks[i], k_grid, grid, obs.depth.as_ref(), w.depth > 0.0)
+            lap(&mut times.joints);
+
+            // E_depth and E_silhouette, on the depth grid.
+            if let (Some(kg), Some((gw, gh)), Some(disparity)) = (k_grid, grid, obs.depth.as_ref()) {
+                if let (Some(mask), true) = (&p.masks[i], w.depth > 0.0) {
+                    let task = self.task_index(n, i);
+                    let frags = match (&kept[task - self.task_index(n, chunk.start)], refresh) {
+                        (Some(f), false) => f,
+                        _ => {
+                            fresh.push((
+                                task,
+                                depth::fragments(&body.vertices, &subset.faces, &kg, gw, gh, mask),
+                            ));
+                            lap(&mut times.raster);
+                            &fresh.last().expect("just pushed").1
+                        }
+                    };
+                    let frame = disparity.index_axis(ndarray::Axis(0), t);
+                    let frame = frame.as_standard_layout();
+                    let ((zn, zf), _) = range_of(x, self.layout, t);
+                    let mut d_range = depth::RangeGradient::default();
+                    sums.depth += depth::energy(
+                        frags,
+                        &body.vertices,
+                        &subset.faces,
+                        frame.as_slice().expect("standard layout"),
+                        zn,
+                        zf,
+                        w.depth,
+                        &mut d_vertices[b],
+                        &mut d_range,
+                    );
+                    range.push((t, d_range));
+                    lap(&mut times.depth);
+                }
+                let stride = config.silhouette_frame_stride.max(1);
+                if let (Some(target), true) =
+                    (&p.silhouettes[i], w.silhouette > 0.0 && t.is_multiple_of(stride))
+                {
+                    let area = target.iter().filter(|&&c| c).count();
+                    if area as f64 >= config.silhouette_min_area * (gw * gh) as f64 {
+                        let excluded = self.nearer_masks(x, n, i, gw * gh);
+                        let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
+                        sums.silhouette += energy::silhouette::energy(
+                            &body.vertices,
+                            &subset.outline,
+                            &kg,
+                            gw,
+                            gh,
+                            target,
+                            &excluded,
+                            normaliser,
+                            config.silhouette_sigma_px2,
+                            w.silhouette * stride as f64,
+                            &mut d_vertices[b],
+                        );
+                    }
+                }
+            }
+
+            lap(&mut times.silhouette);
+
+            // E_contact.
+            if let (Some(scene), Some(low)) = (state.scene, energy::contact::lowest(&body.vertices, gravity))
+                && let Some((target, _)) = scene.nearest_mean(body.vertices[low], config.contact_neighbours)
             {
-                let frags = match (&cache[task], refresh) {
-                    (Some(kept), false) => kept,
-                    _ => fresh.insert(depth::fragments(&posed.vertices, &model.faces, &kg, gw, gh, mask)),
-                };
-                let frame = disparity.index_axis(ndarray::Axis(0), t);
-                let frame = frame.as_standard_layout();
-                let ((zn, zf), _) = range_of(x, layout, t);
-                depth_value = depth::energy(
-                    frags,
-                    &posed.vertices,
-                    &model.faces,
-                    frame.as_slice().expect("standard layout"),
-                    zn,
-                    zf,
-                    w.depth,
-                    &mut d_vertices,
-                    &mut d_range,
+                {
+                    if (body.vertices[low] - target).length() < config.contact_zeta_m {
+                        contact[b] = Some(low);
+                    }
+                    if w.contact > 0.0 {
+                        let mut d = DVec3::ZERO;
+                        sums.contact += energy::contact::energy(
+                            body.vertices[low],
+                            target,
+                            gravity,
+                            config.contact_zeta_m,
+                            w.contact,
+                            &mut d,
+                        );
+                        d_vertices[b][low] += d;
+                    }
+                }
+            }
+            lap(&mut times.contact);
+        }
+
+        // The pair terms, over consecutive video frames (b − 1, b). The temporal term's gradient
+        // goes through a backward pass of its own, of which only the pose part is kept: a
+        // person's size and shape are constant over time, so velocities say nothing about them,
+        // and with the targets held between refreshes the term would pin them (measured on the
+        // family scene: the child stayed 28 % too tall instead of 7 %); the translations'
+        // smoothness is E_speed's and E_slip's.
+        let mut d_temporal: Vec<Vec<DVec3>> = vec![vec![DVec3::ZERO; subset.temporal.len()]; posed.len()];
+        for b in 1..posed.len() {
+            let (i, before) = (indices[b], indices[b - 1]);
+            if p.frames[i] != p.frames[before] + 1 {
+                continue;
+            }
+            let (head, tail) = d_vertices.split_at_mut(b);
+            let (d_before, d_now) = (&mut head[b - 1], &mut tail[0]);
+            if let (Some(low), true) = (contact[b], w.slip > 0.0) {
+                sums.slip += energy::slip::energy(
+                    posed[b].vertices[low],
+                    posed[b - 1].vertices[low],
+                    w.slip,
+                    &mut d_now[low],
+                    &mut d_before[low],
                 );
             }
-            let g = model.backward(&params, Vertices::All, &d_vertices, &d_joints);
-            let terms = FrameTerms {
-                joints,
-                depth: depth_value,
-                d_pose: g.pose,
-                d_transl: g.transl,
-                d_betas: g.betas,
-                d_scale: g.scale,
-                frame: t,
-                d_range,
-            };
-            (terms, fresh)
-        })
-        .collect();
-    let results: Vec<FrameTerms> = results
-        .into_iter()
-        .enumerate()
-        .map(|(task, (terms, fresh))| {
-            if let Some(f) = fresh {
-                fragment_cache[task] = Some(f);
+            if let (Some(targets), true) = (state.targets, w.temporal > 0.0) {
+                let count = subset.temporal.len() * 3;
+                let pick = |b: usize| -> Vec<DVec3> {
+                    subset.temporal.iter().map(|&v| posed[b].vertices[v]).collect()
+                };
+                let (head, tail) = d_temporal.split_at_mut(b);
+                sums.temporal += energy::temporal::energy(
+                    &pick(b),
+                    &pick(b - 1),
+                    &targets[n][i * count..(i + 1) * count],
+                    w.temporal,
+                    &mut tail[0],
+                    &mut head[b - 1],
+                );
             }
-            terms
+        }
+
+        lap(&mut times.pairs);
+        let temporal_vertices = Vertices::Subset(&subset.temporal_ids);
+        let bodies = indices
+            .iter()
+            .zip(&params)
+            .zip(d_vertices.iter().zip(&d_joints))
+            .zip(&d_temporal)
+            .map(|(((&i, q), (dv, dj)), dt)| {
+                let mut g = model.backward(q, vertices, dv, dj);
+                if state.targets.is_some() && w.temporal > 0.0 {
+                    let pose_only = model.backward(q, temporal_vertices, dt, &[]);
+                    for (a, d) in g.pose.iter_mut().zip(&pose_only.pose) {
+                        *a += d;
+                    }
+                }
+                (i, g)
+            })
+            .collect();
+        lap(&mut times.backward);
+        ChunkResult { sums, times, bodies, range, fragments: fresh }
+    }
+
+    /// The index of person-frame (n, i) among all person-frames (person-major).
+    fn task_index(&self, n: usize, i: usize) -> usize {
+        self.people[..n].iter().map(|p| p.frames.len()).sum::<usize>() + i
+    }
+}
+
+/// The energy's terms at `x` and its gradient. Fragments are re-rasterised when `refresh` (or on
+/// the first call) and kept in `fragment_cache` otherwise.
+fn evaluate(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    x: &[f64],
+    fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
+    refresh: bool,
+    times: &mut PartTimes,
+) -> (Vec<f64>, Vec<(&'static str, f64)>) {
+    let Problem { layout, people, obs, use_betas, config, .. } = *problem;
+    let w = config.weights;
+    let tasks: usize = people.iter().map(|p| p.frames.len()).sum();
+    let refresh = refresh || fragment_cache.len() != tasks;
+    if fragment_cache.len() != tasks {
+        *fragment_cache = vec![None; tasks];
+    }
+    let cache: &[Option<Vec<depth::Fragment>>] = fragment_cache;
+    let results: Vec<ChunkResult> = problem
+        .chunks
+        .par_iter()
+        .map(|&chunk| {
+            let from = problem.task_index(chunk.person, chunk.start);
+            let to = from + chunk.end - chunk.start;
+            problem.evaluate_chunk(state, x, chunk, &cache[from..to], refresh)
         })
         .collect();
 
+    // Summed in chunk order, so the result does not depend on the thread count.
     let mut grad = vec![0.0; layout.len];
     let mut range_grad = vec![(0.0, 0.0); obs.meta.num_frames];
-    let (mut e_joints, mut e_depth) = (0.0, 0.0);
-    for (&(n, i), r) in tasks.iter().zip(&results) {
-        e_joints += r.joints;
-        e_depth += r.depth;
-        let o = layout.frame(n, i);
-        for (g, d) in grad[o..o + 72].iter_mut().zip(&r.d_pose) {
-            *g += d;
-        }
-        for a in 0..3 {
-            grad[o + 72 + a] += r.d_transl[a];
-        }
-        for (g, d) in grad[layout.betas(n)].iter_mut().zip(&r.d_betas) {
-            *g += d;
-        }
+    let mut sums = Sums::default();
+    for (chunk, r) in problem.chunks.iter().zip(results) {
+        let n = chunk.person;
+        sums += r.sums;
+        *times += r.times;
         let s = 1.1f64.powf(x[layout.scale(n)]);
-        grad[layout.scale(n)] += r.d_scale * s * 1.1f64.ln();
-        range_grad[r.frame].0 += r.d_range.z_near;
-        range_grad[r.frame].1 += r.d_range.z_far;
+        for (i, g) in &r.bodies {
+            let o = layout.frame(n, *i);
+            for (a, d) in grad[o..o + 72].iter_mut().zip(&g.pose) {
+                *a += d;
+            }
+            for a in 0..3 {
+                grad[o + 72 + a] += g.transl[a];
+            }
+            for (a, d) in grad[layout.betas(n)].iter_mut().zip(&g.betas) {
+                *a += d;
+            }
+            grad[layout.scale(n)] += g.scale * s * 1.1f64.ln();
+        }
+        for (t, d) in r.range {
+            range_grad[t].0 += d.z_near;
+            range_grad[t].1 += d.z_far;
+        }
+        for (task, f) in r.fragments {
+            fragment_cache[task] = Some(f);
+        }
     }
+    let ranges: Vec<(f64, f64)> = (0..obs.meta.num_frames).map(|t| range_of(x, layout, t).0).collect();
+    let e_range =
+        if obs.depth.is_some() { energy::range::energy(&ranges, w.range, &mut range_grad) } else { 0.0 };
     // z_near = softplus(a), z_far = z_near + 1 + softplus(b).
     for (t, (dn, df)) in range_grad.iter().enumerate() {
         let (_, (sa, sb)) = range_of(x, layout, t);
@@ -461,9 +967,7 @@ fn evaluate(
                 grad[j] += w.smpl * x[j];
             }
         }
-        let transl: Vec<DVec3> = (0..p.frames.len())
-            .map(|i| DVec3::from_slice(&x[layout.frame(n, i) + 72..layout.frame(n, i) + 75]))
-            .collect();
+        let transl: Vec<DVec3> = (0..p.frames.len()).map(|i| layout.translation(x, n, i)).collect();
         let mut d = vec![DVec3::ZERO; transl.len()];
         e_speed += energy::speed::energy(&transl, &p.frames, w.speed, &mut d);
         for (i, g) in d.iter().enumerate() {
@@ -481,11 +985,16 @@ fn evaluate(
         grad[layout.scale(n)] += g;
     }
     let terms = vec![
-        ("joints", e_joints),
-        ("depth", e_depth),
+        ("joints", sums.joints),
+        ("depth", sums.depth),
+        ("silhouette", sums.silhouette),
         ("smpl", e_smpl),
         ("scale", e_scale),
         ("speed", e_speed),
+        ("contact", sums.contact),
+        ("slip", sums.slip),
+        ("temporal", sums.temporal),
+        ("range", e_range),
     ];
     (grad, terms)
 }

@@ -6,7 +6,9 @@ pub mod contact;
 pub mod depth;
 pub mod joints;
 pub mod prior;
+pub mod range;
 pub mod scale;
+pub mod silhouette;
 pub mod slip;
 pub mod speed;
 pub mod temporal;
@@ -23,6 +25,7 @@ pub struct Weights {
     pub contact: f64,
     pub slip: f64,
     pub temporal: f64,
+    pub range: f64,
 }
 
 impl Default for Weights {
@@ -37,14 +40,15 @@ impl Default for Weights {
             contact: 0.001,
             slip: 0.01,
             temporal: 0.002,
+            range: 1.0,
         }
     }
 }
 
 impl Weights {
     /// The terms' names, as `--disable` and the energy log spell them.
-    pub const NAMES: [&'static str; 9] =
-        ["joints", "depth", "silhouette", "smpl", "scale", "speed", "contact", "slip", "temporal"];
+    pub const NAMES: [&'static str; 10] =
+        ["joints", "depth", "silhouette", "smpl", "scale", "speed", "contact", "slip", "temporal", "range"];
 
     /// The weight of the term called `name`.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
@@ -58,6 +62,7 @@ impl Weights {
             "contact" => &mut self.contact,
             "slip" => &mut self.slip,
             "temporal" => &mut self.temporal,
+            "range" => &mut self.range,
             _ => return None,
         })
     }

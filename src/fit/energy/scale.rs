@@ -1,16 +1,37 @@
-//! E_scale = λ Σ_n (s_n − 1)² + (Σ_n (s_n − 1))², s_n = 1.1^{x_n}: each person's size stays near
-//! the body model's, and the group's average is pinned to it — the metric scale of the scene comes
-//! from the bodies (a person may still be small if another is large).
+//! E_scale = λ Σ_n (s_n − 1)² + (s̃ − 1)², s_n = 1.1^{x_n}, s̃ the median of the s_n: each
+//! person's size stays near the body model's, and the group's typical size is pinned to it —
+//! the metric scale of the scene comes from the bodies.
+//!
+//! The paper pins the group's *sum* Σ_n (s_n − 1) instead. With a regressor that sizes adults
+//! well and children like adults (as most do), that sum makes every adult pay for the child's
+//! correction: in a family of two adults and a child whose scale should be 0.7, the adults grow
+//! by 10–15 %. The median is the same constraint for one or two people and ignores the minority
+//! that the regressor got wrong for three or more.
 
 /// Value, and dE/dx_n added into `grad`.
 pub fn energy(x: &[f64], individual_weight: f64, grad: &mut [f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
     let ln = 1.1f64.ln();
     let s: Vec<f64> = x.iter().map(|&v| 1.1f64.powf(v)).collect();
-    let group: f64 = s.iter().map(|s| s - 1.0).sum();
-    let mut value = group * group;
-    for (si, g) in s.iter().zip(grad.iter_mut()) {
+    let mut order: Vec<usize> = (0..s.len()).collect();
+    order.sort_by(|&a, &b| s[a].total_cmp(&s[b]).then(a.cmp(&b)));
+    // The median and the people it is made of (one, or the two middle ones, each weighing ½).
+    let middle: Vec<usize> = if s.len() % 2 == 1 {
+        vec![order[s.len() / 2]]
+    } else {
+        vec![order[s.len() / 2 - 1], order[s.len() / 2]]
+    };
+    let share = 1.0 / middle.len() as f64;
+    let median: f64 = middle.iter().map(|&n| s[n] * share).sum();
+    let mut value = (median - 1.0).powi(2);
+    for (n, (si, g)) in s.iter().zip(grad.iter_mut()).enumerate() {
         value += individual_weight * (si - 1.0).powi(2);
-        let ds = 2.0 * individual_weight * (si - 1.0) + 2.0 * group;
+        let mut ds = 2.0 * individual_weight * (si - 1.0);
+        if middle.contains(&n) {
+            ds += 2.0 * (median - 1.0) * share;
+        }
         *g += ds * si * ln;
     }
     value
@@ -22,16 +43,34 @@ mod tests {
 
     #[test]
     fn gradient_matches_finite_differences() {
-        let x = [0.5, -2.0, 0.1];
-        let mut g = [0.0; 3];
-        energy(&x, 1e-4, &mut g);
-        for i in 0..3 {
-            let h = 1e-6;
-            let (mut p, mut m) = (x, x);
-            p[i] += h;
-            m[i] -= h;
-            let numeric = (energy(&p, 1e-4, &mut [0.0; 3]) - energy(&m, 1e-4, &mut [0.0; 3])) / (2.0 * h);
-            assert!((g[i] - numeric).abs() < 1e-7, "{i}: {} vs {numeric}", g[i]);
+        for x in [vec![0.5, -2.0, 0.1], vec![0.5, -2.0, 0.1, 1.5], vec![-0.7]] {
+            let mut g = vec![0.0; x.len()];
+            energy(&x, 1e-4, &mut g);
+            for i in 0..x.len() {
+                let h = 1e-6;
+                let (mut p, mut m) = (x.clone(), x.clone());
+                p[i] += h;
+                m[i] -= h;
+                let e = |v: &[f64]| energy(v, 1e-4, &mut vec![0.0; v.len()]);
+                let numeric = (e(&p) - e(&m)) / (2.0 * h);
+                assert!((g[i] - numeric).abs() < 1e-7, "{x:?} {i}: {} vs {numeric}", g[i]);
+            }
         }
+    }
+
+    #[test]
+    fn a_small_person_does_not_pull_the_others_up() {
+        // Two adults at scale 1 and a child at 0.7: only the child's individual term costs.
+        let child = 0.7f64.ln() / 1.1f64.ln();
+        let mut g = [0.0; 3];
+        let e = energy(&[0.0, 0.0, child], 1e-4, &mut g);
+        assert!((e - 1e-4 * 0.09).abs() < 1e-12, "{e}");
+        assert_eq!(g[0], 0.0);
+        // With the paper's sum the same family would cost 0.09 and push the adults up.
+        // Everyone twice as large: the group term pulls them back.
+        let two = 2f64.ln() / 1.1f64.ln();
+        let mut g = [0.0; 3];
+        assert!(energy(&[two, two, two], 1e-4, &mut g) > 1.0);
+        assert!(g.iter().all(|&d| d > 0.0) || g.iter().filter(|&&d| d > 0.0).count() == 3);
     }
 }
