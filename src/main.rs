@@ -254,7 +254,8 @@ struct FitArgs {
     /// Write each energy term's value per iteration to this CSV file.
     #[arg(long, value_name = "FILE.csv")]
     log: Option<PathBuf>,
-    /// Switch energy terms off (ablations): joints, depth, smpl, scale, speed.
+    /// Switch energy terms off (ablations): joints, depth, silhouette, smpl, scale, speed, contact,
+    /// slip, temporal, range.
     #[arg(long, value_delimiter = ',', value_name = "TERM[,TERM]")]
     disable: Vec<String>,
     #[command(flatten)]

@@ -94,6 +94,8 @@ fn the_full_method_beats_the_baseline_where_it_matters() {
     );
     assert!(child(&full).mrpe_mm < child(&base).mrpe_mm * 0.6, "baseline:\n{base}full:\n{full}");
     assert!(full.mrpe_mm < base.mrpe_mm * 0.8, "baseline:\n{base}full:\n{full}");
+    assert!(child(&full).height_error_pct.abs() < 10.0, "baseline:\n{base}full:\n{full}");
+    assert!(full.root_ap_25 > base.root_ap_25 + 0.2, "baseline:\n{base}full:\n{full}");
     // One optimisation over the sequence is far smoother than per-frame fits.
     assert!(full.e_smooth_mm < base.e_smooth_mm * 0.6, "baseline:\n{base}full:\n{full}");
 }
