@@ -47,7 +47,7 @@ pub const DEVIATIONS: &[&str] = &[
     "E_slip pairs consecutive video frames (the reference pairs neighbours of a shuffled batch)",
     "1€ filters use a constant time step and run forward and backward (the reference's step grows)",
     "E_scale pins the median person's scale, not the sum of deviations (a child does not inflate the adults)",
-    "E_temporal acts on the articulated pose only, over every 8th vertex of the render mesh",
+    "E_temporal moves the pose (global orientation included), not shape, scale or translation; over every 8th vertex of the render mesh",
     "E_contact pulls the lowest vertex along the floor's gravity, gated by zeta = 20 cm, through the whole body",
     "z_far's gradient reaches z_near",
     "no +0.2 m offset on rendered depth; masked means over |M| pixels",
@@ -196,7 +196,9 @@ pub fn fit_with_progress(
             result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             if obs.depth.is_none() {
-                log::warn!("the cache has no depth: the full method runs without its depth term");
+                log::warn!(
+                    "the cache has no depth: the full method runs without its depth, silhouette, contact and slip terms"
+                );
             }
             let solution =
                 optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;
@@ -211,7 +213,8 @@ pub fn fit_with_progress(
                 write_energy_log(path, &solution)
                     .map_err(|source| FitError::Log { path: path.clone(), source })?;
             }
-            ranges = Some(solution.z_range);
+            // Without depth the ranges were never fitted: report the people's span, as the baseline.
+            ranges = obs.depth.is_some().then_some(solution.z_range);
             scene = solution.scene;
             solved = solution.people;
         }

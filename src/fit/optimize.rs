@@ -1,18 +1,21 @@
 //! The whole-video optimisation of the paper: energy I (joints, depth, silhouette, SMPL prior,
 //! scale, speed) from the first iteration, energy II (contact, slip, temporal) once the scene
 //! exists, minimised by RMSprop from the baseline's start. Every iteration evaluates every
-//! person-frame, sums the gradient over the sequence, and takes one step.
+//! person-frame (the silhouette every third frame), sums the gradient over the sequence, and
+//! takes one step.
 //!
 //! Variables: per person β (the model's shape coefficients) and x with scale s = 1.1ˣ; per
 //! person-frame θ (72) and Γ (3); per frame a, b with z_near = softplus(a) and
 //! z_far = z_near + 1 + softplus(b). Unlike the reference, z_far's gradient reaches z_near too
 //! (the reference detaches it): the range moves as one when the far end needs it.
 //!
-//! Memory stays bounded by the thread count, not the video: the gradient is accumulated over
-//! chunks of consecutive frames of one person, each posed, scored and differentiated on its own
-//! (with the frame before it posed again for the terms that pair consecutive frames). What lives
-//! for the whole video is the flat state (75 values per person-frame and its optimiser moments),
-//! the depth fragments between re-rasterisations and the temporal term's target velocities.
+//! No mesh of the whole video is ever held: the gradient is accumulated over chunks of
+//! consecutive frames of one person, each posed, scored and differentiated on its own (with the
+//! frame before it posed again for the terms that pair consecutive frames), so posed vertices
+//! and their gradients are bounded by the thread count. What grows with the video is small per
+//! person-frame: the state (75 values and two optimiser moments), the depth fragments kept
+//! between re-rasterisations, two masks, the temporal term's target velocities and each chunk's
+//! parameter gradient before it is summed.
 //!
 //! The bodies are posed over a decimated subset of the model's vertices (`crate::body::decimate`)
 //! and rendered with the matching coarse mesh: at the working resolution a person is a few dozen
@@ -360,7 +363,7 @@ pub fn optimize(
     // 32 vertices per keypoint move no keypoint of the open body by more than 5 mm (see
     // tests/body_joints.rs) and pose 500 vertices instead of its regressor's 8 000.
     let coco = JointSet::coco17(model)?.sparsified(32);
-    let grid = obs.depth.as_ref().map(|d| (d.shape()[2], d.shape()[1]));
+    let grid = obs.depth.as_ref().map(|d| (d.shape()[2], d.shape()[1])).filter(|&(w, h)| w > 0 && h > 0);
     let k_grid = grid
         .map(|(w, h)| k.scaled(w as f64 / f64::from(obs.meta.width), h as f64 / f64::from(obs.meta.height)));
     let people: Vec<PersonTerms> = start
@@ -432,7 +435,6 @@ pub fn optimize(
     let mut velocity = vec![0.0; layout.len];
     let mut learning_rate = config.learning_rate;
     let mut history = Vec::with_capacity(config.iterations);
-    let mut last = Vec::new();
     let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
     let mut scene: Option<SceneCloud> = None;
     let mut targets: Option<Vec<Vec<f32>>> = None;
@@ -463,7 +465,6 @@ pub fn optimize(
         if let Some(report) = progress {
             report(iteration, &terms);
         }
-        last = terms;
         // RMSprop with momentum (PyTorch's formulation).
         for i in 0..layout.len {
             square[i] = config.alpha * square[i] + (1.0 - config.alpha) * grad[i] * grad[i];
@@ -474,10 +475,7 @@ pub fn optimize(
     }
     let seconds = started.elapsed().as_secs_f64();
     let state = IterationState { scene: scene.as_ref(), targets: targets.as_deref() };
-    let (_, terms) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
-    if !terms.is_empty() {
-        last = terms;
-    }
+    let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
     // The scene under the final depth ranges (built even when energy II is off: it is an output).
     let scene = problem.scene(&x);
 
@@ -603,7 +601,7 @@ impl Problem<'_> {
     /// per coordinate (forward and backward, constant step), differenced between consecutive frames.
     fn temporal_targets(&self, x: &[f64]) -> Vec<Vec<f32>> {
         let count = self.subset.temporal.len();
-        let dt = 1.0 / self.obs.meta.fps.max(1.0);
+        let dt = 1.0 / self.obs.meta.fps;
         self.people
             .iter()
             .enumerate()
@@ -611,16 +609,27 @@ impl Problem<'_> {
                 let frames = p.frames.len();
                 let params: Vec<BodyParams<'_>> = (0..frames).map(|i| self.params(x, n, i)).collect();
                 let posed = self.model.forward_batch(&params, Vertices::Subset(&self.subset.temporal_ids));
+                // Runs of consecutive video frames are filtered apart: a gap is not a step.
+                let mut runs = Vec::new();
+                let mut run_start = 0;
+                for i in 1..=frames {
+                    if i == frames || p.frames[i] != p.frames[i - 1] + 1 {
+                        runs.push(run_start..i);
+                        run_start = i;
+                    }
+                }
                 let mut filtered = vec![0.0f64; frames * count * 3];
-                filtered.par_chunks_mut(frames).enumerate().for_each(|(channel, out)| {
+                filtered.par_chunks_mut(frames.max(1)).enumerate().for_each(|(channel, out)| {
                     let (v, a) = (channel / 3, channel % 3);
-                    let samples: Vec<f64> = posed.iter().map(|b| b.vertices[v][a]).collect();
-                    out.copy_from_slice(&one_euro_forward_backward(
-                        &samples,
-                        None,
-                        dt,
-                        self.config.temporal_filter,
-                    ));
+                    for run in &runs {
+                        let samples: Vec<f64> = posed[run.clone()].iter().map(|b| b.vertices[v][a]).collect();
+                        out[run.clone()].copy_from_slice(&one_euro_forward_backward(
+                            &samples,
+                            None,
+                            dt,
+                            self.config.temporal_filter,
+                        ));
+                    }
                 });
                 // `filtered` is [channel][frame]; the targets are [frame][vertex][axis].
                 let mut targets = vec![0.0f32; frames * count * 3];
@@ -671,11 +680,14 @@ impl Problem<'_> {
         let p = &people[chunk.person];
         let n = chunk.person;
         // The frame before the chunk is posed again when a pair term needs it.
-        let first = if chunk.start > 0 && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1 {
-            chunk.start - 1
-        } else {
-            chunk.start
-        };
+        let pairs_active =
+            (state.scene.is_some() && w.slip > 0.0) || (state.targets.is_some() && w.temporal > 0.0);
+        let first =
+            if pairs_active && chunk.start > 0 && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1 {
+                chunk.start - 1
+            } else {
+                chunk.start
+            };
         let indices: Vec<usize> = (first..chunk.end).collect();
         let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| self.params(x, n, i)).collect();
         let vertices = Vertices::Subset(&subset.ids);
@@ -729,7 +741,7 @@ impl Problem<'_> {
             if let (Some(kg), Some((gw, gh)), Some(disparity)) = (k_grid, grid, obs.depth.as_ref()) {
                 if let (Some(mask), true) = (&p.masks[i], w.depth > 0.0) {
                     let task = self.task_index(n, i);
-                    let frags = match (&kept[task - self.task_index(n, chunk.start)], refresh) {
+                    let frags = match (&kept[i - chunk.start], refresh) {
                         (Some(f), false) => f,
                         _ => {
                             fresh.push((
@@ -834,7 +846,7 @@ impl Problem<'_> {
                 );
             }
             if let (Some(targets), true) = (state.targets, w.temporal > 0.0) {
-                let count = subset.temporal.len() * 3;
+                let floats = subset.temporal.len() * 3;
                 let pick = |b: usize| -> Vec<DVec3> {
                     subset.temporal.iter().map(|&v| posed[b].vertices[v]).collect()
                 };
@@ -842,7 +854,7 @@ impl Problem<'_> {
                 sums.temporal += energy::temporal::energy(
                     &pick(b),
                     &pick(b - 1),
-                    &targets[n][i * count..(i + 1) * count],
+                    &targets[n][i * floats..(i + 1) * floats],
                     w.temporal,
                     &mut tail[0],
                     &mut head[b - 1],
@@ -961,10 +973,12 @@ fn evaluate(
             let (xs, gs) = (&x[b.clone()], &mut grad[b]);
             e_smpl += energy::prior::l1(xs, &p.betas_hat, w.smpl * p.frames.len() as f64, gs);
         } else {
-            // The regressor's β is in another shape space: a N(0, I) prior instead.
+            // The regressor's β is in another shape space: a N(0, I) prior instead, weighted by the
+            // frames as the L1 term is.
+            let weight = w.smpl * p.frames.len() as f64;
             for j in b {
-                e_smpl += 0.5 * w.smpl * x[j] * x[j];
-                grad[j] += w.smpl * x[j];
+                e_smpl += 0.5 * weight * x[j] * x[j];
+                grad[j] += weight * x[j];
             }
         }
         let transl: Vec<DVec3> = (0..p.frames.len()).map(|i| layout.translation(x, n, i)).collect();
