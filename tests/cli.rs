@@ -343,3 +343,35 @@ fn a_malformed_manifest_names_the_key_and_line() {
     assert!(err.contains("frobnicate") && err.contains(":4"), "{err}");
     assert!(!err.contains("panicked"));
 }
+
+#[test]
+fn bench_fit_prints_one_row_per_fit_and_keeps_every_metric() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let args = [
+        "bench",
+        "fit",
+        "--out",
+        out.to_str().unwrap(),
+        "--scenes",
+        "family",
+        "--seeds",
+        "1,2",
+        "--frames",
+        "6",
+        "--iterations",
+        "3",
+        "--variants",
+        "baseline,no-depth+silhouette",
+    ];
+    let run = mocap(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let table = stdout(&run);
+    // Two seeds × two variants, then a mean row per variant.
+    assert_eq!(table.lines().filter(|l| l.starts_with("| family | ")).count(), 6, "{table}");
+    assert!(table.contains("| family | mean | no-depth+silhouette |"), "{table}");
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4);
+    assert!(rows[1]["metrics"]["mrpe_mm"].as_f64().unwrap() > 0.0);
+}
