@@ -200,7 +200,9 @@ pub fn fit_with_progress(
                     "the cache has no depth: the full method runs without its depth, silhouette, contact and slip terms"
                 );
             } else if obs.masks.is_none() {
-                log::warn!("the cache has no masks: the full method runs without its depth and silhouette terms");
+                log::warn!(
+                    "the cache has no masks: the full method runs without its depth and silhouette terms"
+                );
             }
             let solution =
                 optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;

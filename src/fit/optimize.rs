@@ -124,8 +124,8 @@ struct PersonTerms {
     pose_hat: Vec<Vec<f64>>,
     matched: Vec<bool>,
     keypoints: Vec<[[f32; 3]; 17]>,
-    masks: Vec<Option<Vec<bool>>>,
-    silhouettes: Vec<Option<Vec<bool>>>,
+    masks: Vec<Option<BitMask>>,
+    silhouettes: Vec<Option<BitMask>>,
     betas_hat: Vec<f64>,
 }
 
@@ -497,6 +497,42 @@ pub fn optimize(
     Ok(Solution { people: solved, z_range, energy: last, history, scene, times, seconds })
 }
 
+/// A row-major mask on the depth grid, one bit per pixel: every person-frame keeps two for the
+/// whole fit, which as `Vec<bool>` would be the largest thing held per frame.
+#[derive(Debug, Clone)]
+struct BitMask {
+    words: Vec<u64>,
+    len: usize,
+}
+
+impl BitMask {
+    fn from_bools(pixels: &[bool]) -> Self {
+        let mut words = vec![0u64; pixels.len().div_ceil(64)];
+        for (i, _) in pixels.iter().enumerate().filter(|(_, p)| **p) {
+            words[i / 64] |= 1 << (i % 64);
+        }
+        Self { words, len: pixels.len() }
+    }
+
+    fn count(&self) -> usize {
+        self.words.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    fn get(&self, i: usize) -> bool {
+        self.words[i / 64] >> (i % 64) & 1 == 1
+    }
+
+    fn union_with(&mut self, other: &BitMask) {
+        for (a, b) in self.words.iter_mut().zip(&other.words) {
+            *a |= b;
+        }
+    }
+
+    fn to_bools(&self) -> Vec<bool> {
+        (0..self.len).map(|i| self.get(i)).collect()
+    }
+}
+
 /// Nearest-neighbour resampling of a mask onto the depth grid (pixel centres).
 fn resample(mask: &image::GrayImage, (w, h): (usize, usize)) -> Vec<bool> {
     let (mw, mh) = mask.dimensions();
@@ -526,7 +562,7 @@ fn person_terms(
         if !frame.valid || frame.instances.is_empty() {
             return None;
         }
-        Some(resample(&tracks.person_mask(obs, n, t, erode)?, grid))
+        Some(BitMask::from_bools(&resample(&tracks.person_mask(obs, n, t, erode)?, grid)))
     };
     PersonTerms {
         id: person.id,
@@ -652,18 +688,16 @@ impl Problem<'_> {
     fn nearer_masks(&self, x: &[f64], n: usize, i: usize, len: usize) -> Vec<bool> {
         let t = self.people[n].frames[i];
         let z = self.layout.translation(x, n, i).z;
-        let mut excluded = vec![false; len];
+        let mut excluded = BitMask::from_bools(&vec![false; len]);
         for &(m, j) in &self.frame_people[t] {
             if m == n || self.layout.translation(x, m, j).z >= z {
                 continue;
             }
             if let Some(mask) = &self.people[m].silhouettes[j] {
-                for (e, &covered) in excluded.iter_mut().zip(mask) {
-                    *e |= covered;
-                }
+                excluded.union_with(mask);
             }
         }
-        excluded
+        excluded.to_bools()
     }
 
     /// Poses, scores and differentiates one chunk of one person's frames.
@@ -746,7 +780,14 @@ impl Problem<'_> {
                         _ => {
                             fresh.push((
                                 task,
-                                depth::fragments(&body.vertices, &subset.faces, &kg, gw, gh, mask),
+                                depth::fragments(
+                                    &body.vertices,
+                                    &subset.faces,
+                                    &kg,
+                                    gw,
+                                    gh,
+                                    &mask.to_bools(),
+                                ),
                             ));
                             lap(&mut times.raster);
                             &fresh.last().expect("just pushed").1
@@ -773,25 +814,23 @@ impl Problem<'_> {
                 let stride = config.silhouette_frame_stride.max(1);
                 if let (Some(target), true) =
                     (&p.silhouettes[i], w.silhouette > 0.0 && t.is_multiple_of(stride))
+                    && target.count() as f64 >= config.silhouette_min_area * (gw * gh) as f64
                 {
-                    let area = target.iter().filter(|&&c| c).count();
-                    if area as f64 >= config.silhouette_min_area * (gw * gh) as f64 {
-                        let excluded = self.nearer_masks(x, n, i, gw * gh);
-                        let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
-                        sums.silhouette += energy::silhouette::energy(
-                            &body.vertices,
-                            &subset.outline,
-                            &kg,
-                            gw,
-                            gh,
-                            target,
-                            &excluded,
-                            normaliser,
-                            config.silhouette_sigma_px2,
-                            w.silhouette * stride as f64,
-                            &mut d_vertices[b],
-                        );
-                    }
+                    let excluded = self.nearer_masks(x, n, i, gw * gh);
+                    let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
+                    sums.silhouette += energy::silhouette::energy(
+                        &body.vertices,
+                        &subset.outline,
+                        &kg,
+                        gw,
+                        gh,
+                        &target.to_bools(),
+                        &excluded,
+                        normaliser,
+                        config.silhouette_sigma_px2,
+                        w.silhouette * stride as f64,
+                        &mut d_vertices[b],
+                    );
                 }
             }
 
@@ -801,22 +840,20 @@ impl Problem<'_> {
             if let (Some(scene), Some(low)) = (state.scene, energy::contact::lowest(&body.vertices, gravity))
                 && let Some((target, _)) = scene.nearest_mean(body.vertices[low], config.contact_neighbours)
             {
-                {
-                    if (body.vertices[low] - target).length() < config.contact_zeta_m {
-                        contact[b] = Some(low);
-                    }
-                    if w.contact > 0.0 {
-                        let mut d = DVec3::ZERO;
-                        sums.contact += energy::contact::energy(
-                            body.vertices[low],
-                            target,
-                            gravity,
-                            config.contact_zeta_m,
-                            w.contact,
-                            &mut d,
-                        );
-                        d_vertices[b][low] += d;
-                    }
+                if (body.vertices[low] - target).length() < config.contact_zeta_m {
+                    contact[b] = Some(low);
+                }
+                if w.contact > 0.0 {
+                    let mut d = DVec3::ZERO;
+                    sums.contact += energy::contact::energy(
+                        body.vertices[low],
+                        target,
+                        gravity,
+                        config.contact_zeta_m,
+                        w.contact,
+                        &mut d,
+                    );
+                    d_vertices[b][low] += d;
                 }
             }
             lap(&mut times.contact);
@@ -1011,4 +1048,21 @@ fn evaluate(
         ("range", e_range),
     ];
     (grad, terms)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bit_masks_keep_every_pixel() {
+        let a: Vec<bool> = (0..130).map(|i| i % 3 == 0 || i == 129).collect();
+        let b: Vec<bool> = (0..130).map(|i| i % 5 == 0).collect();
+        let mut m = BitMask::from_bools(&a);
+        assert_eq!(m.to_bools(), a);
+        assert_eq!(m.count(), a.iter().filter(|&&p| p).count());
+        m.union_with(&BitMask::from_bools(&b));
+        let union: Vec<bool> = a.iter().zip(&b).map(|(x, y)| *x || *y).collect();
+        assert_eq!(m.to_bools(), union);
+    }
 }
