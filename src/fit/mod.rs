@@ -51,7 +51,9 @@ pub const DEVIATIONS: &[&str] = &[
     "E_contact pulls the lowest vertex along the floor's gravity, gated by zeta = 20 cm, through the whole body",
     "z_far's gradient reaches z_near",
     "no +0.2 m offset on rendered depth; masked means over |M| pixels",
-    "soft silhouette edges about a pixel wide (sigma in pixels squared)",
+    "the soft silhouette is a sigmoid of the distance to the outline of the union of triangles (not SoftRas' product over \
+     faces), edges about a pixel wide, drawn from a coarser mesh on every third frame with its weight tripled",
+    "E_range: an added smoothness prior on the per-frame depth ranges (log z_near, log z_far); --disable range removes it",
     "bodies posed and rendered over a decimated mesh (about 1 600 vertices)",
 ];
 
