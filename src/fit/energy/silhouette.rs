@@ -1131,25 +1131,53 @@ mod tests {
         (sums.iter().map(|&(s, n)| s / n).collect(), faces)
     }
 
-    /// Microseconds per call on the open body and a ~2 200-triangle clustering of it (160 × 90,
-    /// f = 78 px, 4 m). `cargo test --release --lib silhouette::tests::timing -- --ignored --nocapture`
+    /// The fit's render mesh (`decimate` at 8 cm) in the walking pose at 4 m, and the hard raster
+    /// of the full body one pixel to its left as its mask.
+    fn posed_render_mesh() -> (Vec<DVec3>, Vec<[u32; 3]>, Vec<bool>) {
+        use crate::body::{BodyModel, BodyParams, Vertices, decimate::decimate, named_pose};
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz");
+        let model = BodyModel::load(&path).expect("the open body model is in the repository");
+        let render = decimate(&model, 0.08);
+        let mut pose = named_pose("walk").expect("a named pose");
+        pose[0] = std::f64::consts::PI;
+        let params = BodyParams { betas: &[], pose: &pose, scale: 1.0, transl: DVec3::new(0.1, 0.2, 4.0) };
+        let body = model.forward(&params, Vertices::Subset(&render.vertices));
+        let (full, faces, k) = posed_open_body();
+        let (w, h) = (160, 90);
+        let covered = hard(&full, &faces, &k, w, h);
+        let target = (0..w * h).map(|i| i % w + 1 < w && covered[i + 1]).collect();
+        (body.vertices, render.faces, target)
+    }
+
+    /// Microseconds per call on the fit's render mesh (see `posed_render_mesh`), the open body and
+    /// a ~2 200-triangle clustering of it (160 × 90, f = 78 px, 4 m).
+    /// `cargo test --release --lib silhouette::tests::timing -- --ignored --nocapture`
     #[test]
     #[ignore]
     fn timing() {
         let (vertices, faces, k) = posed_open_body();
         let (w, h) = (160, 90);
         let coarse = clustered(&vertices, &faces, 0.04);
-        for (name, (vertices, faces)) in [("open body", (vertices, faces)), ("clustered", coarse)] {
+        let (render_vertices, render_faces, render_target) = posed_render_mesh();
+        for (name, (vertices, faces)) in [
+            ("render mesh", (render_vertices, render_faces)),
+            ("open body", (vertices, faces)),
+            ("clustered", coarse),
+        ] {
             let mesh = MeshEdges::new(&faces);
             let covered = hard(&vertices, &faces, &k, w, h);
-            let target: Vec<bool> = (0..w * h).map(|i| i % w + 1 < w && covered[i + 1]).collect();
+            let target: Vec<bool> = if name == "render mesh" {
+                render_target.clone()
+            } else {
+                (0..w * h).map(|i| i % w + 1 < w && covered[i + 1]).collect()
+            };
             let none = vec![false; w * h];
             let outline = Outline::new(&vertices, &mesh, &k, w, h, DEFAULT_SIGMA_PX2);
             let band = outline.nearest_d2.iter().filter(|d| d.is_finite()).count();
             let mut d = vec![DVec3::ZERO; vertices.len()];
             let mut e = 0.0;
             // Per-call times; the median and the fastest decile resist other work on the machine.
-            let mut times: Vec<f64> = (0..300)
+            let mut times: Vec<f64> = (0..if name == "render mesh" { 3000 } else { 300 })
                 .map(|_| {
                     let start = std::time::Instant::now();
                     e = energy(
