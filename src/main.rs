@@ -219,6 +219,13 @@ struct RuntimeArgs {
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum RegressorBetasArg {
+    Auto,
+    Use,
+    Ignore,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum DeviceArg {
     Cpu,
     Gpu,
@@ -258,6 +265,11 @@ struct FitArgs {
     /// slip, temporal, range.
     #[arg(long, value_delimiter = ',', value_name = "TERM[,TERM]")]
     disable: Vec<String>,
+    /// Start from the regressor's shape (use), from the body model's mean shape with a N(0, I)
+    /// prior (ignore: for a regressor whose shape space is not the body model's), or decide by
+    /// the model and the cache's regressor id (auto).
+    #[arg(long, value_enum, default_value = "auto")]
+    regressor_betas: RegressorBetasArg,
     #[command(flatten)]
     body: BodyModelArg,
 }
@@ -556,6 +568,11 @@ impl Config {
                 }
                 config.optimize.iterations = args.iterations;
                 config.energy_log = args.log;
+                config.regressor_betas = match args.regressor_betas {
+                    RegressorBetasArg::Auto => mocap::fit::RegressorBetas::Auto,
+                    RegressorBetasArg::Use => mocap::fit::RegressorBetas::Use,
+                    RegressorBetasArg::Ignore => mocap::fit::RegressorBetas::Ignore,
+                };
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,

@@ -375,3 +375,32 @@ fn bench_fit_prints_one_row_per_fit_and_keeps_every_metric() {
     assert_eq!(rows.as_array().unwrap().len(), 4);
     assert!(rows[1]["metrics"]["mrpe_mm"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn fit_takes_its_shape_start_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    assert!(mocap(&["synth", "--out", scene.to_str().unwrap(), "--frames", "4"]).status.success());
+    let obs = scene.join("obs");
+    for (choice, used) in [("ignore", false), ("use", true)] {
+        let out = dir.path().join(choice);
+        let run = mocap(&[
+            "fit",
+            obs.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--iterations",
+            "2",
+            "--regressor-betas",
+            choice,
+        ]);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let result: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
+        assert_eq!(result["provenance"]["regressor_betas_used"], Value::Bool(used));
+        assert!(out.join("scene.ply").exists());
+    }
+    let bad = mocap(&["fit", obs.to_str().unwrap(), "--out", "x", "--regressor-betas", "maybe"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values: auto, use, ignore"));
+}
