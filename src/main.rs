@@ -225,6 +225,16 @@ enum RegressorBetasArg {
     Ignore,
 }
 
+impl From<RegressorBetasArg> for mocap::fit::RegressorBetas {
+    fn from(arg: RegressorBetasArg) -> Self {
+        match arg {
+            RegressorBetasArg::Auto => Self::Auto,
+            RegressorBetasArg::Use => Self::Use,
+            RegressorBetasArg::Ignore => Self::Ignore,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum DeviceArg {
     Cpu,
@@ -356,6 +366,9 @@ struct BenchFitArgs {
     /// baseline, full, or no-TERM[+TERM] for the full method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale")]
     variants: Vec<String>,
+    /// As `mocap fit --regressor-betas`, for every fit.
+    #[arg(long, value_enum, default_value = "auto")]
+    regressor_betas: RegressorBetasArg,
 }
 
 fn parse_focal(s: &str) -> Result<f64, String> {
@@ -568,11 +581,7 @@ impl Config {
                 }
                 config.optimize.iterations = args.iterations;
                 config.energy_log = args.log;
-                config.regressor_betas = match args.regressor_betas {
-                    RegressorBetasArg::Auto => mocap::fit::RegressorBetas::Auto,
-                    RegressorBetasArg::Use => mocap::fit::RegressorBetas::Use,
-                    RegressorBetasArg::Ignore => mocap::fit::RegressorBetas::Ignore,
-                };
+                config.regressor_betas = args.regressor_betas.into();
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,
@@ -638,6 +647,7 @@ impl Config {
                     frames: args.frames,
                     iterations: args.iterations,
                     variants,
+                    regressor_betas: args.regressor_betas.into(),
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 Job::BenchFit { out: args.out, config, body_model }

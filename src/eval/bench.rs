@@ -12,7 +12,7 @@ use serde::Serialize;
 use super::{Metrics, evaluate};
 use crate::associate::{AssociateConfig, associate};
 use crate::body::BodyModel;
-use crate::fit::{FitConfig, Method, fit};
+use crate::fit::{FitConfig, Method, RegressorBetas, fit};
 use crate::synth::{SynthConfig, Truth, synthesize};
 
 /// One fitted configuration: a name and the terms it switches off.
@@ -49,9 +49,10 @@ impl Variant {
         }
     }
 
-    fn config(&self, iterations: usize) -> FitConfig {
+    fn config(&self, iterations: usize, regressor_betas: RegressorBetas) -> FitConfig {
         let mut config = FitConfig {
             method: if self.baseline { Method::Baseline } else { Method::Full },
+            regressor_betas,
             ..Default::default()
         };
         config.optimize.iterations = iterations;
@@ -71,6 +72,9 @@ pub struct BenchConfig {
     pub frames: usize,
     pub iterations: usize,
     pub variants: Vec<Variant>,
+    /// Whether the fits start from the regressor's shape (`Ignore`: as with a regressor in
+    /// another shape space, e.g. SMPL's with the open body model).
+    pub regressor_betas: RegressorBetas,
 }
 
 /// One fit of one scene and seed.
@@ -115,7 +119,8 @@ pub fn run(
             let tracks = associate(&obs, model, &AssociateConfig::default())?;
             for variant in &config.variants {
                 let started = Instant::now();
-                let result = fit(&obs, &tracks, model, &variant.config(config.iterations))?;
+                let result =
+                    fit(&obs, &tracks, model, &variant.config(config.iterations, config.regressor_betas))?;
                 let row = BenchRow {
                     scene: scene.clone(),
                     seed,
@@ -192,7 +197,7 @@ mod tests {
         assert!(Variant::parse("baseline").unwrap().baseline);
         let v = Variant::parse("no-depth+scale").unwrap();
         assert_eq!(v.disabled, ["depth", "scale"]);
-        let config = v.config(10);
+        let config = v.config(10, RegressorBetas::Auto);
         assert_eq!(config.optimize.weights.depth, 0.0);
         assert_eq!(config.optimize.weights.scale, 0.0);
         assert_eq!(config.optimize.weights.joints, 1.0);
