@@ -41,15 +41,20 @@ fn time_per_iteration(mut f: impl FnMut()) -> f64 {
     start.elapsed().as_secs_f64() / f64::from(runs)
 }
 
-fn bench(name: &str, model: &BodyModel, peak_gflops: f64) {
-    let inputs: Vec<(Vec<f64>, Vec<f64>)> = (0..BODIES)
+/// `BODIES` seeded (β, θ) pairs: shapes in [−1, 1], joint angles within ±0.6 rad.
+fn random_bodies(model: &BodyModel) -> Vec<(Vec<f64>, Vec<f64>)> {
+    (0..BODIES)
         .map(|n| {
             let betas =
                 (0..model.num_betas()).map(|k| 2.0 * uniform(20, (n * 16 + k) as u64) - 1.0).collect();
             let pose = (0..72).map(|k| 1.2 * (uniform(21, (n * 72 + k) as u64) - 0.5)).collect();
             (betas, pose)
         })
-        .collect();
+        .collect()
+}
+
+fn bench(name: &str, model: &BodyModel, peak_gflops: f64) {
+    let inputs = random_bodies(model);
     let params: Vec<BodyParams> = inputs
         .iter()
         .map(|(b, t)| BodyParams { betas: b, pose: t, scale: 1.0, transl: DVec3::new(0.0, 0.0, 3.0) })
@@ -96,15 +101,7 @@ fn bench(name: &str, model: &BodyModel, peak_gflops: f64) {
 /// depth and silhouette terms pose), all cores.
 fn bench_render_mesh(model: &BodyModel) {
     let mesh = decimate(model, DEFAULT_CELL_M);
-    // The same bodies as `bench`'s.
-    let inputs: Vec<(Vec<f64>, Vec<f64>)> = (0..BODIES)
-        .map(|n| {
-            let betas =
-                (0..model.num_betas()).map(|k| 2.0 * uniform(20, (n * 16 + k) as u64) - 1.0).collect();
-            let pose = (0..72).map(|k| 1.2 * (uniform(21, (n * 72 + k) as u64) - 0.5)).collect();
-            (betas, pose)
-        })
-        .collect();
+    let inputs = random_bodies(model);
     let params: Vec<BodyParams> = inputs
         .iter()
         .map(|(b, t)| BodyParams { betas: b, pose: t, scale: 1.0, transl: DVec3::new(0.0, 0.0, 3.0) })

@@ -189,11 +189,7 @@ pub fn fit_with_progress(
             let w = &config.optimize.weights;
             let weights: serde_json::Map<String, serde_json::Value> = energy::Weights::NAMES
                 .iter()
-                .map(|name| {
-                    let mut copy = *w;
-                    let value = *copy.get_mut(name).expect("a named term");
-                    ((*name).to_owned(), serde_json::json!(value))
-                })
+                .map(|name| ((*name).to_owned(), serde_json::json!(w.get(name))))
                 .collect();
             result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));

@@ -51,6 +51,12 @@ impl Weights {
         ["joints", "depth", "silhouette", "smpl", "scale", "speed", "contact", "slip", "temporal", "range"];
 
     /// The weight of the term called `name`.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        let mut copy = *self;
+        copy.get_mut(name).copied()
+    }
+
+    /// The weight of the term called `name`, to change it.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
         Some(match name {
             "joints" => &mut self.joints,
