@@ -1284,8 +1284,8 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
         "observations {}: {} frames, {poses} 2D poses, {bodies} regressor bodies, depth {:?}, masks {:?}",
         out.join("obs").display(),
         obs.meta.num_frames,
-        obs.depth.as_ref().map(|d| d.shape().to_vec()),
-        obs.masks.as_ref().map(|m| m.shape().to_vec()),
+        obs.depth.as_ref().map(|d| <[usize; 3]>::from(d.dim())),
+        obs.masks.as_ref().map(|m| <[usize; 3]>::from(m.dim())),
     );
     println!("truth {}", out.join("gt.json").display());
 

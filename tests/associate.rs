@@ -633,7 +633,7 @@ fn masked_scene() -> Scene {
         scene.push_pose(t, b, Some(1));
         scene.obs.detections[t].instances = (0..4).map(|_| Instance { bbox: [0.0; 4], score: 0.9 }).collect();
     }
-    scene.obs.masks = Some(masks);
+    scene.obs.masks = Some(masks.into());
     scene
 }
 
@@ -654,8 +654,7 @@ fn masks_go_to_the_person_with_most_keypoints_inside() {
 
     let labels = obs.masks.as_ref().unwrap();
     let count = |img: &image::GrayImage| img.pixels().filter(|p| p.0[0] == 255).count();
-    let painted =
-        |keep: &[u8]| labels.index_axis(ndarray::Axis(0), 3).iter().filter(|l| keep.contains(l)).count();
+    let painted = |keep: &[u8]| labels.frame(3).iter().filter(|l| keep.contains(l)).count();
     let plain = tracks.person_mask(obs, 0, 3, 0).unwrap();
     assert_eq!((plain.width(), plain.height()), (W / 4, H / 4));
     assert_eq!(count(&plain), painted(&[1, 3]), "the union of both instances");
@@ -668,7 +667,7 @@ fn masks_go_to_the_person_with_most_keypoints_inside() {
     let background = tracks.background_mask(obs, 3).unwrap();
     assert_eq!(count(&background), {
         let mut grown = 0;
-        let frame = labels.index_axis(ndarray::Axis(0), 3);
+        let frame = labels.frame(3);
         let (hm, wm) = frame.dim();
         for v in 0..hm {
             for u in 0..wm {
@@ -823,7 +822,7 @@ fn time_per_1000_frames() {
         }
         frame.instances = (0..frame.poses.len()).map(|_| Instance { bbox: [0.0; 4], score: 0.9 }).collect();
     }
-    scene.obs.masks = Some(masks);
+    scene.obs.masks = Some(masks.into());
     let config = AssociateConfig::default();
     let _ = associate(&scene.obs, model(), &config).unwrap(); // warm-up
     let runs = 3;

@@ -52,7 +52,7 @@ fn sample() -> Observations {
         .collect();
     let depth = Array3::from_shape_fn((T, 6, 8), |(t, y, x)| ((t + y * 8 + x) % 50) as f32 / 49.0);
     let masks = Array3::from_shape_fn((T, 12, 16), |(_, y, x)| ((x / 8 + y / 6) % 3) as u8);
-    Observations { meta, detections, depth: Some(depth), masks: Some(masks) }
+    Observations { meta, detections, depth: Some(depth.into()), masks: Some(masks.into()) }
 }
 
 #[test]
@@ -61,7 +61,10 @@ fn round_trip_float32() {
     let path = dir.path().join("obs");
     let obs = sample();
     write_cache(&path, &obs, DepthEncoding::F32).unwrap();
-    assert_eq!(read_cache(&path).unwrap(), obs);
+    let back = read_cache(&path).unwrap();
+    assert_eq!(back, obs);
+    // Long videos: depth and masks are read in place, not into memory.
+    assert!(back.depth.as_ref().unwrap().is_mapped() && back.masks.as_ref().unwrap().is_mapped());
 }
 
 #[test]
@@ -71,8 +74,9 @@ fn round_trip_uint16_depth() {
     let obs = sample();
     write_cache(&path, &obs, DepthEncoding::U16).unwrap();
     let back = read_cache(&path).unwrap();
-    let (a, b) = (obs.depth.as_ref().unwrap(), back.depth.as_ref().unwrap());
-    let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(back.depth.as_ref().unwrap().is_mapped());
+    let (a, b) = (obs.depth.as_ref().unwrap().to_owned(), back.depth.as_ref().unwrap().to_owned());
+    let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
     assert!(worst <= 0.5 / 65535.0 + 1e-7, "worst error {worst}");
     assert_eq!(back.detections, obs.detections);
     assert_eq!(back.masks, obs.masks);
@@ -202,12 +206,16 @@ fn refuses_to_replace_a_directory_that_is_not_a_cache() {
 fn the_writer_rejects_frames_that_do_not_fit_the_spec() {
     let dir = tempfile::tempdir().unwrap();
     let mut obs = sample();
-    obs.masks.as_mut().unwrap()[[1, 0, 0]] = 3; // frame 1 has two instances
+    let mut masks = obs.masks.take().unwrap().into_owned();
+    masks[[1, 0, 0]] = 3; // frame 1 has two instances
+    obs.masks = Some(masks.into());
     let error = write_cache(&dir.path().join("a"), &obs, DepthEncoding::F32).unwrap_err();
     assert!(matches!(error, CacheError::MaskLabel { frame: 1, label: 3, instances: 2, .. }), "{error}");
 
     let mut obs = sample();
-    obs.depth.as_mut().unwrap()[[3, 2, 2]] = 1.5;
+    let mut depth = obs.depth.take().unwrap().to_owned();
+    depth[[3, 2, 2]] = 1.5;
+    obs.depth = Some(depth.into());
     let error = write_cache(&dir.path().join("b"), &obs, DepthEncoding::U16).unwrap_err();
     assert!(matches!(error, CacheError::OutOfRange { frame: 3, .. }), "{error}");
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
@@ -400,14 +408,14 @@ fn inverted_bbox() {
 
 #[test]
 fn depth_not_finite_or_out_of_range() {
-    let mut depth = sample().depth.unwrap();
+    let mut depth = sample().depth.unwrap().to_owned();
     depth[[2, 1, 3]] = f32::NAN;
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &depth));
     assert!(
         matches!(&error, CacheError::NonFinite { frame: 2, what, .. } if what.contains("(3, 1)")),
         "{error}"
     );
-    let mut depth = sample().depth.unwrap();
+    let mut depth = sample().depth.unwrap().to_owned();
     depth[[1, 0, 0]] = -0.25;
     let error = damaged(|p| write_npy(&p.join("depth.npy"), &depth));
     assert!(matches!(error, CacheError::OutOfRange { frame: 1, value: -0.25, .. }), "{error}");
@@ -421,7 +429,31 @@ fn depth_as_uint16_written_by_another_tool() {
     write_cache(&path, &sample(), DepthEncoding::F32).unwrap();
     write_npy(&path.join("depth.npy"), &depth);
     let back = read_cache(&path).unwrap().depth.unwrap();
-    assert_eq!(back[[3, 2, 1]], 3201.0 / 65535.0);
+    assert_eq!(back.frame(3)[[2, 1]], 3201.0 / 65535.0);
+}
+
+#[test]
+fn big_endian_depth_is_read_into_memory() {
+    // Another machine's numpy: the data cannot be viewed in place, so it is read and converted.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("obs");
+    let obs = sample();
+    write_cache(&path, &obs, DepthEncoding::F32).unwrap();
+    let depth = obs.depth.as_ref().unwrap().to_owned();
+    let dict = format!("{{'descr': '>f4', 'fortran_order': False, 'shape': ({T}, 6, 8), }}");
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    let padded = (10 + dict.len() + 1).div_ceil(64) * 64;
+    bytes.extend_from_slice(&((padded - 10) as u16).to_le_bytes());
+    bytes.extend_from_slice(dict.as_bytes());
+    bytes.resize(padded - 1, b' ');
+    bytes.push(b'\n');
+    for v in &depth {
+        bytes.extend_from_slice(&v.to_be_bytes());
+    }
+    fs::write(path.join("depth.npy"), bytes).unwrap();
+    let back = read_cache(&path).unwrap().depth.unwrap();
+    assert!(!back.is_mapped());
+    assert_eq!(back.to_owned(), depth);
 }
 
 #[test]
@@ -453,7 +485,7 @@ fn truncated_npy() {
 
 #[test]
 fn mask_label_without_an_instance() {
-    let mut masks = sample().masks.unwrap();
+    let mut masks = sample().masks.unwrap().into_owned();
     masks[[3, 5, 5]] = 9;
     let error = damaged(|p| write_npy(&p.join("masks.npy"), &masks));
     assert!(matches!(error, CacheError::MaskLabel { frame: 3, label: 9, instances: 2, .. }), "{error}");

@@ -75,8 +75,8 @@ fn exact_observations_are_the_truth() {
     let model = model();
     assert_eq!(truth.people.len(), 3);
     assert_eq!(obs.meta.num_frames, 8);
-    let depth = obs.depth.as_ref().unwrap();
-    let masks = obs.masks.as_ref().unwrap();
+    let depth = obs.depth.as_ref().unwrap().to_owned();
+    let masks = obs.masks.as_ref().unwrap().view();
     let (rows, cols) = (masks.shape()[1], masks.shape()[2]);
 
     for t in 0..8 {

@@ -26,7 +26,7 @@ pub(crate) fn vote_instances(
     let (w, h) = (obs.meta.width as f32, obs.meta.height as f32);
     let mut dropped = 0;
     for frame in 0..frames {
-        let labels = masks.index_axis(ndarray::Axis(0), frame);
+        let labels = masks.frame(frame);
         let (hm, wm) = labels.dim();
         if hm == 0 || wm == 0 {
             continue;

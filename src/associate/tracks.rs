@@ -174,7 +174,7 @@ impl Tracks {
         if frame >= labels.dim().0 {
             return None;
         }
-        let labels = labels.index_axis(ndarray::Axis(0), frame);
+        let labels = labels.frame(frame);
         let mask = binary_mask(labels, |label| label > 0 && record.instances.contains(&label));
         Some(erode_by(mask, erode_px))
     }
@@ -188,7 +188,7 @@ impl Tracks {
         if frame >= labels.dim().0 {
             return None;
         }
-        let mask = binary_mask(labels.index_axis(ndarray::Axis(0), frame), |label| label == 0);
+        let mask = binary_mask(labels.frame(frame), |label| label == 0);
         Some(erode_by(mask, i32::from(self.background_erode_px)))
     }
 }

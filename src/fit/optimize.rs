@@ -363,7 +363,7 @@ pub fn optimize(
     // 32 vertices per keypoint move no keypoint of the open body by more than 5 mm (see
     // tests/body_joints.rs) and pose 500 vertices instead of its regressor's 8 000.
     let coco = JointSet::coco17(model)?.sparsified(32);
-    let grid = obs.depth.as_ref().map(|d| (d.shape()[2], d.shape()[1])).filter(|&(w, h)| w > 0 && h > 0);
+    let grid = obs.depth.as_ref().map(|d| (d.dim().2, d.dim().1)).filter(|&(w, h)| w > 0 && h > 0);
     let k_grid = grid
         .map(|(w, h)| k.scaled(w as f64 / f64::from(obs.meta.width), h as f64 / f64::from(obs.meta.height)));
     let people: Vec<PersonTerms> = start
@@ -497,39 +497,60 @@ pub fn optimize(
     Ok(Solution { people: solved, z_range, energy: last, history, scene, times, seconds })
 }
 
-/// A row-major mask on the depth grid, one bit per pixel: every person-frame keeps two for the
-/// whole fit, which as `Vec<bool>` would be the largest thing held per frame.
+/// A row-major mask on the depth grid, one bit per pixel of the box around its set pixels:
+/// every person-frame keeps two for the whole fit, and a person covers a small part of the
+/// picture (about 200 bytes each for a child on 160 × 90, instead of 14 400 as `Vec<bool>`).
 #[derive(Debug, Clone)]
 struct BitMask {
-    words: Vec<u64>,
+    /// The grid's width and pixel count.
+    width: usize,
     len: usize,
+    /// The box: first column and row, columns and rows (0 × 0 when nothing is set).
+    x0: usize,
+    y0: usize,
+    columns: usize,
+    rows: usize,
+    /// Row-major bits of the box.
+    words: Vec<u64>,
 }
 
 impl BitMask {
-    fn from_bools(pixels: &[bool]) -> Self {
-        let mut words = vec![0u64; pixels.len().div_ceil(64)];
-        for (i, _) in pixels.iter().enumerate().filter(|(_, p)| **p) {
+    /// `pixels`: row-major, `width` columns.
+    fn from_bools(pixels: &[bool], width: usize) -> Self {
+        let set = || pixels.iter().enumerate().filter(|(_, p)| **p).map(|(i, _)| (i % width, i / width));
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (x, y) in set() {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+        }
+        let (columns, rows) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+        let mut words = vec![0u64; (columns * rows).div_ceil(64)];
+        for (x, y) in set() {
+            let i = (y - y0) * columns + (x - x0);
             words[i / 64] |= 1 << (i % 64);
         }
-        Self { words, len: pixels.len() }
+        Self { width, len: pixels.len(), x0: x0.min(width), y0: y0.min(pixels.len()), columns, rows, words }
     }
 
     fn count(&self) -> usize {
         self.words.iter().map(|w| w.count_ones() as usize).sum()
     }
 
-    fn get(&self, i: usize) -> bool {
-        self.words[i / 64] >> (i % 64) & 1 == 1
-    }
-
-    fn union_with(&mut self, other: &BitMask) {
-        for (a, b) in self.words.iter_mut().zip(&other.words) {
-            *a |= b;
+    /// Sets every pixel of this mask in `out` (row-major, the grid's size).
+    fn paint_into(&self, out: &mut [bool]) {
+        for r in 0..self.rows {
+            for c in 0..self.columns {
+                let i = r * self.columns + c;
+                if self.words[i / 64] >> (i % 64) & 1 == 1 {
+                    out[(self.y0 + r) * self.width + self.x0 + c] = true;
+                }
+            }
         }
     }
 
     fn to_bools(&self) -> Vec<bool> {
-        (0..self.len).map(|i| self.get(i)).collect()
+        let mut out = vec![false; self.len];
+        self.paint_into(&mut out);
+        out
     }
 }
 
@@ -562,7 +583,7 @@ fn person_terms(
         if !frame.valid || frame.instances.is_empty() {
             return None;
         }
-        Some(BitMask::from_bools(&resample(&tracks.person_mask(obs, n, t, erode)?, grid)))
+        Some(BitMask::from_bools(&resample(&tracks.person_mask(obs, n, t, erode)?, grid), grid.0))
     };
     PersonTerms {
         id: person.id,
@@ -688,16 +709,16 @@ impl Problem<'_> {
     fn nearer_masks(&self, x: &[f64], n: usize, i: usize, len: usize) -> Vec<bool> {
         let t = self.people[n].frames[i];
         let z = self.layout.translation(x, n, i).z;
-        let mut excluded = BitMask::from_bools(&vec![false; len]);
+        let mut excluded = vec![false; len];
         for &(m, j) in &self.frame_people[t] {
             if m == n || self.layout.translation(x, m, j).z >= z {
                 continue;
             }
             if let Some(mask) = &self.people[m].silhouettes[j] {
-                excluded.union_with(mask);
+                mask.paint_into(&mut excluded);
             }
         }
-        excluded.to_bools()
+        excluded
     }
 
     /// Poses, scores and differentiates one chunk of one person's frames.
@@ -793,7 +814,7 @@ impl Problem<'_> {
                             &fresh.last().expect("just pushed").1
                         }
                     };
-                    let frame = disparity.index_axis(ndarray::Axis(0), t);
+                    let frame = disparity.frame(t);
                     let frame = frame.as_standard_layout();
                     let ((zn, zf), _) = range_of(x, self.layout, t);
                     let mut d_range = depth::RangeGradient::default();
@@ -1056,13 +1077,19 @@ mod tests {
 
     #[test]
     fn bit_masks_keep_every_pixel() {
+        // 13 × 10 grids: a scattered mask, a small blob (its box only is stored), nothing.
         let a: Vec<bool> = (0..130).map(|i| i % 3 == 0 || i == 129).collect();
-        let b: Vec<bool> = (0..130).map(|i| i % 5 == 0).collect();
-        let mut m = BitMask::from_bools(&a);
-        assert_eq!(m.to_bools(), a);
-        assert_eq!(m.count(), a.iter().filter(|&&p| p).count());
-        m.union_with(&BitMask::from_bools(&b));
-        let union: Vec<bool> = a.iter().zip(&b).map(|(x, y)| *x || *y).collect();
-        assert_eq!(m.to_bools(), union);
+        let b: Vec<bool> =
+            (0..130).map(|i| (3..6).contains(&(i % 13)) && (4..9).contains(&(i / 13))).collect();
+        for mask in [&a, &b, &vec![false; 130]] {
+            let m = BitMask::from_bools(mask, 13);
+            assert_eq!(&m.to_bools(), mask);
+            assert_eq!(m.count(), mask.iter().filter(|&&p| p).count());
+        }
+        assert_eq!(BitMask::from_bools(&b, 13).words.len(), 1, "3 × 5 box: one word");
+        let mut union = BitMask::from_bools(&a, 13).to_bools();
+        BitMask::from_bools(&b, 13).paint_into(&mut union);
+        let expected: Vec<bool> = a.iter().zip(&b).map(|(x, y)| *x || *y).collect();
+        assert_eq!(union, expected);
     }
 }

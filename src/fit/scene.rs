@@ -74,6 +74,10 @@ pub struct SceneConfig {
     pub edge_erosion_px: usize,
     /// Side of the window whose kept pixels fill a hole (odd; the reference: 7).
     pub fill_window_px: usize,
+    /// The per-pixel temporal median reads at most this many frames, evenly spread over the
+    /// video: a static background needs no more, and the samples (8 bytes per pixel-frame) are
+    /// the largest thing the scene holds, so without a cap they would grow with the video.
+    pub background_frames: usize,
     /// Number of nearest scene points the contact term averages (the reference: 32); see
     /// [`SceneCloud::nearest_mean`].
     pub k_nearest: usize,
@@ -89,6 +93,7 @@ impl Default for SceneConfig {
             edge_residual: 0.03,
             edge_erosion_px: 1,
             fill_window_px: 7,
+            background_frames: 128,
             k_nearest: 32,
             floor: FloorConfig::default(),
         }
@@ -168,6 +173,19 @@ impl Plane {
     }
 }
 
+/// `count` frame numbers evenly spread over `0..frames` (all of them when there are fewer),
+/// ascending, the first and the last included.
+fn spread_frames(frames: usize, count: usize) -> Vec<usize> {
+    if frames <= count {
+        return (0..frames).collect();
+    }
+    match count {
+        0 => Vec::new(),
+        1 => vec![0],
+        _ => (0..count).map(|i| (i * (frames - 1) + (count - 1) / 2) / (count - 1)).collect(),
+    }
+}
+
 /// Each pixel's background samples over the video: which frames saw the background there, and
 /// the normalised disparity they saw. Pixel-major, so that a median per pixel reads contiguous
 /// memory; 8 bytes a sample (about 35 MB for 300 frames of 160 × 90).
@@ -186,28 +204,16 @@ pub struct Background {
 
 impl Background {
     /// The background samples of an observation cache (step 1), or `None` without depth (or
-    /// with an empty depth grid). With no masks every pixel of every frame is background.
+    /// with an empty depth grid). With no masks every pixel of every frame is background. At most
+    /// [`SceneConfig::background_frames`] frames, evenly spread, give samples.
     pub fn from_observations(obs: &Observations, config: &SceneConfig) -> Option<Self> {
         let depth = obs.depth.as_ref()?;
         let (frames, hd, wd) = depth.dim();
         if hd == 0 || wd == 0 {
             return None;
         }
-        let depth = depth.as_standard_layout();
-        let disparity = depth.as_slice()?;
-        let background = match &obs.masks {
-            Some(masks) if masks.dim().0 == frames && masks.dim().1 > 0 && masks.dim().2 > 0 => {
-                let masks = masks.as_standard_layout();
-                let (_, hm, wm) = masks.dim();
-                let labels = masks.as_slice()?;
-                let mut background = vec![false; frames * hd * wd];
-                background.par_chunks_mut(hd * wd).zip(labels.par_chunks(hm * wm)).for_each(
-                    |(out, labels)| {
-                        background_on_grid(labels, wm, hm, config.person_dilation_px, wd, hd, out)
-                    },
-                );
-                Some(background)
-            }
+        let masks = match &obs.masks {
+            Some(masks) if masks.dim().0 == frames && masks.dim().1 > 0 && masks.dim().2 > 0 => Some(masks),
             Some(masks) => {
                 log::warn!(
                     "the masks are {:?} and the depth has {frames} frames: the scene ignores the masks",
@@ -217,7 +223,32 @@ impl Background {
             }
             None => None,
         };
-        Some(Self::from_frames(wd, hd, disparity, background.as_deref()))
+        let chosen = spread_frames(frames, config.background_frames);
+        // Only the chosen frames are read (and, from a mapped cache, paged in).
+        let mut disparity = vec![0f32; chosen.len() * hd * wd];
+        disparity.par_chunks_mut(hd * wd).zip(&chosen).for_each(|(out, &t)| {
+            for (o, d) in out.iter_mut().zip(depth.frame(t).iter()) {
+                *o = *d;
+            }
+        });
+        let background = masks.map(|masks| {
+            let (_, hm, wm) = masks.dim();
+            let mut background = vec![false; chosen.len() * hd * wd];
+            background.par_chunks_mut(hd * wd).zip(&chosen).for_each(|(out, &t)| {
+                let labels = masks.frame(t);
+                let labels = labels.as_standard_layout();
+                let labels = labels.as_slice().expect("standard layout");
+                background_on_grid(labels, wm, hm, config.person_dilation_px, wd, hd, out)
+            });
+            background
+        });
+        let mut samples = Self::from_frames(wd, hd, &disparity, background.as_deref());
+        // Positions among the chosen frames back to the video's frame numbers.
+        for f in &mut samples.frame {
+            *f = chosen[*f as usize] as u32;
+        }
+        samples.num_frames = frames;
+        Some(samples)
     }
 
     /// The samples from plain arrays: `disparity` is [T, H, W] row-major normalised disparity,
@@ -788,7 +819,7 @@ mod tests {
     use ndarray::Array3;
 
     use super::*;
-    use crate::observe::{FrameDetections, Meta};
+    use crate::observe::{FrameDetections, Frames, Meta};
     use crate::synth::Rig;
 
     const W: usize = 160;
@@ -914,8 +945,8 @@ mod tests {
         let obs = Observations {
             meta: Meta::new(T, 4 * W as u32, 4 * H as u32, 30.0),
             detections: vec![FrameDetections::default(); T],
-            depth: Some(disparity),
-            masks: Some(masks),
+            depth: Some(disparity.into()),
+            masks: Some(masks.into()),
         };
         Synthetic { rig, k, obs, ranges, room_m }
     }
@@ -934,11 +965,46 @@ mod tests {
     }
 
     #[test]
+    fn spread_frames_are_even_and_keep_both_ends() {
+        assert_eq!(spread_frames(10, 4), vec![0, 3, 6, 9]);
+        assert_eq!(spread_frames(5, 8), vec![0, 1, 2, 3, 4]);
+        assert_eq!(spread_frames(7, 1), vec![0]);
+        assert!(spread_frames(7, 0).is_empty());
+        let many = spread_frames(108_000, 128);
+        assert_eq!((many.len(), many[0], many[127]), (128, 0, 107_999));
+        assert!(many.windows(2).all(|w| w[1] - w[0] >= 850 && w[1] - w[0] <= 851));
+    }
+
+    #[test]
+    fn the_background_reads_at_most_its_frame_budget_and_keeps_their_numbers() {
+        let s = synthetic();
+        let config = SceneConfig { background_frames: 4, ..SceneConfig::default() };
+        let capped = Background::from_observations(&s.obs, &config).unwrap();
+        assert_eq!(capped.num_frames(), T);
+        assert!((0..H * W).all(|i| capped.samples(i) <= 4));
+        // Each sample is the one the uncapped background holds for the same frame.
+        let all = Background::from_observations(&s.obs, &SceneConfig::default()).unwrap();
+        let chosen = spread_frames(T, 4);
+        for i in (0..H * W).step_by(37) {
+            let of = |b: &Background| -> Vec<(u32, f32)> {
+                let r = b.offsets[i]..b.offsets[i + 1];
+                b.frame[r.clone()].iter().copied().zip(b.disparity[r].iter().copied()).collect()
+            };
+            let expected: Vec<(u32, f32)> =
+                of(&all).into_iter().filter(|(t, _)| chosen.contains(&(*t as usize))).collect();
+            assert_eq!(of(&capped), expected, "pixel {i}");
+        }
+        // The capped median still gives the room: the scene is static.
+        let cloud = SceneCloud::from_background(&capped, &s.ranges, &s.k, &raw());
+        assert!(!cloud.is_empty());
+    }
+
+    #[test]
     fn the_median_is_the_background_depth_and_always_hidden_pixels_are_holes() {
         let s = synthetic();
         let cloud = SceneCloud::build(&s.obs, &fit_ranges(&s), &s.k, &raw()).unwrap();
         // Seen = some frame had no person within the 5 × 5 window.
-        let masks = s.obs.masks.as_ref().unwrap();
+        let masks = s.obs.masks.as_ref().unwrap().view();
         let expected: Vec<bool> = (0..H * W)
             .map(|i| {
                 let (u, v) = ((i % W) as isize, (i / W) as isize);
@@ -1038,7 +1104,7 @@ mod tests {
         let cloud = SceneCloud::build(&s.obs, &s.ranges, &k, &config).unwrap();
         assert!(cloud.seen.iter().all(|s| *s));
         // Everything a person: nothing seen, an empty cloud, gravity down the camera's y.
-        s.obs.masks = masks.map(|m| m.mapv(|_| 1));
+        s.obs.masks = masks.map(|m| Frames::from(m.view().mapv(|_| 1)));
         let cloud = SceneCloud::build(&s.obs, &s.ranges, &k, &config).unwrap();
         assert!(cloud.is_empty() && cloud.seen.iter().all(|s| !*s));
         assert!(cloud.nearest(DVec3::ZERO).is_none() && cloud.nearest_mean(DVec3::ZERO, 32).is_none());

@@ -13,6 +13,7 @@
 //! the same checks ([`validate`]), so a cache the writer accepts is one the reader accepts.
 
 mod error;
+mod frames;
 mod npy;
 mod reader;
 mod types;
@@ -20,6 +21,7 @@ pub mod validate;
 mod writer;
 
 pub use error::CacheError;
+pub use frames::{Disparity, Frames};
 pub use reader::read_cache;
 pub use types::{
     BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS, Meta, ModelRecord,

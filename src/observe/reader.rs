@@ -1,19 +1,23 @@
 //! Reading and validating a cache.
 
+use std::cell::Cell;
 use std::fs::{self, File};
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use ndarray::{Array3, Axis};
+use ndarray::Array3;
 use ndarray_npy::{ReadNpyError, ReadNpyExt};
+use serde::de::{DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde_json::Value;
 
+use super::frames::{Disparity, Frames};
 use super::types::{FORMAT, FrameDetections, Meta, Observations, VERSION};
 use super::{CacheError, DEPTH_FILE, DETECTIONS_FILE, MASKS_FILE, META_FILE, validate};
 
 /// Reads the cache in `dir`, checking everything DESIGN.md §3.1 promises: format and version,
 /// frame counts, array shapes and types, value ranges, NaN/Inf, keypoint counts, body parameter
-/// lengths and cross references. The first problem found is returned.
+/// lengths and cross references. The first problem found is returned. Depth and masks are
+/// memory-mapped where the files allow it (see [`Frames`]).
 pub fn read_cache(dir: &Path) -> Result<Observations, CacheError> {
     if !dir.is_dir() {
         return Err(if dir.exists() {
@@ -27,10 +31,13 @@ pub fn read_cache(dir: &Path) -> Result<Observations, CacheError> {
 
     let depth = optional(dir.join(DEPTH_FILE))
         .map(|path| {
-            let depth = read_disparity(&path)?;
-            check_frames(&path, depth.shape()[0], &meta)?;
-            for (t, frame) in depth.axis_iter(Axis(0)).enumerate() {
-                validate::depth_frame(&path, t, frame)?;
+            let depth = match Disparity::map(&path) {
+                Some(mapped) => mapped,
+                None => read_disparity(&path)?,
+            };
+            check_frames(&path, depth.dim().0, &meta)?;
+            for t in 0..depth.dim().0 {
+                validate::depth_frame(&path, t, depth.frame(t).view())?;
             }
             Ok::<_, CacheError>(depth)
         })
@@ -38,10 +45,13 @@ pub fn read_cache(dir: &Path) -> Result<Observations, CacheError> {
 
     let masks = optional(dir.join(MASKS_FILE))
         .map(|path| {
-            let masks: Array3<u8> = read_npy(&path)?;
-            check_frames(&path, masks.shape()[0], &meta)?;
-            for (t, frame) in masks.axis_iter(Axis(0)).enumerate() {
-                validate::mask_frame(&path, t, frame, detections[t].instances.len())?;
+            let masks = match Frames::<u8>::map(&path) {
+                Some(mapped) => mapped,
+                None => Frames::from(read_npy::<u8>(&path)?),
+            };
+            check_frames(&path, masks.dim().0, &meta)?;
+            for (t, frame) in detections.iter().enumerate() {
+                validate::mask_frame(&path, t, masks.frame(t), frame.instances.len())?;
             }
             Ok::<_, CacheError>(masks)
         })
@@ -90,27 +100,114 @@ fn read_meta(path: &Path) -> Result<Meta, CacheError> {
     Ok(meta)
 }
 
+/// detections.json, parsed as a stream: one frame's records at a time go straight into their
+/// types, never the whole file as text or as a JSON tree (which for an hour of video would take
+/// gigabytes for a moment, and the allocator keeps what it once held).
 fn read_detections(path: &Path, meta: &Meta) -> Result<Vec<FrameDetections>, CacheError> {
-    let value = read_json(path)?;
-    let Some(Value::Array(frames)) = value.get("frames") else {
-        return Err(CacheError::Malformed {
-            path: path.to_owned(),
-            reason: "needs a \"frames\" array".into(),
-        });
+    let file = File::open(path).map_err(|source| match source.kind() {
+        std::io::ErrorKind::NotFound => CacheError::Missing { path: path.to_owned() },
+        _ => CacheError::Read { path: path.to_owned(), source },
+    })?;
+    let failed_frame = Cell::new(None);
+    let mut reader = serde_json::Deserializer::from_reader(BufReader::new(file));
+    let parsed = DetectionsFile { failed_frame: &failed_frame }
+        .deserialize(&mut reader)
+        .and_then(|frames| reader.end().map(|()| frames));
+    let frames = match parsed {
+        Ok(Some(frames)) => frames,
+        Ok(None) => {
+            return Err(CacheError::Malformed {
+                path: path.to_owned(),
+                reason: "needs a \"frames\" array".into(),
+            });
+        }
+        // A structural error inside a frame names the frame; broken JSON is broken JSON.
+        Err(e) if e.is_data() && failed_frame.get().is_some() => {
+            return Err(CacheError::MalformedFrame {
+                path: path.to_owned(),
+                frame: failed_frame.get().unwrap_or_default(),
+                reason: e.to_string(),
+            });
+        }
+        Err(e) if e.is_data() => {
+            return Err(CacheError::Malformed { path: path.to_owned(), reason: e.to_string() });
+        }
+        Err(source) => return Err(CacheError::Json { path: path.to_owned(), source }),
     };
     check_frames(path, frames.len(), meta)?;
-    frames
-        .iter()
-        .enumerate()
-        .map(|(t, frame)| {
-            // One frame at a time, so that a structural error names its frame.
-            let detections = FrameDetections::deserialize_frame(frame).map_err(|e| {
-                CacheError::MalformedFrame { path: path.to_owned(), frame: t, reason: e.to_string() }
-            })?;
-            validate::frame_detections(path, t, &detections)?;
-            Ok(detections)
-        })
-        .collect()
+    for (t, detections) in frames.iter().enumerate() {
+        validate::frame_detections(path, t, detections)?;
+    }
+    Ok(frames)
+}
+
+/// The top level of detections.json: an object whose "frames" array is read frame by frame
+/// (other keys are skipped); `None` when it has no "frames".
+struct DetectionsFile<'a> {
+    /// The frame being read when an error happened.
+    failed_frame: &'a Cell<Option<usize>>,
+}
+
+impl<'de> DeserializeSeed<'de> for DetectionsFile<'_> {
+    type Value = Option<Vec<FrameDetections>>;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Self::Value, D::Error> {
+        deserializer.deserialize_map(self)
+    }
+}
+
+impl<'de> Visitor<'de> for DetectionsFile<'_> {
+    type Value = Option<Vec<FrameDetections>>;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("an object with a \"frames\" array")
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        let mut frames = None;
+        while let Some(key) = map.next_key::<String>()? {
+            if key == "frames" && frames.is_none() {
+                frames = map.next_value_seed(FrameList { failed_frame: self.failed_frame })?;
+            } else {
+                map.next_value::<IgnoredAny>()?;
+            }
+        }
+        Ok(frames)
+    }
+}
+
+/// The "frames" value: an array of frames, each read into its type as it comes.
+struct FrameList<'a> {
+    failed_frame: &'a Cell<Option<usize>>,
+}
+
+impl<'de> DeserializeSeed<'de> for FrameList<'_> {
+    type Value = Option<Vec<FrameDetections>>;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Self::Value, D::Error> {
+        deserializer.deserialize_seq(self)
+    }
+}
+
+impl<'de> Visitor<'de> for FrameList<'_> {
+    type Value = Option<Vec<FrameDetections>>;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("an array of frames")
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut frames = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+        loop {
+            self.failed_frame.set(Some(frames.len()));
+            match seq.next_element::<FrameDetections>()? {
+                Some(frame) => frames.push(frame),
+                None => break,
+            }
+        }
+        self.failed_frame.set(None);
+        Ok(Some(frames))
+    }
 }
 
 fn check_frames(path: &Path, found: usize, meta: &Meta) -> Result<(), CacheError> {
@@ -121,8 +218,8 @@ fn check_frames(path: &Path, found: usize, meta: &Meta) -> Result<(), CacheError
     }
 }
 
-/// float32, or uint16 scaled by 1/65535.
-fn read_disparity(path: &Path) -> Result<Array3<f32>, CacheError> {
+/// float32, or uint16 scaled by 1/65535, read into memory (for files that cannot be mapped).
+fn read_disparity(path: &Path) -> Result<Disparity, CacheError> {
     match read_npy::<f32>(path) {
         Err(CacheError::BadArray { reason, .. }) if reason.starts_with(WRONG_TYPE) => {
             let depth: Array3<u16> = read_npy(path).map_err(|e| match e {
@@ -134,9 +231,9 @@ fn read_disparity(path: &Path) -> Result<Array3<f32>, CacheError> {
                 }
                 other => other,
             })?;
-            Ok(depth.mapv(|v| f32::from(v) / 65535.0))
+            Ok(Disparity::from_u16(Frames::from(depth)))
         }
-        other => other,
+        other => other.map(Disparity::from),
     }
 }
 
@@ -158,10 +255,4 @@ fn read_npy<T: ndarray_npy::ReadableElement>(path: &Path) -> Result<Array3<T>, C
         };
         CacheError::BadArray { path: path.to_owned(), reason }
     })
-}
-
-impl FrameDetections {
-    fn deserialize_frame(value: &Value) -> Result<Self, serde_json::Error> {
-        serde::Deserialize::deserialize(value)
-    }
 }

@@ -1,6 +1,6 @@
 //! The cache's data types, serialised exactly as DESIGN.md §3.1 specifies.
 
-use ndarray::Array3;
+use super::frames::{Disparity, Frames};
 use serde::{Deserialize, Serialize};
 
 use crate::video::Intrinsics;
@@ -137,9 +137,9 @@ pub struct Observations {
     /// One entry per frame.
     pub detections: Vec<FrameDetections>,
     /// [T, Hd, Wd] normalised disparity in [0, 1], 1 = nearest.
-    pub depth: Option<Array3<f32>>,
+    pub depth: Option<Disparity>,
     /// [T, Hm, Wm] instance labels.
-    pub masks: Option<Array3<u8>>,
+    pub masks: Option<Frames<u8>>,
 }
 
 impl Meta {

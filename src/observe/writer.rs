@@ -192,10 +192,10 @@ pub fn write_cache(
         }
     };
     if let Some(d) = depth {
-        frame_count(DEPTH_FILE, d.shape()[0])?;
+        frame_count(DEPTH_FILE, d.dim().0)?;
     }
     if let Some(m) = masks {
-        frame_count(MASKS_FILE, m.shape()[0])?;
+        frame_count(MASKS_FILE, m.dim().0)?;
     }
     validate::meta(&dir.join(META_FILE), meta)?;
     let spec = CacheSpec {
@@ -205,15 +205,16 @@ pub fn write_cache(
         intrinsics: meta.intrinsics,
         models: meta.models.clone(),
         extra: meta.extra.clone(),
-        depth: depth.as_ref().map(|d| (d.shape()[1], d.shape()[2], encoding)),
-        masks: masks.as_ref().map(|m| (m.shape()[1], m.shape()[2])),
+        depth: depth.as_ref().map(|d| (d.dim().1, d.dim().2, encoding)),
+        masks: masks.as_ref().map(|m| (m.dim().1, m.dim().2)),
     };
     let mut writer = CacheWriter::create(dir, spec)?;
     for (t, frame) in detections.iter().enumerate() {
+        let disparity = depth.as_ref().map(|d| d.frame(t));
         writer.push(FrameObservation {
             detections: frame.clone(),
-            depth: depth.as_ref().map(|d| d.index_axis(ndarray::Axis(0), t)),
-            masks: masks.as_ref().map(|m| m.index_axis(ndarray::Axis(0), t)),
+            depth: disparity.as_ref().map(|d| d.view()),
+            masks: masks.as_ref().map(|m| m.frame(t)),
         })?;
     }
     writer.finish()

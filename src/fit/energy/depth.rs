@@ -21,11 +21,13 @@ use crate::video::Intrinsics;
 pub const MIN_PIXELS: usize = 8;
 
 /// One covered pixel: which triangle covers it and the pixel centre's barycentric weights.
+/// A fit keeps every person-frame's fragments between rasterisations, so they are compact
+/// (20 bytes): f32 weights are exact to 1e-7, far below a pixel's share of a triangle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fragment {
-    pub pixel: usize,
+    pub pixel: u32,
     pub triangle: u32,
-    pub weights: [f64; 3],
+    pub weights: [f32; 3],
 }
 
 /// Rasterises one body (camera-frame `vertices`) at the grid of `k` (`width` × `height`) and keeps
@@ -52,7 +54,8 @@ pub fn fragments(
         let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
         let l0 = ((b.0 - x) * (c.1 - y) - (c.0 - x) * (b.1 - y)) / area;
         let l1 = ((c.0 - x) * (a.1 - y) - (a.0 - x) * (c.1 - y)) / area;
-        out.push(Fragment { pixel, triangle, weights: [l0, l1, 1.0 - l0 - l1] });
+        let weights = [l0 as f32, l1 as f32, (1.0 - l0 - l1) as f32];
+        out.push(Fragment { pixel: pixel as u32, triangle, weights });
     }
     out
 }
@@ -87,11 +90,11 @@ pub fn energy(
     let mut depths = Vec::with_capacity(fragments.len());
     for f in fragments {
         let tri = faces[f.triangle as usize];
-        let z: f64 = (0..3).map(|i| f.weights[i] * vertices[tri[i] as usize].z).sum();
+        let z: f64 = (0..3).map(|i| f64::from(f.weights[i]) * vertices[tri[i] as usize].z).sum();
         let z = z.max(1e-3);
         depths.push(z);
         rendered += z.ln();
-        let d = f64::from(disparity[f.pixel]);
+        let d = f64::from(disparity[f.pixel as usize]);
         let inverse = d / z_near + (1.0 - d) / z_far;
         target -= inverse.ln();
     }
@@ -102,9 +105,9 @@ pub fn energy(
     for (f, z) in fragments.iter().zip(&depths) {
         let tri = faces[f.triangle as usize];
         for i in 0..3 {
-            d_vertices[tri[i] as usize].z += e * f.weights[i] / z;
+            d_vertices[tri[i] as usize].z += e * f64::from(f.weights[i]) / z;
         }
-        let d = f64::from(disparity[f.pixel]);
+        let d = f64::from(disparity[f.pixel as usize]);
         let inverse = d / z_near + (1.0 - d) / z_far;
         // target = −mean log(inverse); d target/dz_near = mean d / (z_near² · inverse).
         d_range.z_near -= e * d / (z_near * z_near * inverse);
@@ -178,8 +181,8 @@ mod tests {
         let mut disparity = vec![0.0f32; 32 * 24];
         for f in &frags {
             let tri = faces[f.triangle as usize];
-            let z: f64 = (0..3).map(|i| f.weights[i] * vertices[tri[i] as usize].z).sum();
-            disparity[f.pixel] = ((1.0 / z - 1.0 / zf) / (1.0 / zn - 1.0 / zf)) as f32;
+            let z: f64 = (0..3).map(|i| f64::from(f.weights[i]) * vertices[tri[i] as usize].z).sum();
+            disparity[f.pixel as usize] = ((1.0 / z - 1.0 / zf) / (1.0 / zn - 1.0 / zf)) as f32;
         }
         let e = energy(
             &frags,
