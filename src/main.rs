@@ -369,6 +369,10 @@ struct BenchFitArgs {
     /// As `mocap fit --regressor-betas`, for every fit.
     #[arg(long, value_enum, default_value = "auto")]
     regressor_betas: RegressorBetasArg,
+    /// Start the full method with everyone this many times their baseline size and distance
+    /// (the same picture, the wrong metric scale): how each variant recovers from it.
+    #[arg(long, default_value_t = 1.0)]
+    start_scale: f64,
 }
 
 fn parse_focal(s: &str) -> Result<f64, String> {
@@ -641,6 +645,9 @@ impl Config {
                 if args.seeds.is_empty() || args.frames < 2 {
                     bail!(UsageError("mocap bench fit needs a seed and at least 2 frames".into()));
                 }
+                if !(args.start_scale.is_finite() && args.start_scale > 0.0) {
+                    bail!(UsageError(format!("--start-scale {} is not a positive number", args.start_scale)));
+                }
                 let config = mocap::eval::bench::BenchConfig {
                     scenes: args.scenes,
                     seeds: args.seeds,
@@ -648,6 +655,7 @@ impl Config {
                     iterations: args.iterations,
                     variants,
                     regressor_betas: args.regressor_betas.into(),
+                    start_scale: args.start_scale,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 Job::BenchFit { out: args.out, config, body_model }

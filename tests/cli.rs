@@ -155,6 +155,8 @@ fn bad_bench_options_and_a_video_without_models_are_usage_errors() {
     let video = video.to_str().unwrap();
     assert_fails(&mocap(&["bench", "fit", "--scenes", "moon"]), 2, "the scenes are");
     assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
+    assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
+    assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
     assert_fails(&mocap(&[video]), 2, "needs --models");
 }
 

@@ -175,3 +175,25 @@ fn energy_two_plants_the_feet_and_the_scene_has_the_true_floor() {
     let cloud = mocap::export::ply::read_ply(&out.path().join("scene.ply")).unwrap();
     assert_eq!(cloud.points.len(), scene.points.len());
 }
+
+#[test]
+fn the_scale_term_sets_the_metric_scale_from_a_start_of_the_wrong_size() {
+    // Without E_scale the metric scale is a gauge: all sizes, translations and depth ranges times
+    // k explain the keypoints, the masks and the disparity map as well as before. From a start
+    // 25 % too large (the same picture, everyone too big and too far), only the scale term pulls
+    // the people back towards their size.
+    let s = scene(20, 1);
+    let mut config = FitConfig::default();
+    config.optimize.iterations = 150;
+    config.optimize.start_scale = 1.25;
+    let with = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
+    config.optimize.weights.scale = 0.0;
+    let without = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
+    let mean_height_error =
+        |m: &Metrics| m.people.iter().map(|p| p.height_error_pct).sum::<f64>() / m.people.len() as f64;
+    assert!(
+        mean_height_error(&with) < mean_height_error(&without) - 4.0,
+        "with E_scale:\n{with}without:\n{without}"
+    );
+    assert!(with.mrpe_mm < without.mrpe_mm * 0.8, "with E_scale:\n{with}without:\n{without}");
+}

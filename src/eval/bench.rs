@@ -49,13 +49,14 @@ impl Variant {
         }
     }
 
-    fn config(&self, iterations: usize, regressor_betas: RegressorBetas) -> FitConfig {
+    fn config(&self, bench: &BenchConfig) -> FitConfig {
         let mut config = FitConfig {
             method: if self.baseline { Method::Baseline } else { Method::Full },
-            regressor_betas,
+            regressor_betas: bench.regressor_betas,
             ..Default::default()
         };
-        config.optimize.iterations = iterations;
+        config.optimize.iterations = bench.iterations;
+        config.optimize.start_scale = bench.start_scale;
         for term in &self.disabled {
             if let Some(w) = config.optimize.weights.get_mut(term) {
                 *w = 0.0;
@@ -75,6 +76,9 @@ pub struct BenchConfig {
     /// Whether the fits start from the regressor's shape (`Ignore`: as with a regressor in
     /// another shape space, e.g. SMPL's with the open body model).
     pub regressor_betas: RegressorBetas,
+    /// The full method's start scale (see `OptimizeConfig::start_scale`; the baseline rows are
+    /// the baseline's either way): how the variants recover from a start of the wrong size.
+    pub start_scale: f64,
 }
 
 /// One fit of one scene and seed.
@@ -119,8 +123,7 @@ pub fn run(
             let tracks = associate(&obs, model, &AssociateConfig::default())?;
             for variant in &config.variants {
                 let started = Instant::now();
-                let result =
-                    fit(&obs, &tracks, model, &variant.config(config.iterations, config.regressor_betas))?;
+                let result = fit(&obs, &tracks, model, &variant.config(config))?;
                 let row = BenchRow {
                     scene: scene.clone(),
                     seed,
@@ -197,7 +200,18 @@ mod tests {
         assert!(Variant::parse("baseline").unwrap().baseline);
         let v = Variant::parse("no-depth+scale").unwrap();
         assert_eq!(v.disabled, ["depth", "scale"]);
-        let config = v.config(10, RegressorBetas::Auto);
+        let bench = BenchConfig {
+            scenes: vec!["family".into()],
+            seeds: vec![1],
+            frames: 10,
+            iterations: 10,
+            variants: vec![v.clone()],
+            regressor_betas: RegressorBetas::Ignore,
+            start_scale: 1.25,
+        };
+        let config = v.config(&bench);
+        assert_eq!((config.optimize.iterations, config.optimize.start_scale), (10, 1.25));
+        assert_eq!(config.regressor_betas, RegressorBetas::Ignore);
         assert_eq!(config.optimize.weights.depth, 0.0);
         assert_eq!(config.optimize.weights.scale, 0.0);
         assert_eq!(config.optimize.weights.joints, 1.0);

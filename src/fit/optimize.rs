@@ -83,6 +83,10 @@ pub struct OptimizeConfig {
     /// Cell side of the decimated mesh the fit poses and renders, metres (see
     /// `crate::body::decimate`); 0 poses and renders the model's full mesh.
     pub mesh_cell_m: f64,
+    /// Every person starts at this scale, with the baseline's translations multiplied by it
+    /// (the same picture, a scene this much larger): a start whose metric scale is wrong, for
+    /// robustness experiments (`mocap bench fit --start-scale`). 1 = the baseline's.
+    pub start_scale: f64,
 }
 
 impl Default for OptimizeConfig {
@@ -110,6 +114,7 @@ impl Default for OptimizeConfig {
             silhouette_cell_m: 0.08,
             silhouette_frame_stride: 3,
             mesh_cell_m: crate::body::decimate::DEFAULT_CELL_M,
+            start_scale: 1.0,
         }
     }
 }
@@ -194,6 +199,9 @@ impl Layout {
         DVec3::from_slice(&x[self.frame(n, i) + 72..self.frame(n, i) + 75])
     }
 }
+
+/// Frames posed together while the temporal term's targets are made.
+const TEMPORAL_POSE_FRAMES: usize = 64;
 
 /// The vertices the fit poses: the decimated render mesh's, then the keypoint regressor's
 /// support that the mesh lacks.
@@ -399,16 +407,20 @@ pub fn optimize(
     let mut x = vec![0.0; layout.len];
     for (n, (_, fitted)) in start.iter().enumerate() {
         x[layout.betas(n)].copy_from_slice(&fitted.betas);
+        let k = config.start_scale;
+        x[layout.scale(n)] = k.ln() / 1.1f64.ln();
         for (i, f) in fitted.frames.iter().enumerate() {
             let o = layout.frame(n, i);
             x[o..o + 72].copy_from_slice(&f.pose);
-            x[o + 72..o + 75].copy_from_slice(&f.transl.to_array());
+            x[o + 72..o + 75].copy_from_slice(&(f.transl * k).to_array());
         }
     }
     for t in 0..obs.meta.num_frames {
         let far = start
             .iter()
-            .filter_map(|(_, p)| p.frames.iter().find(|f| f.index == t).map(|f| f.transl.z))
+            .filter_map(|(_, p)| {
+                p.frames.iter().find(|f| f.index == t).map(|f| f.transl.z * config.start_scale)
+            })
             .fold(2.0f64, f64::max);
         x[layout.range + 2 * t] = 1.0;
         x[layout.range + 2 * t + 1] = 2.0 * far;
@@ -658,14 +670,29 @@ impl Problem<'_> {
     /// per coordinate (forward and backward, constant step), differenced between consecutive frames.
     fn temporal_targets(&self, x: &[f64]) -> Vec<Vec<f32>> {
         let count = self.subset.temporal.len();
+        let channels = count * 3;
         let dt = 1.0 / self.obs.meta.fps;
         self.people
             .iter()
             .enumerate()
             .map(|(n, p)| {
                 let frames = p.frames.len();
-                let params: Vec<BodyParams<'_>> = (0..frames).map(|i| self.params(x, n, i)).collect();
-                let posed = self.model.forward_batch(&params, Vertices::Subset(&self.subset.temporal_ids));
+                // The vertex positions, [channel][frame] (channel = vertex · 3 + axis), posed a
+                // few frames at a time: a posed body is far larger than the few vertices kept.
+                let mut positions = vec![0.0f32; channels * frames];
+                for first in (0..frames).step_by(TEMPORAL_POSE_FRAMES) {
+                    let last = (first + TEMPORAL_POSE_FRAMES).min(frames);
+                    let params: Vec<BodyParams<'_>> = (first..last).map(|i| self.params(x, n, i)).collect();
+                    let posed =
+                        self.model.forward_batch(&params, Vertices::Subset(&self.subset.temporal_ids));
+                    for (i, body) in (first..last).zip(&posed) {
+                        for (v, p) in body.vertices.iter().enumerate() {
+                            for a in 0..3 {
+                                positions[(v * 3 + a) * frames + i] = p[a] as f32;
+                            }
+                        }
+                    }
+                }
                 // Runs of consecutive video frames are filtered apart: a gap is not a step.
                 let mut runs = Vec::new();
                 let mut run_start = 0;
@@ -675,28 +702,24 @@ impl Problem<'_> {
                         run_start = i;
                     }
                 }
-                let mut filtered = vec![0.0f64; frames * count * 3];
-                filtered.par_chunks_mut(frames.max(1)).enumerate().for_each(|(channel, out)| {
-                    let (v, a) = (channel / 3, channel % 3);
+                // Each channel in place: filtered forward-backward, then its steps between
+                // consecutive frames (0 at a run's first frame).
+                positions.par_chunks_mut(frames.max(1)).for_each(|channel| {
                     for run in &runs {
-                        let samples: Vec<f64> = posed[run.clone()].iter().map(|b| b.vertices[v][a]).collect();
-                        out[run.clone()].copy_from_slice(&one_euro_forward_backward(
-                            &samples,
-                            None,
-                            dt,
-                            self.config.temporal_filter,
-                        ));
+                        let samples: Vec<f64> = channel[run.clone()].iter().map(|&v| f64::from(v)).collect();
+                        let filtered =
+                            one_euro_forward_backward(&samples, None, dt, self.config.temporal_filter);
+                        channel[run.start] = 0.0;
+                        for (k, w) in filtered.windows(2).enumerate() {
+                            channel[run.start + k + 1] = (w[1] - w[0]) as f32;
+                        }
                     }
                 });
-                // `filtered` is [channel][frame]; the targets are [frame][vertex][axis].
-                let mut targets = vec![0.0f32; frames * count * 3];
-                for i in 1..frames {
-                    if p.frames[i] != p.frames[i - 1] + 1 {
-                        continue;
-                    }
-                    for channel in 0..count * 3 {
-                        let f = &filtered[channel * frames..(channel + 1) * frames];
-                        targets[i * count * 3 + channel] = (f[i] - f[i - 1]) as f32;
+                // The targets are [frame][vertex][axis].
+                let mut targets = vec![0.0f32; frames * channels];
+                for (channel, steps) in positions.chunks(frames.max(1)).enumerate() {
+                    for (i, step) in steps.iter().enumerate() {
+                        targets[i * channels + channel] = *step;
                     }
                 }
                 targets
@@ -814,15 +837,14 @@ impl Problem<'_> {
                             &fresh.last().expect("just pushed").1
                         }
                     };
-                    let frame = disparity.frame(t);
-                    let frame = frame.as_standard_layout();
+                    let values = disparity.sample(t, frags.iter().map(|f| f.pixel as usize));
                     let ((zn, zf), _) = range_of(x, self.layout, t);
                     let mut d_range = depth::RangeGradient::default();
                     sums.depth += depth::energy(
                         frags,
                         &body.vertices,
                         &subset.faces,
-                        frame.as_slice().expect("standard layout"),
+                        &values,
                         zn,
                         zf,
                         w.depth,

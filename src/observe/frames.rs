@@ -9,6 +9,7 @@
 
 use std::fmt;
 use std::fs::File;
+use std::marker::PhantomData;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -23,8 +24,13 @@ pub struct Frames<T> {
 
 enum Storage<T> {
     Owned(Array3<T>),
-    /// The whole .npy file; its header was checked when it was mapped.
-    Mapped(Arc<Mmap>),
+    /// The whole .npy file, and where in it the data lie (row-major): checked when it was mapped.
+    Mapped {
+        map: Arc<Mmap>,
+        offset: usize,
+        dim: (usize, usize, usize),
+        element: PhantomData<T>,
+    },
 }
 
 impl<T: ViewElement + Clone> Frames<T> {
@@ -38,16 +44,25 @@ impl<T: ViewElement + Clone> Frames<T> {
         // are read. (A file truncated underneath by another program would fault, as it would
         // for any mapped file.)
         let map = unsafe { Mmap::map(&file) }.ok()?;
-        ArrayView3::<T>::view_npy(&map).ok()?;
-        Some(Self { storage: Storage::Mapped(Arc::new(map)) })
+        // Parsing the header is slow next to reading a few pixels, so it is parsed once, here.
+        let view = ArrayView3::<T>::view_npy(&map).ok()?;
+        if !view.is_standard_layout() {
+            return None;
+        }
+        let (offset, dim) = (view.as_ptr() as usize - map.as_ptr() as usize, view.dim());
+        Some(Self { storage: Storage::Mapped { map: Arc::new(map), offset, dim, element: PhantomData } })
     }
 
     /// The whole array (no copy).
     pub fn view(&self) -> ArrayView3<'_, T> {
         match &self.storage {
             Storage::Owned(array) => array.view(),
-            Storage::Mapped(map) => {
-                ArrayView3::view_npy(map).expect("the header was checked when the file was mapped")
+            Storage::Mapped { map, offset, dim, .. } => {
+                // SAFETY: `view_npy` made this very view when the file was mapped: the data at
+                // `offset` are aligned for T, in row-major order and `dim` long, and every bit
+                // pattern is a valid T (the element types of a cache are plain numbers). The map
+                // lives as long as `self`, and it is read-only.
+                unsafe { ArrayView3::from_shape_ptr(*dim, map.as_ptr().add(*offset).cast::<T>()) }
             }
         }
     }
@@ -67,14 +82,14 @@ impl<T: ViewElement + Clone> Frames<T> {
 
     /// Whether the array is read from a memory-mapped file.
     pub fn is_mapped(&self) -> bool {
-        matches!(self.storage, Storage::Mapped(_))
+        matches!(self.storage, Storage::Mapped { .. })
     }
 
     /// The array in memory (a copy when mapped).
     pub fn into_owned(self) -> Array3<T> {
         match self.storage {
             Storage::Owned(array) => array,
-            Storage::Mapped(_) => self.view().to_owned(),
+            Storage::Mapped { .. } => self.view().to_owned(),
         }
     }
 }
@@ -89,7 +104,9 @@ impl<T: Clone> Clone for Frames<T> {
     fn clone(&self) -> Self {
         let storage = match &self.storage {
             Storage::Owned(array) => Storage::Owned(array.clone()),
-            Storage::Mapped(map) => Storage::Mapped(Arc::clone(map)),
+            Storage::Mapped { map, offset, dim, .. } => {
+                Storage::Mapped { map: Arc::clone(map), offset: *offset, dim: *dim, element: PhantomData }
+            }
         };
         Self { storage }
     }
@@ -152,6 +169,27 @@ impl Disparity {
         }
     }
 
+    /// Frame `t`'s values at row-major `pixels` (without converting the rest of the frame).
+    ///
+    /// # Panics
+    /// If `t` is not a frame or a pixel is outside the grid.
+    pub fn sample(&self, t: usize, pixels: impl IntoIterator<Item = usize>) -> Vec<f32> {
+        fn gather<T: ViewElement + Clone>(
+            frames: &Frames<T>,
+            t: usize,
+            pixels: impl IntoIterator<Item = usize>,
+            convert: impl Fn(&T) -> f32,
+        ) -> Vec<f32> {
+            let frame = frames.frame(t);
+            let cols = frame.ncols();
+            pixels.into_iter().map(|p| convert(&frame[[p / cols, p % cols]])).collect()
+        }
+        match &self.0 {
+            DisparityStorage::F32(f) => gather(f, t, pixels, |v| *v),
+            DisparityStorage::U16(f) => gather(f, t, pixels, |v| f32::from(*v) / 65535.0),
+        }
+    }
+
     /// Whether the array is read from a memory-mapped file.
     pub fn is_mapped(&self) -> bool {
         match &self.0 {
@@ -194,6 +232,7 @@ impl fmt::Debug for Disparity {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ndarray::ShapeBuilder;
     use ndarray_npy::WriteNpyExt;
 
     fn write<T: ndarray_npy::WritableElement>(path: &Path, array: &Array3<T>) {
@@ -222,6 +261,7 @@ mod tests {
         assert!(depth.is_mapped());
         assert_eq!(depth.dim(), (2, 2, 3));
         assert_eq!(depth.frame(1)[[1, 2]], 31002.0 / 65535.0);
+        assert_eq!(depth.sample(1, [5, 0]), vec![31002.0 / 65535.0, 30000.0 / 65535.0]);
         assert_eq!(depth.to_owned(), raw.mapv(|v| f32::from(v) / 65535.0));
     }
 
@@ -231,6 +271,10 @@ mod tests {
         let path = dir.path().join("f64.npy");
         write(&path, &Array3::<f64>::zeros((1, 2, 2)));
         assert!(Frames::<f32>::map(&path).is_none() && Disparity::map(&path).is_none());
+        // Column-major data would need other strides: read into memory instead.
+        let fortran = Array3::from_shape_fn((2, 3, 4).f(), |(t, y, x)| (t * 12 + y * 4 + x) as u8);
+        write(&path, &fortran);
+        assert!(Frames::<u8>::map(&path).is_none());
         std::fs::write(&path, b"not an npy file").unwrap();
         assert!(Frames::<u8>::map(&path).is_none());
         assert!(Frames::<u8>::map(&dir.path().join("missing.npy")).is_none());

@@ -68,7 +68,8 @@ pub struct RangeGradient {
 }
 
 /// Value for one person-frame; adds dE/dV (camera z only) into `d_vertices` and dE/d(z range)
-/// into `d_range`. `disparity` is the frame's normalised map on the fragments' grid.
+/// into `d_range`. `disparity[k]` is the frame's normalised disparity at `fragments[k]`'s pixel
+/// (a body covers a few hundred pixels of the map at most, so only those are read).
 #[allow(clippy::too_many_arguments)]
 pub fn energy(
     fragments: &[Fragment],
@@ -81,6 +82,7 @@ pub fn energy(
     d_vertices: &mut [DVec3],
     d_range: &mut RangeGradient,
 ) -> f64 {
+    assert_eq!(fragments.len(), disparity.len(), "one disparity per fragment");
     if fragments.len() < MIN_PIXELS {
         return 0.0;
     }
@@ -88,13 +90,13 @@ pub fn energy(
     let mut rendered = 0.0;
     let mut target = 0.0;
     let mut depths = Vec::with_capacity(fragments.len());
-    for f in fragments {
+    for (f, &d) in fragments.iter().zip(disparity) {
         let tri = faces[f.triangle as usize];
         let z: f64 = (0..3).map(|i| f64::from(f.weights[i]) * vertices[tri[i] as usize].z).sum();
         let z = z.max(1e-3);
         depths.push(z);
         rendered += z.ln();
-        let d = f64::from(disparity[f.pixel as usize]);
+        let d = f64::from(d);
         let inverse = d / z_near + (1.0 - d) / z_far;
         target -= inverse.ln();
     }
@@ -102,12 +104,12 @@ pub fn energy(
     target /= n;
     let gap = rendered - target;
     let e = 2.0 * weight * gap / n;
-    for (f, z) in fragments.iter().zip(&depths) {
+    for ((f, z), &d) in fragments.iter().zip(&depths).zip(disparity) {
         let tri = faces[f.triangle as usize];
         for i in 0..3 {
             d_vertices[tri[i] as usize].z += e * f64::from(f.weights[i]) / z;
         }
-        let d = f64::from(disparity[f.pixel as usize]);
+        let d = f64::from(d);
         let inverse = d / z_near + (1.0 - d) / z_far;
         // target = −mean log(inverse); d target/dz_near = mean d / (z_near² · inverse).
         d_range.z_near -= e * d / (z_near * z_near * inverse);
@@ -140,6 +142,7 @@ mod tests {
         let mask: Vec<bool> = (0..32 * 24).map(|i| i % 5 != 0).collect();
         let frags = fragments(&vertices, &faces, &k, 32, 24, &mask);
         assert!(frags.len() > 20, "{} fragments", frags.len());
+        let disparity: Vec<f32> = frags.iter().map(|f| disparity[f.pixel as usize]).collect();
         let (zn, zf) = (1.5, 9.0);
         let mut dv = vec![DVec3::ZERO; 4];
         let mut dr = RangeGradient::default();
@@ -184,6 +187,7 @@ mod tests {
             let z: f64 = (0..3).map(|i| f64::from(f.weights[i]) * vertices[tri[i] as usize].z).sum();
             disparity[f.pixel as usize] = ((1.0 / z - 1.0 / zf) / (1.0 / zn - 1.0 / zf)) as f32;
         }
+        let disparity: Vec<f32> = frags.iter().map(|f| disparity[f.pixel as usize]).collect();
         let e = energy(
             &frags,
             &vertices,
