@@ -534,13 +534,16 @@ impl BitMask {
         for (x, y) in set() {
             (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
         }
-        let (columns, rows) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+        if x1 == 0 {
+            (x0, y0) = (0, 0); // nothing set: an empty box
+        }
+        let (columns, rows) = (x1 - x0, y1 - y0);
         let mut words = vec![0u64; (columns * rows).div_ceil(64)];
         for (x, y) in set() {
             let i = (y - y0) * columns + (x - x0);
             words[i / 64] |= 1 << (i % 64);
         }
-        Self { width, len: pixels.len(), x0: x0.min(width), y0: y0.min(pixels.len()), columns, rows, words }
+        Self { width, len: pixels.len(), x0, y0, columns, rows, words }
     }
 
     fn count(&self) -> usize {
