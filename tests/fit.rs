@@ -21,17 +21,11 @@ fn run_with(
     frames: usize,
     iterations: usize,
 ) -> Result<(Metrics, Truth), FitError> {
-    let model =
-        BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    synthesize(dir.path(), &SynthConfig { frames, noise, ..SynthConfig::default() }, &model).unwrap();
-    let obs = read_cache(&dir.path().join("obs")).unwrap();
-    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
-    let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
+    let s = synthesized(&SynthConfig { frames, noise, ..SynthConfig::default() });
     let mut config = FitConfig { method, ..FitConfig::default() };
     config.optimize.iterations = iterations;
-    let fitted = fit(&obs, &tracks, &model, &config)?;
-    Ok((evaluate(&fitted.result, &truth, &model), truth))
+    let fitted = fit(&s.obs, &s.tracks, &s.model, &config)?;
+    Ok((evaluate(&fitted.result, &s.truth, &s.model), s.truth))
 }
 
 /// A synthetic scene in a temporary directory, its cache, truth and tracks.
@@ -44,10 +38,14 @@ struct Scene {
 }
 
 fn scene(frames: usize, seed: u64) -> Scene {
+    synthesized(&SynthConfig { frames, seed, ..SynthConfig::default() })
+}
+
+fn synthesized(synth: &SynthConfig) -> Scene {
     let model =
         BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    synthesize(dir.path(), &SynthConfig { frames, seed, ..SynthConfig::default() }, &model).unwrap();
+    synthesize(dir.path(), synth, &model).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
     let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
