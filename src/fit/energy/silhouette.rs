@@ -1177,41 +1177,20 @@ mod tests {
         // Start 3 px right and 2 px up (one pixel is 2.5 cm at z = 2); move the translation only.
         let px = 2.0 / 80.0;
         let mut offset = DVec3::new(3.0 * px, -2.0 * px, 0.0);
-        let e0 = energy(
-            &square(offset.x, offset.y, 0.5),
-            &mesh,
-            &k,
-            w,
-            h,
-            &target,
-            &none,
-            norm,
-            1.0,
-            0.1,
-            &mut [DVec3::ZERO; 4],
-        );
+        let value = |o: DVec3, d: &mut [DVec3]| {
+            energy(&square(o.x, o.y, 0.5), &mesh, &k, w, h, &target, &none, norm, 1.0, 0.1, d)
+        };
+        let e0 = value(offset, &mut [DVec3::ZERO; 4]);
         let mut step = 0.25 * px;
         for _ in 0..80 {
             let mut d = [DVec3::ZERO; 4];
-            energy(&square(offset.x, offset.y, 0.5), &mesh, &k, w, h, &target, &none, norm, 1.0, 0.1, &mut d);
+            value(offset, &mut d);
             let g: DVec3 = d.iter().sum();
             let g = DVec3::new(g.x, g.y, 0.0);
             offset -= step * g / g.length();
             step *= 0.96;
         }
-        let e1 = energy(
-            &square(offset.x, offset.y, 0.5),
-            &mesh,
-            &k,
-            w,
-            h,
-            &target,
-            &none,
-            norm,
-            1.0,
-            0.1,
-            &mut [DVec3::ZERO; 4],
-        );
+        let e1 = value(offset, &mut [DVec3::ZERO; 4]);
         // A hard mask places an outline only to within its pixel: inside one the energy is nearly
         // flat (2 % lower where the outline runs through pixel centres, where S(d²) is flattest).
         assert!(offset.x.abs() < 0.55 * px && offset.y.abs() < 0.55 * px, "still {} px off", offset / px);
