@@ -13,7 +13,8 @@
 //! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets;
 //! * [`synth`]: synthetic scenes with ground truth (tests, benchmarks, the demo);
 //! * [`export`]: the result files; [`eval`]: metrics against ground truth;
-//! * [`filter`]: signal filters shared by the stages (the 1€ filter).
+//! * [`filter`]: signal filters shared by the stages (the 1€ filter);
+//! * [`pipeline`]: the stages chained for `mocap VIDEO`, with the observation cache reused.
 
 pub mod associate;
 pub mod atomic;
@@ -24,6 +25,7 @@ pub mod filter;
 pub mod fit;
 pub mod observe;
 pub mod perceive;
+pub mod pipeline;
 pub mod raster;
 pub mod synth;
 pub mod video;

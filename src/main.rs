@@ -128,7 +128,8 @@ enum BodyCommand {
 struct RunArgs {
     /// The video to capture (all stages).
     video: Option<PathBuf>,
-    /// The model manifest for perception (see models/*.toml).
+    /// The model manifest for perception (see models/*.toml); default: the open models in
+    /// models/default/.
     #[arg(long, short)]
     models: Option<PathBuf>,
     /// Where to write the results (default: the video's name with .mocap).
@@ -136,6 +137,10 @@ struct RunArgs {
     out: Option<PathBuf>,
     #[command(flatten)]
     camera: CameraArgs,
+    /// The camera's height above the floor in metres, when you know it (without a depth model
+    /// it sets the scene's scale instead of the adults' average stature).
+    #[arg(long, value_name = "M", value_parser = parse_camera_height)]
+    camera_height: Option<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -185,9 +190,9 @@ struct InfoArgs {
 #[derive(Debug, Args)]
 struct PerceiveArgs {
     video: PathBuf,
-    /// The model manifest (TOML; see models/*.toml).
+    /// The model manifest (TOML; see models/*.toml); default: the open models in models/default/.
     #[arg(long, short)]
-    models: PathBuf,
+    models: Option<PathBuf>,
     /// The observation cache directory to write.
     #[arg(long, short)]
     out: PathBuf,
@@ -203,6 +208,8 @@ struct PerceiveArgs {
     camera: CameraArgs,
     #[command(flatten)]
     runtime: RuntimeArgs,
+    #[command(flatten)]
+    body: BodyModelArg,
 }
 
 #[derive(Debug, Args)]
@@ -280,6 +287,10 @@ struct FitArgs {
     /// the model and the cache's regressor id (auto).
     #[arg(long, value_enum, default_value = "auto")]
     regressor_betas: RegressorBetasArg,
+    /// Without depth: the camera's height above the floor in metres, when you know it (it then
+    /// sets the scene's scale instead of the adults' average stature).
+    #[arg(long, value_name = "M", value_parser = parse_camera_height)]
+    camera_height: Option<f64>,
     #[command(flatten)]
     body: BodyModelArg,
 }
@@ -304,6 +315,9 @@ struct SynthArgs {
     /// Also write a flat-shaded video of the scene.
     #[arg(long)]
     video: bool,
+    /// Write no disparity: the cache of a user without a depth model.
+    #[arg(long)]
+    no_depth: bool,
     /// Video size in pixels.
     #[arg(long, value_name = "WxH", default_value = "640x360", value_parser = parse_size)]
     size: (u32, u32),
@@ -445,6 +459,7 @@ enum Job {
         out: PathBuf,
         camera: IntrinsicsSpec,
         config: mocap::perceive::PerceiveConfig,
+        fit: Box<mocap::fit::FitConfig>,
         body_model: PathBuf,
     },
     Eval {
@@ -498,7 +513,8 @@ impl Config {
         let run_flags_given = run.video.is_some()
             || run.out.is_some()
             || run.camera.focal.is_some()
-            || run.camera.intrinsics.is_some();
+            || run.camera.intrinsics.is_some()
+            || run.camera_height.is_some();
         if cli.command.is_some() && run_flags_given {
             bail!(UsageError(
                 "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand"
@@ -516,24 +532,21 @@ impl Config {
                     }
                     require_file(&video)?;
                     let camera = resolve_camera(&cli.run.camera)?;
-                    let Some(manifest) = cli.run.models else {
-                        bail!(UsageError(
-                            "mocap VIDEO needs --models MANIFEST (see models/*.toml); `mocap demo` runs without models"
-                                .into()
-                        ));
-                    };
-                    require_file(&manifest)?;
+                    let manifest = resolve_manifest(cli.run.models.as_deref())?;
                     let out = cli.run.out.unwrap_or_else(|| video.with_extension("mocap"));
                     let config = mocap::perceive::PerceiveConfig {
                         show_progress: verbosity != Verbosity::Quiet,
                         ..Default::default()
                     };
+                    let mut fit = mocap::fit::FitConfig::default();
+                    fit.optimize.camera_height_m = cli.run.camera_height;
                     Job::Capture {
                         video,
                         manifest,
                         out,
                         camera,
                         config,
+                        fit: Box::new(fit),
                         body_model: resolve_body_model(&BodyModelArg { body_model: None })?,
                     }
                 }
@@ -552,7 +565,7 @@ impl Config {
             }
             Some(Command::Perceive(args)) => {
                 require_file(&args.video)?;
-                require_file(&args.models)?;
+                let manifest = resolve_manifest(args.models.as_deref())?;
                 if !(args.working_scale > 0.0 && args.working_scale <= 1.0) {
                     bail!(UsageError(format!(
                         "--working-scale must be in (0, 1], got {}",
@@ -569,10 +582,11 @@ impl Config {
                     intrinsics: None,
                     runtime: args.runtime.options(),
                     show_progress: verbosity != Verbosity::Quiet,
+                    body_model: Some(resolve_body_model(&args.body)?),
                 };
                 Job::Perceive {
                     video: args.video,
-                    manifest: args.models,
+                    manifest,
                     out: args.out,
                     camera: resolve_camera(&args.camera)?,
                     config,
@@ -586,6 +600,7 @@ impl Config {
                 config.optimize.iterations = args.iterations;
                 config.energy_log = args.log;
                 config.regressor_betas = args.regressor_betas.into();
+                config.optimize.camera_height_m = args.camera_height;
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,
@@ -610,6 +625,7 @@ impl Config {
                     seed: args.seed,
                     noise: args.noise,
                     video: args.video,
+                    no_depth: args.no_depth,
                     width: args.size.0,
                     height: args.size.1,
                     ..SynthConfig::default()
@@ -719,6 +735,16 @@ fn require_file(path: &Path) -> Result<()> {
 /// The body model to use: `--body-model`, else `MOCAP_BODY_MODEL`, else the open model found in
 /// `models/body/` of the working directory, of the repository the binary was built in (the binary
 /// sits in its target/ folder) or of the source tree it was compiled from.
+fn parse_camera_height(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(h) if h.is_finite() && h > 0.1 && h < 1000.0 => Ok(h),
+        _ => Err(format!("{text:?} is not a camera height in metres (0.1 to 1000)")),
+    }
+}
+
+/// The built-in model manifest (the open models shipped in models/default/).
+const DEFAULT_MANIFEST: &str = "models/default/manifest.toml";
+
 fn resolve_body_model(arg: &BodyModelArg) -> Result<PathBuf> {
     if let Some(path) = &arg.body_model {
         require_file(path)?;
@@ -729,17 +755,33 @@ fn resolve_body_model(arg: &BodyModelArg) -> Result<PathBuf> {
         require_file(&path).context("MOCAP_BODY_MODEL")?;
         return Ok(path);
     }
-    let relative = Path::new("models/body/open-body.npz");
+    find_shipped("models/body/open-body.npz", "the open body model", "--body-model FILE")
+}
+
+/// `--models`, else the built-in default manifest.
+fn resolve_manifest(arg: Option<&Path>) -> Result<PathBuf> {
+    match arg {
+        Some(path) => {
+            require_file(path)?;
+            Ok(path.to_owned())
+        }
+        None => find_shipped(DEFAULT_MANIFEST, "the default model manifest", "--models MANIFEST"),
+    }
+}
+
+/// A file that ships with mocap (`relative` to the repository): in the working directory, next
+/// to (or above) the binary, or in the repository this was built from.
+fn find_shipped(relative: &str, what: &str, flag: &str) -> Result<PathBuf> {
+    let relative = Path::new(relative);
     let mut candidates = vec![relative.to_path_buf()];
     if let Ok(exe) = std::env::current_exe() {
         candidates.extend(exe.ancestors().skip(1).take(4).map(|dir| dir.join(relative)));
     }
     candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(relative));
-    candidates.into_iter().find(|p| p.is_file()).ok_or_else(|| {
-        anyhow::anyhow!(
-            "the open body model (models/body/open-body.npz) was not found; pass --body-model FILE"
-        )
-    })
+    candidates
+        .into_iter()
+        .find(|p| p.is_file())
+        .ok_or_else(|| anyhow::anyhow!("{what} ({}) was not found; pass {flag}", relative.display()))
 }
 
 fn resolve_camera(args: &CameraArgs) -> Result<IntrinsicsSpec> {
@@ -822,8 +864,11 @@ fn run(config: Config) -> Result<ExitCode> {
             let model = BodyModel::load(&body_model)?;
             let obs = mocap::observe::read_cache(&observations)?;
             let started = Instant::now();
-            let tracks =
-                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+            let tracks = mocap::associate::associate(
+                &obs,
+                &model,
+                &mocap::associate::AssociateConfig::for_cache(&obs.meta),
+            )?;
             println!("{} ({:.2} s)", tracks.summary(), started.elapsed().as_secs_f64());
             if let Some(path) = tracks_json {
                 tracks.write_json(&path)?;
@@ -842,27 +887,28 @@ fn run(config: Config) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Job::Capture { video, manifest, out, camera, mut config, body_model } => {
+        Job::Capture { video, manifest, out, camera, mut config, fit, body_model } => {
             let manifest = mocap::perceive::Manifest::load(&manifest)?;
             if camera != IntrinsicsSpec::Default {
                 let info = video::probe(&video)?;
                 config.intrinsics = Some(camera.resolve(info.width, info.height).0);
             }
-            std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
-            let summary = mocap::perceive::perceive(&video, &manifest, &out.join("obs"), &config)?;
+            config.body_model = Some(body_model.clone());
+            let bar = fit_progress_bar(&fit, verbosity);
+            let report = |i: usize, _: &[(&'static str, f64)]| bar.set_position(i as u64 + 1);
+            let capture =
+                mocap::pipeline::CaptureConfig { perceive: config, fit: *fit, force_perceive: false };
+            let done =
+                mocap::pipeline::capture(&video, &manifest, &body_model, &out, &capture, Some(&report))?;
+            bar.finish_and_clear();
             if verbosity != Verbosity::Quiet {
-                eprintln!("{summary}");
+                if let Some(summary) = &done.perceived {
+                    eprintln!("{summary}");
+                }
+                eprintln!("mocap: {}", done.tracks.summary());
+                eprintln!("{done}");
             }
-            let model = BodyModel::load(&body_model)?;
-            let obs = mocap::observe::read_cache(&out.join("obs"))?;
-            let tracks =
-                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
-            if verbosity != Verbosity::Quiet {
-                eprintln!("mocap: {}", tracks.summary());
-            }
-            let fitted = mocap::fit::fit(&obs, &tracks, &model, &mocap::fit::FitConfig::default())?;
-            let paths = mocap::fit::write_outputs(&out, &fitted)?;
-            println!("wrote {} ({} people)", display_paths(&paths), fitted.result.people.len());
+            println!("wrote {} ({} people)", display_paths(&done.written), done.people.len());
             Ok(ExitCode::SUCCESS)
         }
         Job::ModelsCheck { manifest, runtime } => {
@@ -881,8 +927,11 @@ fn run(config: Config) -> Result<ExitCode> {
             let model = BodyModel::load(&body_model)?;
             let obs = mocap::observe::read_cache(&observations)?;
             let started = Instant::now();
-            let tracks =
-                mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+            let tracks = mocap::associate::associate(
+                &obs,
+                &model,
+                &mocap::associate::AssociateConfig::for_cache(&obs.meta),
+            )?;
             let bar = fit_progress_bar(&config, verbosity);
             let report = |i: usize, terms: &[(&'static str, f64)]| {
                 bar.set_position(i as u64 + 1);
@@ -1298,7 +1347,8 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
     println!("truth {}", out.join("gt.json").display());
 
     let model = BodyModel::load(body_model)?;
-    let tracks = mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::default())?;
+    let tracks =
+        mocap::associate::associate(&obs, &model, &mocap::associate::AssociateConfig::for_cache(&obs.meta))?;
     println!("association: {}", tracks.summary());
     let truth = synth::Truth::read(&out.join("gt.json"))?;
     let mut rows = Vec::new();

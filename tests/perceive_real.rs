@@ -137,7 +137,7 @@ fn blazepose_masks_give_one_instance_per_person() {
     let mut segment = load(Kind::Segment);
     let image = basketball(1);
     let grid = Grid::new((640, 480), 0.125);
-    let frame = FrameInput { index: 0, image: &image, video: (640, 480), grid, max_people: 8 };
+    let frame = FrameInput { index: 0, image: &image, video: (640, 480), grid, max_people: 8, lifter: None };
     let mut state = FrameState::default();
     run_model(&mut pose2d, &frame, &mut state).unwrap();
     run_model(&mut segment, &frame, &mut state).unwrap();
@@ -271,6 +271,7 @@ fn nanodet_boxes_and_blazepose_landmarks_give_top_down_poses() {
         video: (640, 480),
         grid: Grid::new((640, 480), 0.125),
         max_people: 8,
+        lifter: None,
     };
     let mut state = FrameState::default();
     for model in &mut models {

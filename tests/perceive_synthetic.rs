@@ -34,7 +34,8 @@ fn run(
     state: &mut FrameState,
 ) -> Result<(), PerceiveError> {
     let video = image.dimensions();
-    let frame = FrameInput { index: 0, image, video, grid: Grid::new(video, scale), max_people: 8 };
+    let frame =
+        FrameInput { index: 0, image, video, grid: Grid::new(video, scale), max_people: 8, lifter: None };
     models.iter_mut().try_for_each(|m| run_model(m, &frame, state))
 }
 

@@ -87,6 +87,20 @@ pub struct AssociateConfig {
     pub keypoint_filter: Option<OneEuroParams>,
 }
 
+impl AssociateConfig {
+    /// The defaults with the cache's pose calibration applied (what perception recorded for the
+    /// 2D pose model that wrote it: README "Association"); caches without one keep the defaults.
+    pub fn for_cache(meta: &crate::observe::Meta) -> Self {
+        let mut config = Self::default();
+        // A malformed calibration never gets this far: the cache reader refuses it.
+        if let Ok(Some(calibration)) = meta.pose_calibration() {
+            config.joint_confidence = calibration.joint_confidence;
+            config.min_pose_extent = calibration.min_pose_extent;
+        }
+        config
+    }
+}
+
 impl Default for AssociateConfig {
     fn default() -> Self {
         Self {

@@ -147,7 +147,16 @@ fn person(
     );
     let body_of = |frame: usize| matches[frame].map(|m| &obs.detections[frame].bodies[m.body]);
     let has_body: Vec<bool> = matches.iter().map(Option::is_some).collect();
-    let source_frame = refine::nearest_with_body(&has_body);
+    // Bodies are filled in only between the first and the last frame the person is seen in: the
+    // fit must not invent someone before they walk in or after they have left.
+    let first_seen = observed.iter().position(Option::is_some);
+    let last_seen = observed.iter().rposition(Option::is_some);
+    let in_view = |frame: usize| first_seen.zip(last_seen).is_some_and(|(a, b)| (a..=b).contains(&frame));
+    let source_frame: Vec<Option<usize>> = refine::nearest_with_body(&has_body)
+        .into_iter()
+        .enumerate()
+        .map(|(frame, from)| from.filter(|_| in_view(frame)))
+        .collect();
 
     let matched_betas = |only_confident: bool| -> Vec<Vec<f32>> {
         (0..matches.len())

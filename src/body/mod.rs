@@ -8,6 +8,7 @@
 pub mod decimate;
 mod error;
 mod file;
+pub mod ik;
 mod joints;
 mod lbs;
 mod model;
@@ -19,6 +20,7 @@ pub mod synthetic;
 pub use decimate::{DEFAULT_CELL_M, RenderMesh, cell_for_target, decimate, decimate_to};
 pub use error::BodyError;
 pub use file::{DEFAULT_NUM_BETAS, NpzPrecision};
+pub use ik::{IkError, IkSolution, IkSolver, Landmarks};
 pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, SMPL_JOINT_NAMES, foot_vertices};
 pub use lbs::{BodyGradient, BodyParams, PosedBody, Vertices};
 pub use model::{BodyModel, NUM_JOINTS, NUM_POSE_FEATURES, NUM_POSE_PARAMS, Preset, SparseRows};

@@ -169,6 +169,24 @@ impl BodyModel {
         hi - lo
     }
 
+    /// [`height_m`](Self::height_m) and its gradient dH/dβ: the height is the y extent between
+    /// the highest and the lowest vertex, each moving with its own shape directions (exact
+    /// wherever those two vertices stay the extremes).
+    pub fn height_with_gradient(&self, betas: &[f64]) -> (f64, Vec<f64>) {
+        let shaped = self.shaped_vertices(betas);
+        let by_y = |a: &(usize, &DVec3), b: &(usize, &DVec3)| a.1.y.total_cmp(&b.1.y);
+        let (Some((top, high)), Some((bottom, low))) =
+            (shaped.iter().enumerate().max_by(by_y), shaped.iter().enumerate().min_by(by_y))
+        else {
+            return (0.0, vec![0.0; betas.len()]);
+        };
+        let b = self.num_betas;
+        let y_dirs = |v: usize| &self.shapedirs[v * 3 * b + b..v * 3 * b + 2 * b];
+        let mut gradient: Vec<f64> = y_dirs(top).iter().zip(y_dirs(bottom)).map(|(t, l)| t - l).collect();
+        gradient.resize(betas.len(), 0.0);
+        (high.y - low.y, gradient)
+    }
+
     /// Builds a model from arrays already in memory, deriving the folded joint regressor.
     /// `shapedirs` is [V, 3, B], `posedirs` [V, 3, 207], `joint_regressor` rows are joints.
     #[allow(clippy::too_many_arguments)]

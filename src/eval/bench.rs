@@ -120,7 +120,7 @@ pub fn run(
             synthesize(&dir, &synth, model)?;
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
             let truth = Truth::read(&dir.join("gt.json"))?;
-            let tracks = associate(&obs, model, &AssociateConfig::default())?;
+            let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
             for variant in &config.variants {
                 let started = Instant::now();
                 let result = fit(&obs, &tracks, model, &variant.config(config))?;

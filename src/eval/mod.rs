@@ -67,6 +67,9 @@ pub struct Metrics {
     pub foot_skating: f64,
     /// Mean depth of the lowest foot point below the floor, over person-frames.
     pub floor_penetration_mm: f64,
+    /// Median distance of the lowest foot point from the true floor, over person-frames: how
+    /// well the planted foot (for walkers and standers one foot is down) is on the floor.
+    pub foot_floor_mm: f64,
     /// Ground-truth person-frames that have a matched prediction.
     pub coverage: f64,
     pub people: Vec<PersonMetrics>,
@@ -198,7 +201,7 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         .collect();
     let root_ap_25 = root_average_precision(&truth_roots, &scored, ROOT_THRESHOLD_MM);
 
-    let (accel_mm, foot_skating, floor_penetration_mm) = motion_quality(result, truth, model);
+    let (accel_mm, foot_skating, floor_penetration_mm, foot_floor_mm) = motion_quality(result, truth, model);
     Metrics {
         mrpe_mm: mean(&root_errors),
         mpjpe_rel_mm: mean(&rel_errors),
@@ -211,6 +214,7 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         accel_mm,
         foot_skating,
         floor_penetration_mm,
+        foot_floor_mm,
         coverage: ratio(root_errors.len(), gt_frames),
         people,
     }
@@ -301,9 +305,9 @@ pub fn root_average_precision(truth_mm: &[Vec<DVec3>], predictions: &[ScoredRoot
     ap
 }
 
-/// Acceleration of the predicted joints, foot skating and floor penetration (against the true
-/// floor plane).
-fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (f64, f64, f64) {
+/// Acceleration of the predicted joints, foot skating, floor penetration and the median foot
+/// height (against the true floor plane).
+fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (f64, f64, f64, f64) {
     let (mut accel_sum, mut accel_count) = (0.0, 0usize);
     for p in &result.people {
         for i in 2..p.frames.len() {
@@ -318,11 +322,12 @@ fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (
         }
     }
     let Some(feet) = foot_vertices(model) else {
-        return (accel_sum / accel_count.max(1) as f64, f64::NAN, f64::NAN);
+        return (accel_sum / accel_count.max(1) as f64, f64::NAN, f64::NAN, f64::NAN);
     };
     let normal = DVec3::from_array(truth.floor.normal);
     let offset = truth.floor.offset;
     let (mut contact, mut skating, mut penetration, mut person_frames) = (0usize, 0usize, 0.0, 0usize);
+    let mut foot_heights = Vec::new();
     for p in &result.people {
         let mut previous: Option<(usize, Vec<DVec3>)> = None;
         for (i, &t) in p.frames.iter().enumerate() {
@@ -336,6 +341,7 @@ fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (
             let lowest =
                 points.iter().map(|x| (normal.dot(*x) + offset) * 1000.0).fold(f64::INFINITY, f64::min);
             penetration += (-lowest).max(0.0);
+            foot_heights.push(lowest.abs());
             person_frames += 1;
             if let Some((_, prev)) = previous.as_ref().filter(|(tp, _)| tp + 1 == t) {
                 // The planted foot is the lower one (its toe, small toe and heel points); while it
@@ -362,7 +368,16 @@ fn motion_quality(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> (
         accel_sum / accel_count.max(1) as f64,
         ratio(skating, contact),
         penetration / person_frames.max(1) as f64,
+        median(&mut foot_heights),
     )
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -386,6 +401,7 @@ impl fmt::Display for Metrics {
         writeln!(f, "{:<22}{:>10.2}", "accel (mm/frame²)", self.accel_mm)?;
         writeln!(f, "{:<22}{:>10.1}", "foot skating (%)", 100.0 * self.foot_skating)?;
         writeln!(f, "{:<22}{:>10.1}", "floor penetration (mm)", self.floor_penetration_mm)?;
+        writeln!(f, "{:<22}{:>10.1}", "foot above floor (mm)", self.foot_floor_mm)?;
         writeln!(f, "{:<22}{:>10.1}", "coverage (%)", 100.0 * self.coverage)?;
         for p in &self.people {
             writeln!(

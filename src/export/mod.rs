@@ -4,4 +4,4 @@
 pub mod ply;
 mod result;
 
-pub use result::{CaptureResult, FrameRange, PersonResult, RESULT_FORMAT, ResultError};
+pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError};

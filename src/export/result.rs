@@ -46,6 +46,11 @@ pub struct CaptureResult {
     pub body_model: BodyModelRecord,
     pub people: Vec<PersonResult>,
     pub frames: Vec<FrameRange>,
+    /// The floor n·X + offset = 0 in the camera frame (n the upward unit normal; DESIGN §3.3):
+    /// from the scene cloud with depth, from the people's planted feet without. `None` when
+    /// neither found one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor: Option<Floor>,
     /// Final value of each energy term.
     #[serde(default)]
     pub energy: serde_json::Map<String, serde_json::Value>,
@@ -53,6 +58,13 @@ pub struct CaptureResult {
     pub provenance: serde_json::Map<String, serde_json::Value>,
     #[serde(default)]
     pub timings: serde_json::Map<String, serde_json::Value>,
+}
+
+/// A plane in the camera frame, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Floor {
+    pub normal: [f64; 3],
+    pub offset: f64,
 }
 
 /// The per-frame depth range of eq. 3, metres.
@@ -92,6 +104,7 @@ impl CaptureResult {
             body_model: BodyModelRecord { name: body_name.into(), sha256: body_sha256.into() },
             people: Vec::new(),
             frames: Vec::new(),
+            floor: None,
             energy: Default::default(),
             provenance: Default::default(),
             timings: Default::default(),
@@ -104,6 +117,12 @@ impl CaptureResult {
         let result: Self = serde_json::from_str(&text)
             .map_err(|e| ResultError::Malformed { path: path.to_owned(), reason: e.to_string() })?;
         let malformed = |reason: String| Err(ResultError::Malformed { path: path.to_owned(), reason });
+        if let Some(floor) = &result.floor {
+            let length = floor.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(floor.offset.is_finite() && (length - 1.0).abs() < 1e-3) {
+                return malformed(format!("the floor {floor:?} is not a unit normal and a finite offset"));
+            }
+        }
         if result.format != RESULT_FORMAT || result.version != 1 {
             return malformed(format!(
                 "format {:?} version {} (expected {RESULT_FORMAT:?} 1)",

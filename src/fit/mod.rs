@@ -9,6 +9,7 @@
 //!   (contact, slip, temporal) against the static scene ([`scene`]) once it exists ([`optimize`]).
 
 pub mod energy;
+pub mod floor;
 pub mod init;
 pub mod optimize;
 pub mod scene;
@@ -57,6 +58,10 @@ pub const DEVIATIONS: &[&str] = &[
     "bodies posed and rendered over a decimated mesh (about 1 600 vertices)",
 ];
 
+/// A `--camera-height` further than this (relative) from what the stature prior implies is
+/// reported: the user's number is used, but one of the two is wrong.
+pub const CAMERA_HEIGHT_MARGIN: f64 = 0.15;
+
 /// Which method to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
@@ -84,7 +89,8 @@ pub struct FitConfig {
     pub method: Method,
     pub optimize: optimize::OptimizeConfig,
     pub regressor_betas: RegressorBetas,
-    /// Keypoints below this confidence are left out of the 2D term (the reference: 0.5).
+    /// Keypoints below this confidence are left out of the 2D term (the reference: 0.5); a cache
+    /// whose meta.json has a pose calibration (README "Association") replaces it with that.
     pub min_confidence: f32,
     /// Write every term's value per iteration to this CSV file (full method).
     pub energy_log: Option<std::path::PathBuf>,
@@ -132,6 +138,23 @@ pub fn fit_with_progress(
     config: &FitConfig,
     progress: Option<optimize::Progress<'_>>,
 ) -> Result<Fitted, FitError> {
+    let calibrated;
+    let config = match obs.meta.pose_calibration().ok().flatten() {
+        // The cache's 2D pose model says what a confident keypoint is (its confidences are not
+        // AlphaPose's); that replaces the reference's 0.5 in the start and in E_joints.
+        Some(calibration) => {
+            calibrated = FitConfig {
+                min_confidence: calibration.joint_confidence,
+                optimize: optimize::OptimizeConfig {
+                    min_confidence: calibration.joint_confidence,
+                    ..config.optimize.clone()
+                },
+                ..config.clone()
+            };
+            &calibrated
+        }
+        None => config,
+    };
     let k = camera(obs);
     let coco = JointSet::coco17(model)?;
     let use_betas = match config.regressor_betas {
@@ -217,6 +240,43 @@ pub fn fit_with_progress(
             }
             // Without depth the ranges were never fitted: report the people's span, as the baseline.
             ranges = obs.depth.is_some().then_some(solution.z_range);
+            let floor = solution.scene.as_ref().and_then(|s| s.floor_plane()).or(solution.people_floor);
+            if let Some(plane) = floor {
+                result.floor =
+                    Some(crate::export::Floor { normal: plane.normal.to_array(), offset: plane.offset });
+                let pose = floor::CameraPose::from_floor(&plane);
+                result.provenance.insert("camera".into(), serde_json::json!(pose));
+                let source = if solution.scene.is_some() {
+                    "the scene cloud (RANSAC)"
+                } else {
+                    "the people's planted feet"
+                };
+                result.provenance.insert("floor_from".into(), serde_json::json!(source));
+                if solution.scene.is_none() {
+                    let gauge = match config.optimize.camera_height_m {
+                        Some(h) => format!("the camera height given, {h:.2} m"),
+                        None => format!(
+                            "the stature prior: the adults in view are {:.2} m tall on average",
+                            floor::ADULT_STATURE_M
+                        ),
+                    };
+                    result.provenance.insert("scale_from".into(), serde_json::json!(gauge));
+                }
+            }
+            if let (Some(given), Some(implied)) =
+                (config.optimize.camera_height_m, solution.stature_camera_height_m)
+                && (given / implied - 1.0).abs() > CAMERA_HEIGHT_MARGIN
+            {
+                log::warn!(
+                    "--camera-height {given:.2} m disagrees with the people: adults of average stature put the camera \
+                     {implied:.2} m above the floor ({:+.0} %); the fit uses {given:.2} m",
+                    100.0 * (given / implied - 1.0)
+                );
+                result.provenance.insert(
+                    "camera_height_disagreement".into(),
+                    serde_json::json!({"given_m": given, "stature_implies_m": implied}),
+                );
+            }
             scene = solution.scene;
             solved = solution.people;
         }

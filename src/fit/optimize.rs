@@ -67,6 +67,12 @@ pub struct OptimizeConfig {
     pub contact_zeta_m: f64,
     /// Scene points averaged for the contact target (the reference: 32).
     pub contact_neighbours: usize,
+    /// Without depth: a planted foot is in contact with the floor found from the people when
+    /// within this of it, metres (wider than ζ: that floor is estimated, not observed).
+    pub floor_zeta_m: f64,
+    /// Without depth: the camera's height above the floor when the user knows it, metres; it
+    /// replaces the stature prior as the scene's gauge.
+    pub camera_height_m: Option<f64>,
     /// Softness of the silhouette's edges, pixels² (see `energy::silhouette`).
     pub silhouette_sigma_px2: f64,
     /// Cell side of the coarser mesh the silhouette term draws, metres: its cost grows with the
@@ -109,6 +115,8 @@ impl Default for OptimizeConfig {
             temporal_filter: OneEuroParams { min_cutoff_hz: 0.001, beta: 0.5, d_cutoff_hz: 1.0 },
             contact_zeta_m: 0.2,
             contact_neighbours: 32,
+            floor_zeta_m: 0.5,
+            camera_height_m: None,
             silhouette_sigma_px2: 1.0,
             silhouette_min_area: 0.005,
             silhouette_cell_m: 0.08,
@@ -132,6 +140,8 @@ struct PersonTerms {
     masks: Vec<Option<BitMask>>,
     silhouettes: Vec<Option<BitMask>>,
     betas_hat: Vec<f64>,
+    /// Per frame: a foot is planted (from the 2D ankles' speed), for the floor without depth.
+    planted: Vec<bool>,
 }
 
 /// The optimised values.
@@ -144,6 +154,10 @@ pub struct Solution {
     pub history: Vec<Vec<f64>>,
     /// The scene at the end, when the cache has depth.
     pub scene: Option<SceneCloud>,
+    /// Without depth: the floor found from the people's feet at the end, and the camera height
+    /// the stature prior implied at the start (to compare with a height the user gave).
+    pub people_floor: Option<Plane>,
+    pub stature_camera_height_m: Option<f64>,
     pub times: PartTimes,
     /// Wall time of the iterations.
     pub seconds: f64,
@@ -273,6 +287,7 @@ struct Sums {
     contact: f64,
     slip: f64,
     temporal: f64,
+    floor: f64,
 }
 
 impl std::ops::AddAssign for Sums {
@@ -283,6 +298,7 @@ impl std::ops::AddAssign for Sums {
         self.contact += o.contact;
         self.slip += o.slip;
         self.temporal += o.temporal;
+        self.floor += o.floor;
     }
 }
 
@@ -354,7 +370,8 @@ struct ChunkResult {
 /// Called after every iteration with its index and each term's value.
 pub type Progress<'a> = &'a (dyn Fn(usize, &[(&'static str, f64)]) + Sync);
 
-use super::scene::{Background, SceneCloud, SceneConfig};
+use super::floor::{Gauge, SizedPerson, normal_from_walkers, plane_with_normal, size_from_floor};
+use super::scene::{Background, Plane, SceneCloud, SceneConfig};
 
 /// Runs the optimisation from `start` (the baseline's people, in `tracks.people` order).
 #[allow(clippy::too_many_arguments)]
@@ -374,10 +391,8 @@ pub fn optimize(
     let grid = obs.depth.as_ref().map(|d| (d.dim().2, d.dim().1)).filter(|&(w, h)| w > 0 && h > 0);
     let k_grid = grid
         .map(|(w, h)| k.scaled(w as f64 / f64::from(obs.meta.width), h as f64 / f64::from(obs.meta.height)));
-    let people: Vec<PersonTerms> = start
-        .iter()
-        .map(|(n, fitted)| person_terms(obs, tracks, *n, fitted, grid, config.mask_erode_px))
-        .collect();
+    let people: Vec<PersonTerms> =
+        start.iter().map(|(n, fitted)| person_terms(obs, tracks, *n, fitted, grid, config)).collect();
     let layout = Layout::new(&people, model.num_betas(), obs.meta.num_frames);
     let subset = PoseSubset::new(model, &coco, config.mesh_cell_m, config.silhouette_cell_m);
     // Which pixels are background in which frame does not change during the fit; only the depth
@@ -443,6 +458,34 @@ pub fn optimize(
         use_betas,
         config,
     };
+    let mut times = PartTimes::default();
+    // Without depth the floor comes from the people (`fit::floor`): found with everyone's size
+    // at the start, then refitted as the bodies move.
+    let floor_wanted = obs.depth.is_none() && (config.weights.floor > 0.0 || config.weights.stature > 0.0);
+    let gauge = config.camera_height_m.map_or(Gauge::Stature, Gauge::CameraHeight);
+    let mut people_floor: Option<Plane> = None;
+    if floor_wanted {
+        let clock = std::time::Instant::now();
+        match size_from_floor(&problem.planted_feet(&x, DVec3::Y), gauge) {
+            Some(sizing) => {
+                for (n, k) in sizing.factors.iter().enumerate() {
+                    x[layout.scale(n)] += k.ln() / 1.1f64.ln();
+                    for i in 0..people[n].frames.len() {
+                        let o = layout.frame(n, i) + 72;
+                        for v in &mut x[o..o + 3] {
+                            *v *= k;
+                        }
+                    }
+                }
+                people_floor = Some(sizing.floor);
+            }
+            None => log::warn!(
+                "too few planted feet to find a floor (nobody walks, or they all walk along one line): \
+                 the fit runs without a floor, everyone at the body model's mean size"
+            ),
+        }
+        times.scene += clock.elapsed().as_secs_f64();
+    }
     let mut square = vec![0.0; layout.len];
     let mut velocity = vec![0.0; layout.len];
     let mut learning_rate = config.learning_rate;
@@ -451,9 +494,16 @@ pub fn optimize(
     let mut scene: Option<SceneCloud> = None;
     let mut targets: Option<Vec<Vec<f32>>> = None;
     let energy_two = config.weights.contact > 0.0 || config.weights.slip > 0.0;
-    let mut times = PartTimes::default();
     let started = std::time::Instant::now();
     for iteration in 0..config.iterations {
+        if people_floor.is_some()
+            && iteration > config.scene_from
+            && (iteration - config.scene_from).is_multiple_of(config.scene_every.max(1))
+        {
+            let clock = std::time::Instant::now();
+            people_floor = refit_floor(&problem, &x, people_floor, config.camera_height_m);
+            times.scene += clock.elapsed().as_secs_f64();
+        }
         if energy_two
             && iteration >= config.scene_from
             && (iteration - config.scene_from).is_multiple_of(config.scene_every.max(1))
@@ -471,7 +521,9 @@ pub fn optimize(
             times.targets += clock.elapsed().as_secs_f64();
         }
         let refresh = iteration.is_multiple_of(config.raster_every.max(1));
-        let state = IterationState { scene: scene.as_ref(), targets: targets.as_deref() };
+        let floor_now = people_floor.filter(|_| iteration >= config.scene_from);
+        let state =
+            IterationState { scene: scene.as_ref(), floor: floor_now.as_ref(), targets: targets.as_deref() };
         let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times);
         history.push(terms.iter().map(|t| t.1).collect());
         if let Some(report) = progress {
@@ -486,12 +538,13 @@ pub fn optimize(
         learning_rate *= config.decay;
     }
     let seconds = started.elapsed().as_secs_f64();
-    let state = IterationState { scene: scene.as_ref(), targets: targets.as_deref() };
+    let state =
+        IterationState { scene: scene.as_ref(), floor: people_floor.as_ref(), targets: targets.as_deref() };
     let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
     // The scene under the final depth ranges (built even when energy II is off: it is an output).
     let scene = problem.scene(&x);
 
-    let solved = people
+    let solved: Vec<SolvedPerson> = people
         .iter()
         .enumerate()
         .map(|(n, p)| SolvedPerson {
@@ -506,7 +559,22 @@ pub fn optimize(
         })
         .collect();
     let z_range = (0..obs.meta.num_frames).map(|t| range_of(&x, &layout, t).0).collect();
-    Ok(Solution { people: solved, z_range, energy: last, history, scene, times, seconds })
+    // The camera height adults of average stature would give, with the people as fitted.
+    let heights: Vec<f64> = solved.iter().map(|p| p.scale * model.height_m(&p.betas)).collect();
+    let stature_camera_height_m = people_floor
+        .zip(super::floor::adult_mean_height(&heights))
+        .map(|(floor, mean)| floor.offset * super::floor::ADULT_STATURE_M / mean);
+    Ok(Solution {
+        people: solved,
+        z_range,
+        energy: last,
+        history,
+        scene,
+        people_floor,
+        stature_camera_height_m,
+        times,
+        seconds,
+    })
 }
 
 /// A row-major mask on the depth grid, one bit per pixel of the box around its set pixels:
@@ -588,8 +656,9 @@ fn person_terms(
     n: usize,
     fitted: &FittedPerson,
     grid: Option<(usize, usize)>,
-    erode_px: i32,
+    config: &OptimizeConfig,
 ) -> PersonTerms {
+    let erode_px = config.mask_erode_px;
     let person = &tracks.people[n];
     let frames: Vec<usize> = fitted.frames.iter().map(|f| f.index).collect();
     let mask_at = |t: usize, erode: i32| {
@@ -611,8 +680,36 @@ fn person_terms(
         masks: frames.iter().map(|&t| mask_at(t, erode_px)).collect(),
         silhouettes: frames.iter().map(|&t| mask_at(t, 0)).collect(),
         betas_hat: fitted.betas.clone(),
+        planted: Vec::new(),
         frames,
     }
+    .with_planted(obs.meta.fps, config.min_confidence)
+}
+
+impl PersonTerms {
+    fn with_planted(mut self, fps: f64, min_confidence: f32) -> Self {
+        self.planted = super::floor::planted_frames(&self.keypoints, &self.frames, fps, min_confidence);
+        self
+    }
+}
+
+/// The floor refitted to the planted feet of the bodies as they are now; the old one when the
+/// feet no longer determine a plane. With a known camera height the plane keeps that offset.
+fn refit_floor(
+    problem: &Problem<'_>,
+    x: &[f64],
+    old: Option<Plane>,
+    camera_height_m: Option<f64>,
+) -> Option<Plane> {
+    let gravity = old.map_or(DVec3::Y, |f| -f.normal);
+    let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
+    let all: Vec<DVec3> = people.iter().flatten().copied().collect();
+    let refitted = normal_from_walkers(&people).and_then(|n| plane_with_normal(n, &all));
+    let mut plane = refitted.or(old)?;
+    if let Some(h) = camera_height_m {
+        plane.offset = h;
+    }
+    Some(plane)
 }
 
 /// (z_near, z_far) of frame t and their derivatives with respect to (a, b).
@@ -648,6 +745,8 @@ struct Problem<'a> {
 /// no predecessor).
 struct IterationState<'a> {
     scene: Option<&'a SceneCloud>,
+    /// Without depth: the floor found from the people (energy II's counterpart of the scene).
+    floor: Option<&'a Plane>,
     targets: Option<&'a [Vec<f32>]>,
 }
 
@@ -660,6 +759,27 @@ impl Problem<'_> {
             scale: 1.1f64.powf(x[self.layout.scale(n)]),
             transl: DVec3::from_slice(&x[o + 72..o + 75]),
         }
+    }
+
+    /// Per person, the lowest vertex (along `gravity`) of their body in every planted frame, and
+    /// their height (metres, at their current shape and scale).
+    fn planted_feet(&self, x: &[f64], gravity: DVec3) -> Vec<SizedPerson> {
+        let vertices = Vertices::Subset(&self.subset.ids);
+        self.people
+            .par_iter()
+            .enumerate()
+            .map(|(n, p)| {
+                let feet = (0..p.frames.len())
+                    .filter(|&i| p.planted[i])
+                    .filter_map(|i| {
+                        let body = self.model.forward(&self.params(x, n, i), vertices);
+                        energy::contact::lowest(&body.vertices, gravity).map(|low| body.vertices[low])
+                    })
+                    .collect();
+                let scale = 1.1f64.powf(x[self.layout.scale(n)]);
+                SizedPerson { feet, height_m: scale * self.model.height_m(&x[self.layout.betas(n)]) }
+            })
+            .collect()
     }
 
     /// The scene cloud under the current depth ranges.
@@ -761,8 +881,8 @@ impl Problem<'_> {
         let p = &people[chunk.person];
         let n = chunk.person;
         // The frame before the chunk is posed again when a pair term needs it.
-        let pairs_active =
-            (state.scene.is_some() && w.slip > 0.0) || (state.targets.is_some() && w.temporal > 0.0);
+        let grounded = state.scene.is_some() || state.floor.is_some();
+        let pairs_active = (grounded && w.slip > 0.0) || (state.targets.is_some() && w.temporal > 0.0);
         let first =
             if pairs_active && chunk.start > 0 && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1 {
                 chunk.start - 1
@@ -788,7 +908,11 @@ impl Problem<'_> {
         let mut sums = Sums::default();
         let mut range = Vec::new();
         let mut fresh = Vec::new();
-        let gravity = state.scene.map_or(DVec3::Y, SceneCloud::gravity);
+        let gravity = match (state.scene, state.floor) {
+            (Some(scene), _) => scene.gravity(),
+            (None, Some(floor)) => -floor.normal,
+            (None, None) => DVec3::Y,
+        };
         // Per posed body: its lowest vertex, when in contact with the scene.
         let mut contact: Vec<Option<usize>> = vec![None; posed.len()];
 
@@ -900,6 +1024,26 @@ impl Problem<'_> {
                         &mut d,
                     );
                     d_vertices[b][low] += d;
+                }
+            }
+            // E_floor: the same against the people's floor when there is no scene.
+            if let (None, Some(floor), Some(low)) =
+                (state.scene, state.floor, energy::contact::lowest(&body.vertices, gravity))
+                && w.floor > 0.0
+            {
+                let mut d = DVec3::ZERO;
+                let (e, in_contact) = energy::floor::energy(
+                    body.vertices[low],
+                    floor,
+                    p.planted[i],
+                    config.floor_zeta_m,
+                    w.floor,
+                    &mut d,
+                );
+                sums.floor += e;
+                d_vertices[b][low] += d;
+                if in_contact {
+                    contact[b] = Some(low);
                 }
             }
             lap(&mut times.contact);
@@ -1081,6 +1225,27 @@ fn evaluate(
     for (n, g) in d_scales.iter().enumerate() {
         grad[layout.scale(n)] += g;
     }
+    // E_stature: the gauge without depth (a scene with depth takes its size from the depth).
+    let e_stature = if obs.depth.is_none() && w.stature > 0.0 && problem.config.camera_height_m.is_none() {
+        let model = problem.model;
+        let shapes: Vec<(f64, Vec<f64>)> =
+            (0..people.len()).map(|n| model.height_with_gradient(&x[layout.betas(n)])).collect();
+        let scales: Vec<f64> = (0..people.len()).map(|n| 1.1f64.powf(x[layout.scale(n)])).collect();
+        let heights: Vec<f64> = shapes.iter().zip(&scales).map(|((h, _), s)| h * s).collect();
+        let person_frames: usize = people.iter().map(|p| p.frames.len()).sum();
+        let mut d_heights = vec![0.0; heights.len()];
+        let e = energy::stature::energy(&heights, w.stature * person_frames as f64, &mut d_heights);
+        for (n, ((_, d_shape), d)) in shapes.iter().zip(&d_heights).enumerate() {
+            // h = s·H(β), s = 1.1^x.
+            grad[layout.scale(n)] += d * heights[n] * 1.1f64.ln();
+            for (g, dh) in grad[layout.betas(n)].iter_mut().zip(d_shape) {
+                *g += d * scales[n] * dh;
+            }
+        }
+        e
+    } else {
+        0.0
+    };
     let terms = vec![
         ("joints", sums.joints),
         ("depth", sums.depth),
@@ -1092,6 +1257,8 @@ fn evaluate(
         ("slip", sums.slip),
         ("temporal", sums.temporal),
         ("range", e_range),
+        ("floor", sums.floor),
+        ("stature", e_stature),
     ];
     (grad, terms)
 }

@@ -778,7 +778,21 @@ fn fit_floor(points: &[DVec3], config: &FloorConfig) -> Option<Plane> {
 /// The eigenvector of the smallest eigenvalue of a symmetric 3 × 3 matrix, by cyclic Jacobi
 /// rotations (exact to rounding in a few sweeps for 3 × 3; robust when eigenvalues coincide or
 /// the matrix is singular, as for points exactly on a plane).
-fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> DVec3 {
+pub(crate) fn smallest_eigenvector(a: [[f64; 3]; 3]) -> DVec3 {
+    let (values, vectors) = symmetric_eigen(a);
+    let i = (0..3).min_by(|&i, &j| values[i].total_cmp(&values[j])).unwrap_or(0);
+    vectors[i]
+}
+
+/// The eigenvalues of a symmetric 3 × 3 matrix in increasing order.
+pub(crate) fn symmetric_eigenvalues(a: [[f64; 3]; 3]) -> [f64; 3] {
+    let (mut values, _) = symmetric_eigen(a);
+    values.sort_by(f64::total_cmp);
+    values
+}
+
+/// Eigenvalues and unit eigenvectors of a symmetric 3 × 3 matrix (unordered), by cyclic Jacobi.
+fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let scale: f64 = a.iter().flatten().map(|x| x * x).sum();
     for _ in 0..50 {
@@ -810,8 +824,8 @@ fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> DVec3 {
             }
         }
     }
-    let i = (0..3).min_by(|&i, &j| a[i][i].total_cmp(&a[j][j])).unwrap_or(0);
-    DVec3::new(v[0][i], v[1][i], v[2][i]).normalize()
+    let vector = |i: usize| DVec3::new(v[0][i], v[1][i], v[2][i]).normalize();
+    ([a[0][0], a[1][1], a[2][2]], [vector(0), vector(1), vector(2)])
 }
 
 #[cfg(test)]

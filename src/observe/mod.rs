@@ -25,7 +25,8 @@ pub use frames::{Disparity, Frames};
 pub use reader::read_cache;
 pub use types::{
     BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS, Meta, ModelRecord,
-    ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, Pose2d, VERSION,
+    ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, POSE_CALIBRATION_KEY, Pose2d,
+    PoseCalibration, VERSION,
 };
 pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, write_cache};
 

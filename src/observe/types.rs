@@ -34,6 +34,40 @@ pub struct Meta {
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
 
+/// The key of `meta.json` under which perception records [`PoseCalibration`].
+pub const POSE_CALIBRATION_KEY: &str = "pose_calibration";
+
+/// What a confident keypoint and a usable pose are for the 2D pose model that wrote the cache.
+/// Detectors differ: the reference's AlphaPose gives confident joints above 0.5, MoveNet's
+/// confidences are lower and flatter; the association reads these instead of its defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseCalibration {
+    /// The pose family these values were chosen for (`movenet-multipose`, ...), for the record.
+    pub family: String,
+    /// A keypoint counts as confident at or above this.
+    pub joint_confidence: f32,
+    /// Least extent of a pose's confident keypoints, as a fraction of min(W, H).
+    pub min_pose_extent: f32,
+}
+
+impl Meta {
+    /// The calibration perception recorded, when it did (caches of other writers may not);
+    /// an entry that is there but malformed is an error (the reason), not a silent default.
+    pub fn pose_calibration(&self) -> Result<Option<PoseCalibration>, String> {
+        let Some(value) = self.extra.get(POSE_CALIBRATION_KEY) else { return Ok(None) };
+        let calibration: PoseCalibration = serde_json::from_value(value.clone())
+            .map_err(|e| format!("meta.json's {POSE_CALIBRATION_KEY} is malformed: {e}"))?;
+        let valid = (0.0..=1.0).contains(&calibration.joint_confidence)
+            && (0.0..=1.0).contains(&calibration.min_pose_extent);
+        if !valid {
+            return Err(format!(
+                "meta.json's {POSE_CALIBRATION_KEY} needs joint_confidence and min_pose_extent in [0, 1]"
+            ));
+        }
+        Ok(Some(calibration))
+    }
+}
+
 /// Which model produced each modality; `None` = not observed (or written by another tool that
 /// does not say).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -41,6 +41,7 @@ pub fn meta(path: &Path, meta: &Meta) -> Result<(), CacheError> {
     if let Some(k) = &meta.intrinsics {
         k.validate().map_err(|reason| invalid("intrinsics", reason))?;
     }
+    meta.pose_calibration().map_err(|reason| invalid("pose_calibration", reason))?;
     if meta.keypoints != KEYPOINTS {
         return Err(invalid(
             "keypoints",

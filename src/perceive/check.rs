@@ -75,6 +75,11 @@ fn needs(family: &Family) -> Vec<Need> {
             Need { last: Some(3), ..need("camera", &named(camera), &[], &[3]) },
             need("score", &named(score), &[], &[2]),
         ],
+        Family::RegressorBlazepose { world, landmarks, presence, .. } => vec![
+            Need { last: Some(117), ..need("world", &named(world), &[], &[2]) },
+            Need { last: Some(195), ..need("landmarks", &named(landmarks), &[], &[2]) },
+            need("presence", &named(presence), &[], &[2]),
+        ],
         Family::SegmentTopdown { output, .. } => {
             vec![need("mask", output, &["activation_segmentation", "Identity_2", "mask"], &[3, 4])]
         }

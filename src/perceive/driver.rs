@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 
 use super::PerceiveError;
+use super::families::lift::Lifter;
 use super::families::{FrameInput, FrameState, Grid, run_model};
-use super::manifest::{Kind, Manifest};
+use super::manifest::{Family, Kind, Manifest};
 use super::model::Model;
 use super::preprocess::{InputSize, plan_frame};
 use super::runtime::{RuntimeOptions, init_runtime};
@@ -38,6 +39,9 @@ pub struct PerceiveConfig {
     pub intrinsics: Option<Intrinsics>,
     pub runtime: RuntimeOptions,
     pub show_progress: bool,
+    /// The body model the `blazepose` regressor family lifts its landmarks onto (needed only by
+    /// manifests with that family).
+    pub body_model: Option<PathBuf>,
 }
 
 impl Default for PerceiveConfig {
@@ -49,6 +53,7 @@ impl Default for PerceiveConfig {
             intrinsics: None,
             runtime: RuntimeOptions::default(),
             show_progress: false,
+            body_model: None,
         }
     }
 }
@@ -112,9 +117,15 @@ pub fn perceive(
     let grid = Grid::new(video_size, config.working_scale);
     let decoded_size = config.decode.size.resolve(video_size.0, video_size.1);
 
+    let lifter = lifter_for(manifest, config, video_size)?;
+    let shared = shared_lift(manifest);
     let mut models = Vec::new();
     for spec in &manifest.models {
-        let mut model = Model::load(spec, &config.runtime)?;
+        if shared.is_some() && spec.kind == Kind::Regressor {
+            continue; // it reads the segment model's runs
+        }
+        let companion = shared.filter(|_| spec.kind == Kind::Segment);
+        let mut model = Model::load_sharing(spec, companion, &config.runtime)?;
         let (w, h) = match spec.input.size {
             InputSize::Fixed(w, h) => (w, h),
             size @ InputSize::LongSide { .. } => {
@@ -126,10 +137,10 @@ pub fn perceive(
     }
 
     let record = |kind: Kind| {
-        models
-            .iter()
-            .find(|m| m.spec.kind == kind)
-            .map(|m| ModelRecord { id: m.spec.id.clone(), sha256: Some(m.sha256.clone()) })
+        let sha256 = |spec: &crate::perceive::manifest::ModelSpec| {
+            models.iter().find(|m| m.spec.file == spec.file).map(|m| m.sha256.clone())
+        };
+        manifest.get(kind).map(|spec| ModelRecord { id: spec.id.clone(), sha256: sha256(spec) })
     };
     let stride = config.decode.stride.max(1);
     let spec = CacheSpec {
@@ -144,7 +155,7 @@ pub fn perceive(
             regressor: record(Kind::Regressor),
             segment: record(Kind::Segment),
         },
-        extra: serde_json::Map::new(),
+        extra: pose_calibration_entry(manifest),
         depth: record(Kind::Depth).map(|_| (grid.rows, grid.cols, DepthEncoding::F32)),
         masks: record(Kind::Segment).map(|_| (grid.rows, grid.cols)),
     };
@@ -189,6 +200,7 @@ pub fn perceive(
             video: video_size,
             grid,
             max_people: config.max_people,
+            lifter: lifter.as_ref(),
         };
         let mut state = FrameState::default();
         let step =
@@ -247,10 +259,63 @@ pub fn perceive(
     Ok(summary)
 }
 
+/// meta.json's record of the 2D pose model's association thresholds (README "Association").
+fn pose_calibration_entry(manifest: &Manifest) -> serde_json::Map<String, serde_json::Value> {
+    let mut extra = serde_json::Map::new();
+    if let Some(calibration) = manifest.get(Kind::Pose2d).and_then(|m| m.calibration.as_ref())
+        && let Ok(value) = serde_json::to_value(calibration)
+    {
+        extra.insert(crate::observe::POSE_CALIBRATION_KEY.into(), value);
+    }
+    extra
+}
+
+/// The `blazepose` regressor that can ride on the segment model's runs: the manifest's segment
+/// is `topdown-mask` on the same file, boxes, crop expansion and input as the regressor.
+fn shared_lift(manifest: &Manifest) -> Option<&crate::perceive::manifest::ModelSpec> {
+    let regressor = manifest.get(Kind::Regressor)?;
+    let segment = manifest.get(Kind::Segment)?;
+    match (&regressor.family, &segment.family) {
+        (
+            Family::RegressorBlazepose { boxes, expand, .. },
+            Family::SegmentTopdown { boxes: segment_boxes, expand: segment_expand, .. },
+        ) if boxes == segment_boxes
+            && expand == segment_expand
+            && regressor.file == segment.file
+            && regressor.input.size == segment.input.size
+            && regressor.input.resize == segment.input.resize
+            && regressor.input.format == segment.input.format =>
+        {
+            Some(regressor)
+        }
+        _ => None,
+    }
+}
+
+fn lifter_for(
+    manifest: &Manifest,
+    config: &PerceiveConfig,
+    video_size: (u32, u32),
+) -> Result<Option<Lifter>, PerceiveError> {
+    let Some(Family::RegressorBlazepose { min_score, .. }) = manifest.get(Kind::Regressor).map(|m| &m.family)
+    else {
+        return Ok(None);
+    };
+    let Some(path) = &config.body_model else {
+        return Err(PerceiveError::InvalidOption(
+            "the blazepose regressor family needs a body model to lift onto".into(),
+        ));
+    };
+    let model = crate::body::BodyModel::load(path)
+        .map_err(|e| PerceiveError::InvalidOption(format!("{}: {e}", path.display())))?;
+    let intrinsics = config.intrinsics.unwrap_or_else(|| Intrinsics::default_for(video_size.0, video_size.1));
+    Lifter::new(model, intrinsics, *min_score).map(Some)
+}
+
 /// Adds a top-level entry to a finished cache's meta.json, replacing the file atomically.
 /// (The cache writer fixes meta.json's extra entries before the first frame; timings are only
 /// known at the end.)
-fn add_to_meta(dir: &Path, key: &str, value: serde_json::Value) -> Result<(), PerceiveError> {
+pub fn add_to_meta(dir: &Path, key: &str, value: serde_json::Value) -> Result<(), PerceiveError> {
     let path = dir.join(META_FILE);
     let io = |source: std::io::Error| {
         PerceiveError::Cache(crate::observe::CacheError::Write { path: path.clone(), source })

@@ -28,6 +28,7 @@ use toml::de::{DeTable, DeValue};
 
 use super::PerceiveError;
 use super::preprocess::{DType, InputSize, Layout, ResizeMode, TensorFormat};
+use crate::observe::PoseCalibration;
 
 /// The part a model plays. Models run in this order (later kinds may use earlier ones' boxes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -122,6 +123,18 @@ pub enum Family {
         boxes: BoxSource,
         expand: f64,
     },
+    /// BlazePose GHUM on person crops, lifted: its 33 metric world landmarks become the body
+    /// model's joint rotations by inverse kinematics ([`crate::body::ik`]), its 2D landmarks with
+    /// them give a camera-frame translation. When the manifest's `topdown-mask` segment runs the
+    /// same file on the same boxes, one network run per person-frame feeds both.
+    RegressorBlazepose {
+        world: String,
+        landmarks: String,
+        presence: String,
+        boxes: BoxSource,
+        expand: f64,
+        min_score: f32,
+    },
     /// ROMP/BEV-style whole-image person slots.
     RegressorSlots { pose: String, betas: String, camera: String, score: String, min_score: f32 },
     /// BlazePose-style per-person masks on person crops.
@@ -143,9 +156,22 @@ impl Family {
             Family::Nanodet { .. } => "nanodet",
             Family::RegressorCrop { .. } => "crop-regressor",
             Family::RegressorSlots { .. } => "slot-regressor",
+            Family::RegressorBlazepose { .. } => "blazepose",
             Family::SegmentTopdown { .. } => "topdown-mask",
             Family::YoloSeg { .. } => "yolo-seg",
             Family::LabelMap { .. } => "label-map",
+        }
+    }
+
+    /// Association thresholds that fit this 2D pose family's confidences: `(joint confidence,
+    /// least pose extent as a fraction of min(W, H))`. MoveNet's keypoint confidences sit lower
+    /// and flatter than AlphaPose's (whose 0.5 the reference uses); the extent is small for
+    /// every family, so that a small (far, or young) person is never dropped for being small.
+    pub fn pose_calibration(&self) -> Option<(f32, f32)> {
+        match self {
+            Family::MovenetMultipose { .. } => Some((0.3, 0.04)),
+            Family::YoloPose { .. } | Family::TopdownKeypoints { .. } => Some((0.5, 0.04)),
+            _ => None,
         }
     }
 
@@ -154,6 +180,7 @@ impl Family {
         match self {
             Family::TopdownKeypoints { boxes, .. }
             | Family::RegressorCrop { boxes, .. }
+            | Family::RegressorBlazepose { boxes, .. }
             | Family::SegmentTopdown { boxes, .. } => Some(*boxes),
             _ => None,
         }
@@ -166,7 +193,7 @@ fn families_of(kind: Kind) -> &'static [&'static str] {
         Kind::Detector => &["nanodet"],
         Kind::Pose2d => &["movenet-multipose", "yolo-pose", "topdown-keypoints"],
         Kind::Segment => &["topdown-mask", "yolo-seg", "label-map"],
-        Kind::Regressor => &["crop-regressor", "slot-regressor"],
+        Kind::Regressor => &["crop-regressor", "slot-regressor", "blazepose"],
         Kind::Depth => &["inverse-depth", "metric-depth"],
     }
 }
@@ -191,6 +218,10 @@ pub struct ModelSpec {
     pub sha256: Option<String>,
     pub input: InputSpec,
     pub family: Family,
+    /// For 2D pose models: what the association counts as a confident keypoint and a usable
+    /// pose, the family's defaults ([`Family::pose_calibration`]) unless the section overrides
+    /// them (`joint_confidence`, `min_pose_extent`).
+    pub calibration: Option<PoseCalibration>,
     /// Line of the section header, for messages.
     pub line: usize,
 }
@@ -304,7 +335,8 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
             Path::new(&file_text).file_stem().map_or(file_text.clone(), |t| t.to_string_lossy().into_owned())
         }
     };
-    let top_down = matches!(family_name.as_str(), "topdown-keypoints" | "crop-regressor" | "topdown-mask");
+    let top_down =
+        matches!(family_name.as_str(), "topdown-keypoints" | "crop-regressor" | "topdown-mask" | "blazepose");
     let input = input_spec(s.table("input")?, &s, top_down)?;
     let outputs = s.table("outputs")?;
     let out = |key: &str| -> Result<Option<String>, PerceiveError> {
@@ -418,6 +450,14 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
                 expand: s.f64("expand")?.unwrap_or(1.2),
             }
         }
+        "blazepose" => Family::RegressorBlazepose {
+            world: out("world")?.unwrap_or_else(|| "world_3d".into()),
+            landmarks: out("landmarks")?.unwrap_or_else(|| "ld_3d".into()),
+            presence: out("presence")?.unwrap_or_else(|| "output_poseflag".into()),
+            boxes: boxes(BoxSource::Pose2d)?,
+            expand: s.f64("expand")?.unwrap_or(1.25),
+            min_score: s.f32("min_score")?.unwrap_or(0.5),
+        },
         "slot-regressor" => Family::RegressorSlots {
             pose: required_out("pose")?,
             betas: required_out("betas")?,
@@ -446,9 +486,27 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
     if let Some(o) = outputs {
         o.finish()?;
     }
+    let calibration = match family.pose_calibration() {
+        Some((confidence, extent)) if kind == Kind::Pose2d => {
+            let fraction = |key: &str, default: f32| -> Result<f32, PerceiveError> {
+                let value = s.f32(key)?.unwrap_or(default);
+                if (0.0..=1.0).contains(&value) {
+                    Ok(value)
+                } else {
+                    Err(s.ctx.error(s.line_of_key(key), &s.child_key(key), "must be in [0, 1]"))
+                }
+            };
+            Some(PoseCalibration {
+                family: family.name().to_owned(),
+                joint_confidence: fraction("joint_confidence", confidence)?,
+                min_pose_extent: fraction("min_pose_extent", extent)?,
+            })
+        }
+        _ => None,
+    };
     let line = s.line;
     s.finish()?;
-    Ok(ModelSpec { kind, id, file, sha256, input, family, line })
+    Ok(ModelSpec { kind, id, file, sha256, input, family, calibration, line })
 }
 
 fn input_spec(

@@ -66,6 +66,9 @@ pub struct Model {
     pub sha256: String,
     pub provider: &'static str,
     pub times: StageTimes,
+    /// The manifest's `blazepose` regressor reads this (segment) model's runs: same file, same
+    /// boxes, so the network runs once per person crop for the mask and the 3D start.
+    pub lifts_too: bool,
     session: ort::session::Session,
 }
 
@@ -73,7 +76,20 @@ impl Model {
     /// Loads and checks the model (file, sha256, contract). `warm_up` runs it once on a zero tensor
     /// of its input size, so the first frame's timing is not the allocator's.
     pub fn load(spec: &ModelSpec, options: &RuntimeOptions) -> Result<Self, PerceiveError> {
-        let label = spec.kind.name().to_owned();
+        Self::load_sharing(spec, None, options)
+    }
+
+    /// As [`load`](Self::load), and when `companion` is given (a model spec whose file and crops
+    /// are this one's) its outputs are fetched by every run too, so one run serves both.
+    pub fn load_sharing(
+        spec: &ModelSpec,
+        companion: Option<&ModelSpec>,
+        options: &RuntimeOptions,
+    ) -> Result<Self, PerceiveError> {
+        let label = match companion {
+            Some(other) => format!("{}+{}", spec.kind.name(), other.kind.name()),
+            None => spec.kind.name().to_owned(),
+        };
         let sha256 = sha256_file(&spec.file).map_err(|e| PerceiveError::ModelFile {
             model: label.clone(),
             path: spec.file.clone(),
@@ -90,7 +106,12 @@ impl Model {
         }
         let LoadedSession { session, inputs, outputs, provider, .. } =
             load_session(&label, &spec.file, options)?;
-        let ContractReport { input, roles, mismatches } = contract(spec, &inputs, &outputs);
+        let ContractReport { input, mut roles, mut mismatches } = contract(spec, &inputs, &outputs);
+        if let Some(other) = companion {
+            let report = contract(other, &inputs, &outputs);
+            roles.extend(report.roles);
+            mismatches.extend(report.mismatches);
+        }
         let input = match (input, mismatches.is_empty()) {
             (Some(input), true) => input,
             _ => {
@@ -109,6 +130,7 @@ impl Model {
             sha256,
             provider,
             times: StageTimes::default(),
+            lifts_too: companion.is_some(),
             session,
         })
     }

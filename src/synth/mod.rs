@@ -80,6 +80,8 @@ pub struct SynthConfig {
     pub height: u32,
     /// Depth and mask grids as a fraction of the video size.
     pub working_scale: f64,
+    /// Write no disparity (the cache of a user without a depth model).
+    pub no_depth: bool,
 }
 
 impl Default for SynthConfig {
@@ -94,6 +96,7 @@ impl Default for SynthConfig {
             width: 640,
             height: 360,
             working_scale: 0.25,
+            no_depth: false,
         }
     }
 }
@@ -234,7 +237,7 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     let synthetic = |what: &str| {
         Some(ModelRecord { id: format!("mocap-synth/{what} (noise {})", config.noise), sha256: None })
     };
-    models.depth = synthetic("disparity");
+    models.depth = if config.no_depth { None } else { synthetic("disparity") };
     models.pose2d = synthetic("pose2d");
     models.regressor = synthetic("regressor, open-body shape space");
     models.segment = synthetic("segment");
@@ -252,7 +255,7 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
             intrinsics: Some(intrinsics),
             models,
             extra,
-            depth: Some((wh, ww, DepthEncoding::U16)),
+            depth: (!config.no_depth).then_some((wh, ww, DepthEncoding::U16)),
             masks: Some((wh, ww)),
         },
     )?;
@@ -285,7 +288,7 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         for out in outputs {
             cache.push(FrameObservation {
                 detections: out.detections,
-                depth: Some(out.disparity.view()),
+                depth: (!config.no_depth).then(|| out.disparity.view()),
                 masks: Some(out.masks.view()),
             })?;
             if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {

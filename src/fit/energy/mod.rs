@@ -4,6 +4,7 @@
 
 pub mod contact;
 pub mod depth;
+pub mod floor;
 pub mod joints;
 pub mod prior;
 pub mod range;
@@ -11,6 +12,7 @@ pub mod scale;
 pub mod silhouette;
 pub mod slip;
 pub mod speed;
+pub mod stature;
 pub mod temporal;
 
 /// The weights of the terms; `0` switches a term off.
@@ -26,6 +28,10 @@ pub struct Weights {
     pub slip: f64,
     pub temporal: f64,
     pub range: f64,
+    /// Without depth: planted feet onto the floor found from the people, nobody below it.
+    pub floor: f64,
+    /// Without depth: the adults' mean height, the scene's gauge (per person-frame).
+    pub stature: f64,
 }
 
 impl Default for Weights {
@@ -41,14 +47,28 @@ impl Default for Weights {
             slip: 0.01,
             temporal: 0.002,
             range: 1.0,
+            floor: 0.01,
+            stature: 1.0,
         }
     }
 }
 
 impl Weights {
     /// The terms' names, as `--disable` and the energy log spell them.
-    pub const NAMES: [&'static str; 10] =
-        ["joints", "depth", "silhouette", "smpl", "scale", "speed", "contact", "slip", "temporal", "range"];
+    pub const NAMES: [&'static str; 12] = [
+        "joints",
+        "depth",
+        "silhouette",
+        "smpl",
+        "scale",
+        "speed",
+        "contact",
+        "slip",
+        "temporal",
+        "range",
+        "floor",
+        "stature",
+    ];
 
     /// The weight of the term called `name`.
     pub fn get(&self, name: &str) -> Option<f64> {
@@ -69,6 +89,8 @@ impl Weights {
             "slip" => &mut self.slip,
             "temporal" => &mut self.temporal,
             "range" => &mut self.range,
+            "floor" => &mut self.floor,
+            "stature" => &mut self.stature,
             _ => return None,
         })
     }

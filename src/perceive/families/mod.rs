@@ -4,6 +4,7 @@
 
 pub mod depth;
 pub mod detector;
+pub mod lift;
 pub mod pose;
 pub mod regressor;
 pub mod segment;
@@ -61,6 +62,8 @@ pub struct FrameInput<'a> {
     pub video: (u32, u32),
     pub grid: Grid,
     pub max_people: usize,
+    /// For the `blazepose` regressor family (its own model, or riding on the segment's run).
+    pub lifter: Option<&'a lift::Lifter>,
 }
 
 impl FrameInput<'_> {
@@ -197,7 +200,10 @@ pub fn run_model(
             state.masks = Some(labels);
             state.detections.instances = instances;
         }
-        Family::TopdownKeypoints { .. } | Family::RegressorCrop { .. } | Family::SegmentTopdown { .. } => {
+        Family::TopdownKeypoints { .. }
+        | Family::RegressorCrop { .. }
+        | Family::RegressorBlazepose { .. }
+        | Family::SegmentTopdown { .. } => {
             unreachable!("top-down families run in run_top_down")
         }
     }
@@ -215,6 +221,7 @@ fn run_top_down(
     let (source, expand) = match &family {
         Family::TopdownKeypoints { boxes, expand, .. }
         | Family::RegressorCrop { boxes, expand, .. }
+        | Family::RegressorBlazepose { boxes, expand, .. }
         | Family::SegmentTopdown { boxes, expand, .. } => (*boxes, *expand),
         _ => unreachable!("only top-down families have a box source"),
     };
@@ -227,6 +234,16 @@ fn run_top_down(
     let mut painter = segment::LabelPainter::new(&frame.grid);
     let mut poses = Vec::new();
     let mut bodies = Vec::new();
+    // The lifting family decodes this model's run, whether it is the regressor itself or the
+    // segment model whose network (BlazePose) it shares.
+    let lifts = matches!(family, Family::RegressorBlazepose { .. }) || model.lifts_too;
+    let lifter = match (lifts, frame.lifter) {
+        (false, _) => None,
+        (true, Some(lifter)) => Some(lifter),
+        (true, None) => {
+            unreachable!("perceive builds a lifter for every manifest with a blazepose regressor")
+        }
+    };
     for chunk in people.chunks(input.max_batch.max(1)) {
         let pre = Instant::now();
         let mut batch = TensorBatch::new(chunk.len(), tw, th, input.format.layout);
@@ -262,6 +279,7 @@ fn run_top_down(
                     &regions,
                 )?);
             }
+            Family::RegressorBlazepose { .. } => {}
             Family::SegmentTopdown { threshold, logits, .. } => {
                 segment::paint_topdown_masks(
                     &mut painter,
@@ -277,16 +295,22 @@ fn run_top_down(
             }
             _ => unreachable!("only top-down families reach here"),
         }
+        if let Some(lifter) = lifter {
+            bodies.extend(lifter.decode(&outputs, chunk, &crops)?);
+        }
         model.times.post += post.elapsed();
     }
     let post = Instant::now();
     match family {
         Family::TopdownKeypoints { .. } => state.detections.poses = poses,
-        Family::RegressorCrop { .. } => state.detections.bodies = bodies,
+        Family::RegressorCrop { .. } | Family::RegressorBlazepose { .. } => state.detections.bodies = bodies,
         _ => {
             let (labels, instances) = painter.finish();
             state.masks = Some(labels);
             state.detections.instances = instances;
+            if lifts {
+                state.detections.bodies = bodies;
+            }
         }
     }
     model.times.post += post.elapsed();

@@ -1,0 +1,379 @@
+//! The floor from the people, for caches without depth (DESIGN §3.3).
+//!
+//! A static camera watching people walk sees the floor through their planted feet. Each person's
+//! size is one number the 2D evidence leaves free — scaling a body by k about the camera centre
+//! (s ← k·s, Γ ← k·Γ) leaves every projection unchanged — and the floor fixes it: the planted feet
+//! of one person over many frames must lie on the one plane that everybody's feet lie on. So the
+//! floor and the sizes are found together:
+//!
+//! 1. the floor's normal: the direction in which no person's feet spread ([`normal_from_walkers`]:
+//!    linear, whatever the sizes are at the start);
+//! 2. each person's k: their feet on the plane, k = −d / n·f (the median over their planted feet);
+//! 3. the gauge d (everyone, and the plane, × one factor: the same picture): the stature prior —
+//!    the adults in view are on average [`ADULT_STATURE_M`] tall — or the camera height the user gave.
+//!
+//! A person is an adult for the prior when at least [`ADULT_FRACTION`] of the tallest people's
+//! height (the 75th percentile of everyone's), so a child's height comes from the floor, never
+//! from the prior. The fit then keeps the feet on this plane (`energy::floor`), refits it every
+//! few iterations from the bodies as they move, and holds the gauge with `energy::stature`.
+
+use glam::DVec3;
+
+use super::scene::Plane;
+
+/// The mean stature of the adults in view, metres: a world-wide adult mean of both sexes
+/// (NCD-RisC 2016: about 1.63 m for women, 1.76 m for men, born 1996); the documented gauge of a
+/// scene without depth or a known camera height.
+pub const ADULT_STATURE_M: f64 = 1.70;
+/// People at least this fraction of the reference height (the 75th percentile of everyone's)
+/// count as adults for the stature prior: 0.85 keeps adults of 1.55–1.95 m together and leaves
+/// out children up to about 12 years beside an adult of average height.
+pub const ADULT_FRACTION: f64 = 0.85;
+/// A foot is planted when it moves less than this many body heights per second in the image: a
+/// walker's swing foot moves at about two body heights per second, the body at about one.
+pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
+/// The floor is flat enough when its least spread is below this fraction of the next one
+/// (variances): feet of walkers on a floor give a thin, wide cloud.
+pub const MAX_FLATNESS: f64 = 0.1;
+/// The floor's normal is at most this far from the camera's up, degrees.
+pub const MAX_TILT_DEG: f64 = 70.0;
+/// Fewer planted feet than this: no floor.
+pub const MIN_FEET: usize = 12;
+/// The people's centred feet must spread at least this much across the floor (the second
+/// standard deviation, metres), else its tilt is not determined.
+pub const MIN_SPREAD_M: f64 = 0.2;
+
+const COCO_LEFT_ANKLE: usize = 15;
+const COCO_RIGHT_ANKLE: usize = 16;
+
+/// Per frame of one person: whether one of their feet is planted, from the 2D ankles' speed
+/// (body heights per second, the height being the keypoints' vertical extent). Frames without
+/// confident ankles on both sides of a neighbour are not planted.
+pub fn planted_frames(
+    keypoints: &[[[f32; 3]; 17]],
+    frames: &[usize],
+    fps: f64,
+    min_confidence: f32,
+) -> Vec<bool> {
+    let extent = |kp: &[[f32; 3]; 17]| {
+        let ys: Vec<f32> = kp.iter().filter(|k| k[2] >= min_confidence).map(|k| k[1]).collect();
+        let lo = ys.iter().copied().fold(f32::INFINITY, f32::min);
+        let hi = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        (ys.len() >= 4).then(|| f64::from(hi - lo)).filter(|h| *h > 1.0)
+    };
+    let speed = |a: usize, b: usize, joint: usize| -> Option<f64> {
+        let (p, q) = (keypoints[a][joint], keypoints[b][joint]);
+        if p[2] < min_confidence || q[2] < min_confidence {
+            return None;
+        }
+        let height = extent(&keypoints[a])?;
+        let dt = (frames[b] as f64 - frames[a] as f64).abs() / fps;
+        (dt > 0.0).then(|| f64::from((p[0] - q[0]).hypot(p[1] - q[1])) / height / dt)
+    };
+    (0..frames.len())
+        .map(|i| {
+            let neighbours = [i.checked_sub(1), Some(i + 1).filter(|&j| j < frames.len())];
+            [COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE].iter().any(|&joint| {
+                let speeds: Vec<f64> = neighbours
+                    .iter()
+                    .flatten()
+                    .filter(|&&j| frames[j].abs_diff(frames[i]) <= 2)
+                    .filter_map(|&j| speed(i, j, joint))
+                    .collect();
+                !speeds.is_empty() && speeds.iter().all(|&s| s < PLANTED_HEIGHTS_PER_S)
+            })
+        })
+        .collect()
+}
+
+/// The floor's upward normal from the planted feet of several people, each at an unknown size.
+///
+/// Scaling a person about the camera centre moves their feet onto a plane parallel to the floor:
+/// so whatever their sizes, every person's feet (minus their own mean) lie in planes with the
+/// floor's normal, which is the direction of least spread of all people's centred feet pooled —
+/// a linear solve, no alternation. Feet further than three robust deviations from their
+/// person's plane (a misdetected ankle, a jump) are left out and the normal solved again.
+/// `None` when the feet cannot determine it: too few, or the pooled spread is not clearly flat
+/// (everyone stands still, or everyone walks along one line).
+pub fn normal_from_walkers(feet: &[Vec<DVec3>]) -> Option<DVec3> {
+    let mut kept: Vec<Vec<DVec3>> = feet.iter().filter(|f| f.len() >= 3).cloned().collect();
+    let mut normal = None;
+    for _ in 0..3 {
+        let count: usize = kept.iter().map(Vec::len).sum();
+        if count < MIN_FEET {
+            return None;
+        }
+        let mut scatter = [[0.0; 3]; 3];
+        for person in &kept {
+            let mean = person.iter().sum::<DVec3>() / person.len() as f64;
+            for f in person {
+                let d = (*f - mean).to_array();
+                for (i, row) in scatter.iter_mut().enumerate() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v += d[i] * d[j] / count as f64;
+                    }
+                }
+            }
+        }
+        let values = super::scene::symmetric_eigenvalues(scatter);
+        // Increasing: the floor is flat when its thickness is small against the spread.
+        if values[1].max(0.0).sqrt() < MIN_SPREAD_M || values[0].max(0.0) > MAX_FLATNESS * values[1] {
+            return None;
+        }
+        let mut n = super::scene::smallest_eigenvector(scatter);
+        if n.dot(DVec3::NEG_Y) < 0.0 {
+            n = -n;
+        }
+        normal = Some(n);
+        // Robust deviation of the feet from their person's plane, then the outliers out.
+        let residuals = |person: &[DVec3]| -> Vec<f64> {
+            let mean = person.iter().map(|f| n.dot(*f)).sum::<f64>() / person.len() as f64;
+            person.iter().map(|f| n.dot(*f) - mean).collect()
+        };
+        let mut all: Vec<f64> = kept.iter().flat_map(|p| residuals(p)).map(f64::abs).collect();
+        all.sort_by(f64::total_cmp);
+        let limit = 3.0 * 1.4826 * all[all.len() / 2] + 1e-9;
+        kept = kept
+            .iter()
+            .map(|p| p.iter().zip(residuals(p)).filter(|(_, r)| r.abs() <= limit).map(|(f, _)| *f).collect())
+            .filter(|p: &Vec<DVec3>| p.len() >= 3)
+            .collect();
+    }
+    normal.filter(|n| n.dot(DVec3::NEG_Y) >= MAX_TILT_DEG.to_radians().cos())
+}
+
+/// The plane with `normal` through feet of people already at their sizes: the offset is the
+/// median of −n·f, so a few feet in the air do not lift it.
+pub fn plane_with_normal(normal: DVec3, feet: &[DVec3]) -> Option<Plane> {
+    let mut offsets: Vec<f64> = feet.iter().map(|f| -normal.dot(*f)).collect();
+    if offsets.is_empty() {
+        return None;
+    }
+    offsets.sort_by(f64::total_cmp);
+    let offset = offsets[offsets.len() / 2];
+    (offset > 0.0).then_some(Plane { normal, offset })
+}
+
+/// One person as the sizing sees them: their planted feet (camera frame, at the current size) and
+/// their height at the current size.
+pub struct SizedPerson {
+    pub feet: Vec<DVec3>,
+    pub height_m: f64,
+}
+
+/// Where the gauge of the scene's size comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gauge {
+    /// The adults in view are [`ADULT_STATURE_M`] tall on average.
+    Stature,
+    /// The camera is this high above the floor, metres (the user knows it).
+    CameraHeight(f64),
+}
+
+/// The floor and each person's size factor k (scale and translation × k keep the picture).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sizing {
+    pub floor: Plane,
+    pub factors: Vec<f64>,
+    /// The camera height the stature prior implies, metres (equal to the floor's offset unless the
+    /// gauge was the user's camera height).
+    pub stature_camera_height_m: f64,
+}
+
+/// The floor and everyone's size from their planted feet at their current sizes (module docs):
+/// the normal from [`normal_from_walkers`]; with the floor at distance d, person p's feet f are
+/// on it at k_p = −d / median(n·f); d is the gauge. A person without planted feet keeps the
+/// group's gauge factor (no evidence of their own).
+pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
+    let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
+    let normal = normal_from_walkers(&feet)?;
+    // k_p for a floor at distance 1.
+    let unit: Vec<Option<f64>> = people
+        .iter()
+        .map(|p| {
+            let mut along: Vec<f64> = p.feet.iter().map(|f| normal.dot(*f)).collect();
+            along.sort_by(f64::total_cmp);
+            let a = *along.get(along.len() / 2)?;
+            (a < -1e-6).then(|| -1.0 / a)
+        })
+        .collect();
+    let heights: Vec<f64> = people.iter().zip(&unit).filter_map(|(p, k)| k.map(|k| p.height_m * k)).collect();
+    let stature_height = ADULT_STATURE_M / adult_mean_height(&heights)?;
+    let offset = match gauge {
+        Gauge::Stature => stature_height,
+        Gauge::CameraHeight(h) => h,
+    };
+    // Without feet of their own a person keeps their size relative to the gauge.
+    let fallback = offset / stature_height;
+    let factors = unit.iter().map(|k| k.map_or(fallback, |k| k * offset)).collect();
+    Some(Sizing { floor: Plane { normal, offset }, factors, stature_camera_height_m: stature_height })
+}
+
+/// Which of `heights_m` are adults for the stature prior (module docs).
+pub fn adults(heights_m: &[f64]) -> Vec<bool> {
+    let mut sorted: Vec<f64> = heights_m.iter().copied().filter(|h| h.is_finite()).collect();
+    if sorted.is_empty() {
+        return vec![false; heights_m.len()];
+    }
+    sorted.sort_by(f64::total_cmp);
+    let q = 0.75 * (sorted.len() - 1) as f64;
+    let (lo, hi) = (q.floor() as usize, q.ceil() as usize);
+    let reference = sorted[lo] + (sorted[hi] - sorted[lo]) * (q - lo as f64);
+    heights_m.iter().map(|&h| h >= ADULT_FRACTION * reference).collect()
+}
+
+/// The geometric mean height of the adults, metres.
+pub fn adult_mean_height(heights_m: &[f64]) -> Option<f64> {
+    let adult = adults(heights_m);
+    let logs: Vec<f64> = heights_m.iter().zip(&adult).filter(|(_, a)| **a).map(|(h, _)| h.ln()).collect();
+    (!logs.is_empty()).then(|| (logs.iter().sum::<f64>() / logs.len() as f64).exp())
+}
+
+/// The camera against the floor: its height above it (metres), its tilt below the horizon and
+/// its roll (degrees, positive = the image turned clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CameraPose {
+    pub height_m: f64,
+    pub tilt_deg: f64,
+    pub roll_deg: f64,
+}
+
+impl CameraPose {
+    /// From the floor's upward normal n in the camera frame (x right, y down, z forward): the
+    /// forward axis z dips below the horizon by asin(−n_z); the roll is the angle of n's image
+    /// projection from straight up.
+    pub fn from_floor(floor: &Plane) -> Self {
+        let n = floor.normal;
+        Self {
+            height_m: floor.offset,
+            tilt_deg: (-n.z).clamp(-1.0, 1.0).asin().to_degrees(),
+            roll_deg: n.x.atan2(-n.y).to_degrees(),
+        }
+    }
+}
+
+impl std::fmt::Display for CameraPose {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "camera {:.2} m above the floor, tilted {:.1}° down, rolled {:.1}°",
+            self.height_m, self.tilt_deg, self.roll_deg
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A camera 2.5 m up, tilted 15° down: the floor's normal in the camera frame.
+    fn floor() -> Plane {
+        let tilt = 15f64.to_radians();
+        Plane { normal: DVec3::new(0.0, -tilt.cos(), -tilt.sin()), offset: 2.5 }
+    }
+
+    /// Points on `plane` around (x, z) positions in front of the camera.
+    fn on_plane(plane: &Plane, x: f64, z: f64) -> DVec3 {
+        // Solve n·(x, y, z) + d = 0 for y.
+        let n = plane.normal;
+        DVec3::new(x, -(plane.offset + n.x * x + n.z * z) / n.y, z)
+    }
+
+    #[test]
+    fn camera_pose_reads_height_tilt_and_roll() {
+        let pose = CameraPose::from_floor(&floor());
+        assert!((pose.height_m - 2.5).abs() < 1e-12);
+        assert!((pose.tilt_deg - 15.0).abs() < 1e-9, "{pose:?}");
+        assert!(pose.roll_deg.abs() < 1e-9);
+    }
+
+    #[test]
+    fn sizes_and_floor_are_recovered_from_wrongly_sized_walkers() {
+        let truth = floor();
+        // Three walkers: two adults (1.80, 1.62 m) and a child (1.15 m), each seen at the model's
+        // mean height of 1.586 m, so each is placed at the wrong distance by true/1.586.
+        let heights = [1.80, 1.62, 1.15];
+        let people: Vec<SizedPerson> = heights
+            .iter()
+            .enumerate()
+            .map(|(n, &h)| {
+                let k_wrong = 1.586 / h;
+                // Each walks in their own direction: one straight walk fixes only the floor's
+                // slope along it, two directions fix the plane.
+                let heading = (40.0 + 70.0 * n as f64).to_radians();
+                let feet = (0..20)
+                    .map(|t| {
+                        let step = 0.2 * t as f64;
+                        let (x, z) =
+                            (-1.0 + n as f64 + step * heading.cos(), 5.0 + n as f64 + step * heading.sin());
+                        on_plane(&truth, x, z) * k_wrong
+                    })
+                    .collect();
+                SizedPerson { feet, height_m: 1.586 }
+            })
+            .collect();
+        let sizing = size_from_floor(&people, Gauge::Stature).expect("a floor");
+        let found: Vec<f64> = sizing.factors.iter().map(|k| 1.586 * k).collect();
+        // The adults' geometric mean is 1.70 by the prior; the ratios are the floor's.
+        let adult_mean = (found[0] * found[1]).sqrt();
+        assert!((adult_mean - ADULT_STATURE_M).abs() < 1e-3, "{found:?}");
+        let true_mean = (1.80f64 * 1.62).sqrt();
+        for (f, h) in found.iter().zip(heights) {
+            let expected = h * ADULT_STATURE_M / true_mean;
+            assert!((f - expected).abs() / expected < 0.005, "{found:?}");
+        }
+        assert!(sizing.floor.normal.dot(truth.normal) > (0.5f64).to_radians().cos(), "{:?}", sizing.floor);
+        // With the true camera height as the gauge, the true sizes come back.
+        let sizing = size_from_floor(&people, Gauge::CameraHeight(2.5)).expect("a floor");
+        for (k, h) in sizing.factors.iter().zip(heights) {
+            assert!((1.586 * k - h).abs() / h < 0.005, "{:?}", sizing.factors);
+        }
+    }
+
+    #[test]
+    fn standing_still_gives_no_floor() {
+        let truth = floor();
+        // Three people standing still, and one walking a straight line: no tilt across the line.
+        let still: Vec<Vec<DVec3>> = (0..3)
+            .map(|n| {
+                (0..30).map(|t| on_plane(&truth, n as f64, 5.0) + DVec3::splat(t as f64 * 1e-4)).collect()
+            })
+            .collect();
+        assert!(normal_from_walkers(&still).is_none());
+        let line: Vec<DVec3> =
+            (0..30).map(|t| on_plane(&truth, 0.1 * t as f64, 5.0 + 0.1 * t as f64)).collect();
+        assert!(normal_from_walkers(std::slice::from_ref(&line)).is_none());
+        assert!(normal_from_walkers(&[line[..5].to_vec()]).is_none());
+    }
+
+    #[test]
+    fn adults_are_the_tall_ones() {
+        assert_eq!(adults(&[1.8, 1.65, 1.1]), vec![true, true, false]);
+        assert_eq!(adults(&[0.9, 1.75, 1.7, 1.2, 1.6]), vec![false, true, true, false, true]);
+        assert_eq!(adults(&[1.2]), vec![true]);
+    }
+
+    #[test]
+    fn planted_feet_are_the_slow_ones() {
+        // A 100 px tall person at 10 fps: the left ankle still, the right one moving 30 px/frame.
+        let frames: Vec<usize> = (0..5).collect();
+        let keypoints: Vec<[[f32; 3]; 17]> = frames
+            .iter()
+            .map(|&t| {
+                let mut kp = [[0.0, 0.0, 0.9]; 17];
+                for (j, k) in kp.iter_mut().enumerate() {
+                    k[1] = j as f32 * 100.0 / 16.0;
+                }
+                kp[COCO_LEFT_ANKLE][0] = 50.0;
+                kp[COCO_RIGHT_ANKLE][0] = 30.0 * t as f32;
+                kp
+            })
+            .collect();
+        assert!(planted_frames(&keypoints, &frames, 10.0, 0.5).iter().all(|&p| p));
+        let mut moving = keypoints.clone();
+        for (t, kp) in moving.iter_mut().enumerate() {
+            kp[COCO_LEFT_ANKLE][0] = 30.0 * t as f32;
+        }
+        assert!(planted_frames(&moving, &frames, 10.0, 0.5).iter().all(|&p| !p));
+    }
+}

@@ -1,0 +1,77 @@
+//! A scene without a depth model: the floor, the people's sizes and the metric scale come from
+//! the people (`fit::floor`, `energy::floor`, `energy::stature`). Seeds 4 and 5 of the family
+//! scene: the floor's constants were chosen looking at seeds 1 and 2 only.
+
+use std::path::Path;
+
+use mocap::associate::{AssociateConfig, associate};
+use mocap::body::BodyModel;
+use mocap::eval::evaluate;
+use mocap::fit::floor::CameraPose;
+use mocap::fit::scene::Plane;
+use mocap::fit::{FitConfig, fit};
+use mocap::observe::read_cache;
+use mocap::synth::{SynthConfig, Truth, synthesize};
+
+fn model() -> BodyModel {
+    BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap()
+}
+
+fn fit_scene(seed: u64, camera_height_m: Option<f64>) -> (mocap::fit::Fitted, Truth, BodyModel) {
+    let model = model();
+    let dir = tempfile::tempdir().unwrap();
+    let synth = SynthConfig { frames: 90, seed, no_depth: true, ..SynthConfig::default() };
+    synthesize(dir.path(), &synth, &model).unwrap();
+    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    assert!(obs.depth.is_none(), "--no-depth writes no disparity");
+    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
+    let tracks = associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
+    let mut config = FitConfig::default();
+    config.optimize.camera_height_m = camera_height_m;
+    (fit(&obs, &tracks, &model, &config).unwrap(), truth, model)
+}
+
+#[test]
+fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
+    for seed in [4, 5] {
+        let (fitted, truth, model) = fit_scene(seed, None);
+        let m = evaluate(&fitted.result, &truth, &model);
+        for p in &m.people {
+            assert!(
+                p.height_error_pct.abs() < 10.0,
+                "seed {seed}: {} {:+.1} %: {m}",
+                p.preset,
+                p.height_error_pct
+            );
+        }
+        assert!(m.mrpe_mm < 300.0, "seed {seed}: {m}");
+        assert!(m.foot_floor_mm < 50.0, "seed {seed}: planted feet on the floor: {m}");
+
+        let floor = fitted.result.floor.expect("a floor from the people");
+        let found = CameraPose::from_floor(&Plane { normal: floor.normal.into(), offset: floor.offset });
+        let true_floor = Plane { normal: truth.floor.normal.into(), offset: truth.floor.offset };
+        let expected = CameraPose::from_floor(&true_floor);
+        assert!(
+            (found.height_m / expected.height_m - 1.0).abs() < 0.05,
+            "seed {seed}: {found:?} vs {expected:?}"
+        );
+        assert!((found.tilt_deg - expected.tilt_deg).abs() < 2.0, "seed {seed}: {found:?} vs {expected:?}");
+        assert!((found.roll_deg - expected.roll_deg).abs() < 2.0, "seed {seed}: {found:?} vs {expected:?}");
+        assert_eq!(fitted.result.provenance["floor_from"], "the people's planted feet");
+    }
+}
+
+#[test]
+fn a_known_camera_height_sets_the_scale_and_a_contradicting_one_is_reported() {
+    let (fitted, truth, model) = fit_scene(4, Some(1.6));
+    let floor = fitted.result.floor.expect("a floor");
+    assert!((floor.offset - 1.6).abs() < 1e-9, "the floor keeps the camera height given");
+    let m = evaluate(&fitted.result, &truth, &model);
+    for p in &m.people {
+        assert!(p.height_error_pct.abs() < 10.0, "{m}");
+    }
+    assert!(fitted.result.provenance.get("camera_height_disagreement").is_none());
+    // Twice the true height: everyone would be twice as large; the fit obeys but says so.
+    let (fitted, _, _) = fit_scene(4, Some(3.2));
+    assert!(fitted.result.provenance.get("camera_height_disagreement").is_some());
+}
