@@ -68,6 +68,13 @@ impl fmt::Display for CaptureReport {
         for (id, frames, height) in &self.people {
             writeln!(f, "  person {id}: {frames} frames, {height:.2} m tall")?;
         }
+        match &self.fitted.result.floor {
+            Some(floor) => {
+                let plane = crate::fit::scene::Plane { normal: floor.normal.into(), offset: floor.offset };
+                writeln!(f, "  floor: {}", crate::fit::floor::CameraPose::from_floor(&plane))?;
+            }
+            None => writeln!(f, "  floor: not found")?,
+        }
         let stages: Vec<String> = self.stage_seconds.iter().map(|(s, t)| format!("{s} {t:.1} s")).collect();
         write!(f, "  time: {}", stages.join(", "))?;
         if self.perceived.is_none() {

@@ -384,8 +384,15 @@ fn missed_frames_keep_identities_and_get_filled_bodies() {
         let betas = person.betas.as_ref().unwrap();
         assert!((betas[0] - truth as f32).abs() < 1e-4, "β̂ of person {} is {betas:?}", person.id);
         let mut fills = 0;
+        let first = person.frames.iter().position(|f| f.valid).unwrap();
+        let last = person.frames.iter().rposition(|f| f.valid).unwrap();
         for (t, record) in person.frames.iter().enumerate() {
-            let body = record.body.as_ref().expect("every frame has a body, matched or filled");
+            if !(first..=last).contains(&t) {
+                // Before they are first seen and after they are last seen: no invented body.
+                assert!(record.body.is_none() && !record.body_filled, "frame {t} is out of view");
+                continue;
+            }
+            let body = record.body.as_ref().expect("every frame in view has a body, matched or filled");
             assert_eq!(body.betas[0], truth as f32, "frame {t}: the body of the right person");
             // A body was matched exactly where the person was observed.
             assert_eq!(record.body_filled, !record.valid, "frame {t}");
@@ -402,7 +409,7 @@ fn missed_frames_keep_identities_and_get_filled_bodies() {
             }
         }
         assert_eq!(fills, person.counts.bodies_filled);
-        assert_eq!(fills, 120 - person.counts.frames_observed);
+        assert_eq!(fills, last - first + 1 - person.counts.frames_observed);
     }
 }
 
