@@ -150,14 +150,23 @@ fn help_and_version_succeed() {
 }
 
 #[test]
-fn bad_bench_options_and_a_video_without_models_are_usage_errors() {
-    let video = fixture("square-h264.mp4");
-    let video = video.to_str().unwrap();
+fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--scenes", "moon"]), 2, "the scenes are");
     assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
-    assert_fails(&mocap(&[video]), 2, "needs --models");
+    assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "-2"]), 2, "not a camera height");
+}
+
+#[test]
+fn a_video_with_nobody_in_it_runs_the_default_models_and_says_so() {
+    // No --models: the built-in manifest. The square clip has no people: a clear one-line
+    // message, not a failure deep in the fit.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let video = fixture("square-h264.mp4");
+    assert_fails(&mocap(&[video.to_str().unwrap(), "--out", out.to_str().unwrap()]), 1, "no 2D poses");
+    assert!(out.join("obs/meta.json").is_file(), "the observations are kept");
 }
 
 #[test]

@@ -218,7 +218,7 @@ pub fn fit_with_progress(
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             if obs.depth.is_none() {
                 log::warn!(
-                    "the cache has no depth: the full method runs without its depth, silhouette, contact and slip terms"
+                    "the cache has no depth: the floor and everyone's size come from the people's planted feet, the scale from the adults' stature (no depth, silhouette or scene-contact term)"
                 );
             } else if obs.masks.is_none() {
                 log::warn!(
