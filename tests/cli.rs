@@ -155,7 +155,7 @@ fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
-    assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "-2"]), 2, "not a camera height");
+    assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "0.01"]), 2, "not a camera height");
 }
 
 #[test]
