@@ -139,7 +139,7 @@ struct RunArgs {
     camera: CameraArgs,
     /// The camera's height above the floor in metres, when you know it (without a depth model
     /// it sets the scene's scale instead of the adults' average stature).
-    #[arg(long, value_name = "M", value_parser = parse_camera_height)]
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
     camera_height: Option<f64>,
 }
 
@@ -289,7 +289,7 @@ struct FitArgs {
     regressor_betas: RegressorBetasArg,
     /// Without depth: the camera's height above the floor in metres, when you know it (it then
     /// sets the scene's scale instead of the adults' average stature).
-    #[arg(long, value_name = "M", value_parser = parse_camera_height)]
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
     camera_height: Option<f64>,
     #[command(flatten)]
     body: BodyModelArg,
@@ -539,7 +539,7 @@ impl Config {
                         ..Default::default()
                     };
                     let mut fit = mocap::fit::FitConfig::default();
-                    fit.optimize.camera_height_m = cli.run.camera_height;
+                    fit.optimize.camera_height_m = check_camera_height(cli.run.camera_height)?;
                     Job::Capture {
                         video,
                         manifest,
@@ -600,7 +600,7 @@ impl Config {
                 config.optimize.iterations = args.iterations;
                 config.energy_log = args.log;
                 config.regressor_betas = args.regressor_betas.into();
-                config.optimize.camera_height_m = args.camera_height;
+                config.optimize.camera_height_m = check_camera_height(args.camera_height)?;
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,
@@ -735,10 +735,13 @@ fn require_file(path: &Path) -> Result<()> {
 /// The body model to use: `--body-model`, else `MOCAP_BODY_MODEL`, else the open model found in
 /// `models/body/` of the working directory, of the repository the binary was built in (the binary
 /// sits in its target/ folder) or of the source tree it was compiled from.
-fn parse_camera_height(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(h) if h.is_finite() && h > 0.1 && h < 1000.0 => Ok(h),
-        _ => Err(format!("{text:?} is not a camera height in metres (0.1 to 1000)")),
+/// `--camera-height`: metres, within what a camera above a floor can be.
+fn check_camera_height(height: Option<f64>) -> Result<Option<f64>> {
+    match height {
+        Some(h) if !(h.is_finite() && (0.1..=1000.0).contains(&h)) => {
+            bail!(UsageError(format!("--camera-height {h} is not a camera height in metres (0.1 to 1000)")))
+        }
+        other => Ok(other),
     }
 }
 
