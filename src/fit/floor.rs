@@ -37,8 +37,6 @@ pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
 pub const MAX_FLATNESS: f64 = 0.1;
 /// The floor's normal is at most this far from the camera's up, degrees.
 pub const MAX_TILT_DEG: f64 = 70.0;
-/// Half-width of the window over which a person's foot distances are averaged (seconds).
-pub const DEPTH_WINDOW_S: f64 = 0.5;
 /// Fewer planted feet than this: no floor.
 pub const MIN_FEET: usize = 12;
 /// The people's centred feet must spread at least this much across the floor (the second
@@ -84,23 +82,6 @@ pub fn planted_frames(
                     .collect();
                 !speeds.is_empty() && speeds.iter().all(|&s| s < PLANTED_HEIGHTS_PER_S)
             })
-        })
-        .collect()
-}
-
-/// Feet `(frame, position)` of one person with their distances from the camera averaged over
-/// `window` frames either side, each kept on its own viewing ray: a single frame's distance
-/// comes from the person's size in the image and is noisy (a few per cent, i.e. tens of
-/// centimetres at ten metres), while the image position is exact to a pixel and the distance
-/// changes smoothly as they walk.
-pub fn smooth_depths(feet: &[(usize, DVec3)], window: usize) -> Vec<DVec3> {
-    feet.iter()
-        .map(|&(t, f)| {
-            let near: Vec<f64> =
-                feet.iter().filter(|(u, _)| u.abs_diff(t) <= window).map(|(_, g)| g.length()).collect();
-            let mean = near.iter().sum::<f64>() / near.len() as f64;
-            let length = f.length();
-            if length > 0.0 { f * (mean / length) } else { f }
         })
         .collect()
 }

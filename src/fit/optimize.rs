@@ -769,16 +769,13 @@ impl Problem<'_> {
             .par_iter()
             .enumerate()
             .map(|(n, p)| {
-                let feet: Vec<(usize, DVec3)> = (0..p.frames.len())
+                let feet = (0..p.frames.len())
                     .filter(|&i| p.planted[i])
                     .filter_map(|i| {
                         let body = self.model.forward(&self.params(x, n, i), vertices);
-                        energy::contact::lowest(&body.vertices, gravity)
-                            .map(|low| (p.frames[i], body.vertices[low]))
+                        energy::contact::lowest(&body.vertices, gravity).map(|low| body.vertices[low])
                     })
                     .collect();
-                let window = (self.obs.meta.fps * super::floor::DEPTH_WINDOW_S).round().max(1.0) as usize;
-                let feet = super::floor::smooth_depths(&feet, window);
                 let scale = 1.1f64.powf(x[self.layout.scale(n)]);
                 SizedPerson { feet, height_m: scale * self.model.height_m(&x[self.layout.betas(n)]) }
             })
