@@ -44,7 +44,10 @@ impl Lifter {
         let body =
             |e: crate::body::BodyError| PerceiveError::InvalidOption(format!("lifting body model: {e}"));
         let solver = IkSolver::new(&model).map_err(body)?;
-        let coco = JointSet::coco17(&model).map_err(body)?;
+        // Only the hips' midpoint is read from it, once per person-frame: 32 vertices per
+        // keypoint move no keypoint by more than 5 mm (as in the fit) and pose about 500
+        // vertices instead of the open model's dense 8 000.
+        let coco = JointSet::coco17(&model).map_err(body)?.sparsified(32);
         Ok(Self { model, solver, coco, intrinsics, min_score })
     }
 

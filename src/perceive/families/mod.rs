@@ -241,7 +241,9 @@ fn run_top_down(
         (false, _) => None,
         (true, Some(lifter)) => Some(lifter),
         (true, None) => {
-            unreachable!("perceive builds a lifter for every manifest with a blazepose regressor")
+            return Err(PerceiveError::InvalidOption(
+                "the blazepose regressor family needs a lifter (a body model to lift onto)".into(),
+            ));
         }
     };
     for chunk in people.chunks(input.max_batch.max(1)) {
