@@ -1,6 +1,7 @@
 //! `mocap perceive`: frames are decoded on their own thread and handed over a bounded channel
 //! (so decoding overlaps inference and at most a few frames are in memory), every model of the
-//! manifest runs on each frame in kind order, and the observations stream into the cache.
+//! manifest runs on each frame in kind order — each model on its own thread, so consecutive frames
+//! overlap in different models — and the observations stream into the cache in frame order.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -22,6 +23,9 @@ use crate::observe::{
     CacheSpec, CacheWriter, DepthEncoding, FrameObservation, META_FILE, ModelRecord, ModelSet,
 };
 use crate::video::{DecodeOptions, Decoder, Frame, Intrinsics, VideoError, probe};
+
+/// A frame on its way down the models: its index in the cache, its pixels, what was found so far.
+type StageItem = Result<(usize, Frame, FrameState), PerceiveError>;
 
 /// Frames decoded ahead of inference: enough to hide decoding jitter, few enough to bound memory.
 const DECODE_AHEAD: usize = 3;
@@ -119,13 +123,14 @@ pub fn perceive(
 
     let lifter = lifter_for(manifest, config, video_size)?;
     let shared = shared_lift(manifest);
+    let runtime_options = share_cores(&config.runtime, manifest, shared.is_some());
     let mut models = Vec::new();
     for spec in &manifest.models {
         if shared.is_some() && spec.kind == Kind::Regressor {
             continue; // it reads the segment model's runs
         }
         let companion = shared.filter(|_| spec.kind == Kind::Segment);
-        let mut model = Model::load_sharing(spec, companion, &config.runtime)?;
+        let mut model = Model::load_sharing(spec, companion, &runtime_options)?;
         let (w, h) = match spec.input.size {
             InputSize::Fixed(w, h) => (w, h),
             size @ InputSize::LongSide { .. } => {
@@ -182,46 +187,65 @@ pub fn perceive(
         }
     });
 
-    let mut result = Ok(());
-    loop {
-        let wait = Instant::now();
-        let Ok(frame) = receiver.recv() else { break };
-        waited += wait.elapsed();
-        let frame = match frame {
-            Ok(frame) => frame,
-            Err(e) => {
-                result = Err(e.into());
-                break;
-            }
-        };
-        let input = FrameInput {
-            index: writer.num_frames(),
-            image: &frame.image,
-            video: video_size,
-            grid,
-            max_people: config.max_people,
-            lifter: lifter.as_ref(),
-        };
-        let mut state = FrameState::default();
-        let step =
-            models.iter_mut().try_for_each(|model| run_model(model, &input, &mut state)).and_then(|()| {
-                writer
-                    .push(FrameObservation {
-                        detections: state.detections,
-                        depth: state.depth.as_ref().map(|d| d.view()),
-                        masks: state.masks.as_ref().map(|m| m.view()),
-                    })
-                    .map_err(PerceiveError::from)
+    let (max_people, lifter) = (config.max_people, lifter.as_ref());
+    let result = thread::scope(|scope| {
+        // One thread per model, in manifest order, each handing its frame on to the next: a
+        // frame's pose model runs while the previous frame's crops go through the segment model,
+        // so the models overlap on separate cores.
+        let mut upstream = {
+            let (tx, rx) = mpsc::sync_channel::<StageItem>(1);
+            let waited = &mut waited;
+            scope.spawn(move || {
+                for index in 0.. {
+                    let wait = Instant::now();
+                    let Ok(frame) = receiver.recv() else { break };
+                    *waited += wait.elapsed();
+                    let item = frame.map(|f| (index, f, FrameState::default())).map_err(PerceiveError::from);
+                    let failed = item.is_err();
+                    if tx.send(item).is_err() || failed {
+                        break;
+                    }
+                }
             });
-        if let Err(e) = step {
-            result = Err(e);
-            break;
+            rx
+        };
+        for model in models.iter_mut() {
+            let (tx, rx) = mpsc::sync_channel::<StageItem>(1);
+            scope.spawn(move || {
+                for item in upstream {
+                    let item = item.and_then(|(index, frame, mut state)| {
+                        let input = FrameInput {
+                            index,
+                            image: &frame.image,
+                            video: video_size,
+                            grid,
+                            max_people,
+                            lifter,
+                        };
+                        run_model(model, &input, &mut state)?;
+                        Ok((index, frame, state))
+                    });
+                    let failed = item.is_err();
+                    if tx.send(item).is_err() || failed {
+                        break; // the writer stopped, or this frame failed: stop the chain
+                    }
+                }
+            });
+            upstream = rx;
         }
-        if let Some(bar) = &progress {
-            bar.inc(1);
+        for item in upstream {
+            let (_, _, state) = item?;
+            writer.push(FrameObservation {
+                detections: state.detections,
+                depth: state.depth.as_ref().map(|d| d.view()),
+                masks: state.masks.as_ref().map(|m| m.view()),
+            })?;
+            if let Some(bar) = &progress {
+                bar.inc(1);
+            }
         }
-    }
-    drop(receiver);
+        Ok::<(), PerceiveError>(())
+    });
     let _ = decoding.join();
     if let Some(bar) = &progress {
         bar.finish_and_clear();
@@ -257,6 +281,19 @@ pub fn perceive(
     });
     add_to_meta(&summary.out, "perception", perception)?;
     Ok(summary)
+}
+
+/// The models run side by side (one thread each), so unless the user chose, each gets its share
+/// of the cores for its operators: two models on two cores run one thread each, instead of four
+/// threads spinning over two cores (measured: 2.2 frames/s against 2.65 on the street clip).
+fn share_cores(options: &RuntimeOptions, manifest: &Manifest, lift_shared: bool) -> RuntimeOptions {
+    let mut options = options.clone();
+    if options.intra_threads.is_none() {
+        let running = manifest.models.len() - usize::from(lift_shared);
+        let cores = thread::available_parallelism().map_or(1, |n| n.get());
+        options.intra_threads = Some((cores / running.max(1)).max(1));
+    }
+    options
 }
 
 /// meta.json's record of the 2D pose model's association thresholds (README "Association").
