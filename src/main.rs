@@ -62,6 +62,9 @@ enum Command {
     Associate(AssociateArgs),
     /// Score a result against a synthetic scene's ground truth (gt.json).
     Eval(EvalArgs),
+    /// Export a result as files other tools open (capture.npz for Python; glTF, BVH, the overlay
+    /// video and the top view are still to come).
+    Export(ExportArgs),
     /// Inspect a body model file, or export a posed body.
     Body {
         #[command(subcommand)]
@@ -76,6 +79,20 @@ struct AssociateArgs {
     /// Also write the tracks for debugging.
     #[arg(long, value_name = "FILE")]
     tracks_json: Option<PathBuf>,
+    #[command(flatten)]
+    body: BodyModelArg,
+}
+
+#[derive(Debug, Args)]
+struct ExportArgs {
+    /// The result.json written by `mocap fit` or `mocap VIDEO`.
+    result: PathBuf,
+    /// Formats to write, comma-separated: npz.
+    #[arg(long, value_delimiter = ',', default_value = "npz")]
+    to: Vec<String>,
+    /// The directory to write into (default: the result's own directory).
+    #[arg(long, short)]
+    out: Option<PathBuf>,
     #[command(flatten)]
     body: BodyModelArg,
 }
@@ -377,8 +394,10 @@ struct BenchFitArgs {
     frames: usize,
     #[arg(long, default_value_t = 250)]
     iterations: usize,
-    /// baseline, full, or no-TERM[+TERM] for the full method without those terms.
-    #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale")]
+    /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
+    /// user without a depth model has it), or no-TERM[+TERM] for the full method without those
+    /// terms.
+    #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.
     #[arg(long, value_enum, default_value = "auto")]
@@ -466,6 +485,12 @@ enum Job {
         result: PathBuf,
         gt: PathBuf,
         json: bool,
+        body_model: PathBuf,
+    },
+    Export {
+        result: PathBuf,
+        formats: Vec<mocap::export::Format>,
+        out: PathBuf,
         body_model: PathBuf,
     },
     Demo {
@@ -681,6 +706,20 @@ impl Config {
                 observations: args.observations,
                 tracks_json: args.tracks_json,
             },
+            Some(Command::Export(args)) => {
+                require_file(&args.result)?;
+                let formats = args
+                    .to
+                    .iter()
+                    .map(|name| mocap::export::Format::parse(name))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(UsageError)?;
+                let out = match args.out {
+                    Some(out) => out,
+                    None => args.result.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+                };
+                Job::Export { body_model: resolve_body_model(&args.body)?, result: args.result, formats, out }
+            }
             Some(Command::Eval(args)) => {
                 require_file(&args.result)?;
                 require_file(&args.gt)?;
@@ -908,7 +947,9 @@ fn run(config: Config) -> Result<ExitCode> {
                 if let Some(summary) = &done.perceived {
                     eprintln!("{summary}");
                 }
-                eprintln!("mocap: {}", done.tracks.summary());
+                if let Some(tracks) = &done.tracks {
+                    eprintln!("mocap: {}", tracks.summary());
+                }
                 eprintln!("{done}");
             }
             println!("wrote {} ({} people)", display_paths(&done.written), done.people.len());
@@ -947,7 +988,13 @@ fn run(config: Config) -> Result<ExitCode> {
                 .result
                 .timings
                 .insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
-            let paths = mocap::fit::write_outputs(&out, &fitted)?;
+            let mut paths = mocap::fit::write_outputs(&out, &fitted)?;
+            paths.extend(mocap::export::write_exports(
+                &fitted.result,
+                &model,
+                &mocap::export::Format::ALL,
+                &out,
+            )?);
             let result = &fitted.result;
             if verbosity != Verbosity::Quiet {
                 eprintln!(
@@ -958,7 +1005,18 @@ fn run(config: Config) -> Result<ExitCode> {
                     started.elapsed().as_secs_f64(),
                     display_paths(&paths)
                 );
+                match fitted.camera_pose() {
+                    Some(pose) => eprintln!("mocap: floor: {pose}"),
+                    None => eprintln!("mocap: floor: not found"),
+                }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Job::Export { result, formats, out, body_model } => {
+            let model = BodyModel::load(&body_model)?;
+            let result = mocap::export::CaptureResult::read(&result)?;
+            let written = mocap::export::write_exports(&result, &model, &formats, &out)?;
+            println!("wrote {}", display_paths(&written));
             Ok(ExitCode::SUCCESS)
         }
         Job::Eval { result, gt, json, body_model } => {

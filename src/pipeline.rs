@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! OUT/obs/       the observation cache (kept: a second run with the same inputs starts at the fit)
-//! OUT/result.json, OUT/scene.ply
+//! OUT/result.json, OUT/scene.ply, OUT/capture.npz (and the other exports as they land)
 //! ```
 //!
 //! Whether the cache can be reused is decided by a key recorded in its meta.json: a SHA-256 over
@@ -38,6 +38,8 @@ pub enum PipelineError {
     Fit(#[from] FitError),
     #[error(transparent)]
     Body(#[from] BodyError),
+    #[error(transparent)]
+    Export(#[from] crate::export::ExportError),
     #[error("{}: {reason}", path.display())]
     Input { path: PathBuf, reason: String },
 }
@@ -53,7 +55,9 @@ pub struct CaptureConfig {
 pub struct CaptureReport {
     /// `None` when the cache was reused.
     pub perceived: Option<PerceiveSummary>,
-    pub tracks: Tracks,
+    /// `None` when the video had no 2D pose at all.
+    pub tracks: Option<Tracks>,
+    pub frames: usize,
     pub fitted: Fitted,
     pub written: Vec<PathBuf>,
     /// (stage, seconds)
@@ -64,15 +68,15 @@ pub struct CaptureReport {
 
 impl fmt::Display for CaptureReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "{} people over {} frames", self.people.len(), self.tracks.num_frames)?;
+        writeln!(f, "{} people over {} frames", self.people.len(), self.frames)?;
+        if self.people.is_empty() {
+            writeln!(f, "  {}", nobody_reason(self.tracks.as_ref()))?;
+        }
         for (id, frames, height) in &self.people {
             writeln!(f, "  person {id}: {frames} frames, {height:.2} m tall")?;
         }
-        match &self.fitted.result.floor {
-            Some(floor) => {
-                let plane = crate::fit::scene::Plane { normal: floor.normal.into(), offset: floor.offset };
-                writeln!(f, "  floor: {}", crate::fit::floor::CameraPose::from_floor(&plane))?;
-            }
+        match self.fitted.camera_pose() {
+            Some(pose) => writeln!(f, "  floor: {pose}")?,
             None => writeln!(f, "  floor: not found")?,
         }
         let stages: Vec<String> = self.stage_seconds.iter().map(|(s, t)| format!("{s} {t:.1} s")).collect();
@@ -115,12 +119,22 @@ pub fn capture(
 
     let started = Instant::now();
     let obs = read_cache(&obs_dir)?;
-    let tracks = associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta))?;
+    let tracks = match associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)) {
+        Ok(tracks) => Some(tracks),
+        Err(AssociateError::NoPoses) => None,
+        Err(e) => return Err(e.into()),
+    };
     stage_seconds.push(("associate", started.elapsed().as_secs_f64()));
 
     let started = Instant::now();
-    let fitted = fit_with_progress(&obs, &tracks, &model, &config.fit, progress)?;
-    let written = write_outputs(out, &fitted)?;
+    // A video with nobody in it (or nobody seen long enough to track) is a valid capture of
+    // nobody: an empty result says so, rather than a failure deep in the fit.
+    let fitted = match tracks.as_ref().filter(|t| !t.people.is_empty()) {
+        Some(tracks) => fit_with_progress(&obs, tracks, &model, &config.fit, progress)?,
+        None => Fitted::nobody(&obs, &model, nobody_reason(tracks.as_ref())),
+    };
+    let mut written = write_outputs(out, &fitted)?;
+    written.extend(crate::export::write_exports(&fitted.result, &model, &crate::export::Format::ALL, out)?);
     stage_seconds.push(("fit", started.elapsed().as_secs_f64()));
 
     let people = fitted
@@ -129,7 +143,16 @@ pub fn capture(
         .iter()
         .map(|p| (p.id, p.frames.len(), p.scale * model.height_m(&p.betas)))
         .collect();
-    Ok(CaptureReport { perceived, tracks, fitted, written, stage_seconds, people })
+    let frames = obs.meta.num_frames;
+    Ok(CaptureReport { perceived, tracks, frames, fitted, written, stage_seconds, people })
+}
+
+/// Why a capture found nobody, for the summary and the result's provenance.
+fn nobody_reason(tracks: Option<&Tracks>) -> &'static str {
+    match tracks {
+        None => "nobody found: the pose model saw no person in any frame",
+        Some(_) => "nobody tracked: the people seen were too small, too faint or too briefly in view",
+    }
 }
 
 /// The key a cache made from these inputs records (module docs).

@@ -160,12 +160,18 @@ fn bad_bench_options_are_usage_errors() {
 
 #[test]
 fn a_video_with_nobody_in_it_runs_the_default_models_and_says_so() {
-    // No --models: the built-in manifest. The square clip has no people: a clear one-line
-    // message, not a failure deep in the fit.
+    // No --models: the built-in manifest. The square clip has no people: a capture of nobody, an
+    // empty but valid result and a plain message, not a failure deep in the fit.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let video = fixture("square-h264.mp4");
-    assert_fails(&mocap(&[video.to_str().unwrap(), "--out", out.to_str().unwrap()]), 1, "no 2D poses");
+    let run = mocap(&[video.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(stderr(&run).contains("nobody found"), "{}", stderr(&run));
+    assert!(stdout(&run).contains("(0 people)"), "{}", stdout(&run));
+    let result = mocap::export::CaptureResult::read(&out.join("result.json")).expect("a valid result");
+    assert!(result.people.is_empty());
+    assert!(result.provenance["people"].as_str().unwrap().contains("no person"));
     assert!(out.join("obs/meta.json").is_file(), "the observations are kept");
 }
 
@@ -373,17 +379,18 @@ fn bench_fit_prints_one_row_per_fit_and_keeps_every_metric() {
         "--iterations",
         "3",
         "--variants",
-        "baseline,no-depth+silhouette",
+        "baseline,no-depth+silhouette,no-depth-model",
     ];
     let run = mocap(&args);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let table = stdout(&run);
-    // Two seeds × two variants, then a mean row per variant.
-    assert_eq!(table.lines().filter(|l| l.starts_with("| family | ")).count(), 6, "{table}");
+    // Two seeds × three variants, then a mean row per variant.
+    assert_eq!(table.lines().filter(|l| l.starts_with("| family | ")).count(), 9, "{table}");
     assert!(table.contains("| family | mean | no-depth+silhouette |"), "{table}");
+    assert!(table.contains("| family | mean | no-depth-model |"), "{table}");
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 4);
+    assert_eq!(rows.as_array().unwrap().len(), 6);
     assert!(rows[1]["metrics"]["mrpe_mm"].as_f64().unwrap() > 0.0);
 }
 
@@ -414,4 +421,14 @@ fn fit_takes_its_shape_start_from_the_command_line() {
     let bad = mocap(&["fit", obs.to_str().unwrap(), "--out", "x", "--regressor-betas", "maybe"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values: auto, use, ignore"));
+}
+
+#[test]
+fn export_names_what_it_cannot_do_yet_and_what_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("result.json");
+    assert_fails(&mocap(&["export", missing.to_str().unwrap()]), 1, "no such file");
+    std::fs::write(&missing, "{}").unwrap();
+    assert_fails(&mocap(&["export", missing.to_str().unwrap(), "--to", "npz,glb"]), 2, "not implemented yet");
+    assert_fails(&mocap(&["export", missing.to_str().unwrap()]), 1, "not a mocap result");
 }

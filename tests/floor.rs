@@ -36,11 +36,12 @@ fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
     check_held_out(4);
 }
 
-/// Held-out seed 5 misses two targets of issue #13 (camera height −6.7 %, the median foot 78 mm
-/// above the true floor; heights and MRPE pass): kept as the open failure it is, run with
-/// `cargo test --test floor -- --ignored`.
+/// Held-out seed 5 misses one target of issue #13: the median foot is 68 mm above the true floor
+/// (camera height −3.1 %, tilt, heights and MRPE pass since the bodies' up direction joined the
+/// floor's normal; before, the camera was −6.7 % and the feet 78 mm): kept as the open failure it
+/// is, run with `cargo test --test floor -- --ignored`.
 #[test]
-#[ignore = "open: seed 5 misses the camera-height and feet-on-floor targets (issue #13)"]
+#[ignore = "open: seed 5 misses the feet-on-floor target (issue #13)"]
 fn held_out_seed_5_meets_the_floor_targets() {
     check_held_out(5);
 }

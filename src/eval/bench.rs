@@ -15,24 +15,40 @@ use crate::body::BodyModel;
 use crate::fit::{FitConfig, Method, RegressorBetas, fit};
 use crate::synth::{SynthConfig, Truth, synthesize};
 
-/// One fitted configuration: a name and the terms it switches off.
+/// One fitted configuration: a name, the terms it switches off, and whether it sees the cache
+/// without its depth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Variant {
     pub name: String,
     pub baseline: bool,
     pub disabled: Vec<String>,
+    /// The full method on the cache without depth: what a user without a depth model has (the
+    /// floor and the sizes from the people, the scale from the stature prior), unlike `no-depth`,
+    /// which drops the depth term but keeps the scene the depth gives.
+    pub without_depth: bool,
 }
 
+/// The variant that fits the cache without its depth.
+pub const NO_DEPTH_MODEL: &str = "no-depth-model";
+
 impl Variant {
-    /// `baseline`, `full`, or `no-TERM[+TERM]` (the full method without those terms).
+    /// `baseline`, `full`, `no-depth-model` (the cache without depth), or `no-TERM[+TERM]` (the
+    /// full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
-        let variant = |baseline, disabled: Vec<String>| Self { name: name.to_owned(), baseline, disabled };
+        let variant = |baseline, disabled: Vec<String>| Self {
+            name: name.to_owned(),
+            baseline,
+            disabled,
+            without_depth: name == NO_DEPTH_MODEL,
+        };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" => Ok(variant(false, Vec::new())),
+            "full" | NO_DEPTH_MODEL => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
-                    format!("variant {name:?}: expected baseline, full or no-TERM[+TERM] (e.g. no-depth)")
+                    format!(
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL} or no-TERM[+TERM] (e.g. no-depth)"
+                    )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
                 let mut weights = crate::fit::energy::Weights::default();
@@ -121,9 +137,21 @@ pub fn run(
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
             let truth = Truth::read(&dir.join("gt.json"))?;
             let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+            // The same scene as a user without a depth model has it, associated on its own.
+            let depthless = if config.variants.iter().any(|v| v.without_depth) {
+                let obs = crate::observe::Observations { depth: None, ..obs.clone() };
+                let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+                Some((obs, tracks))
+            } else {
+                None
+            };
             for variant in &config.variants {
+                let (obs, tracks) = match &depthless {
+                    Some((obs, tracks)) if variant.without_depth => (obs, tracks),
+                    _ => (&obs, &tracks),
+                };
                 let started = Instant::now();
-                let result = fit(&obs, &tracks, model, &variant.config(config))?;
+                let result = fit(obs, tracks, model, &variant.config(config))?;
                 let row = BenchRow {
                     scene: scene.clone(),
                     seed,
@@ -216,6 +244,9 @@ mod tests {
         assert_eq!(config.optimize.weights.scale, 0.0);
         assert_eq!(config.optimize.weights.joints, 1.0);
         assert!(Variant::parse("no-colour").unwrap_err().contains("no term"));
+        let depthless = Variant::parse(NO_DEPTH_MODEL).unwrap();
+        assert!(depthless.without_depth && depthless.disabled.is_empty() && !depthless.baseline);
+        assert!(!Variant::parse("no-depth").unwrap().without_depth);
         assert!(Variant::parse("fast").is_err());
     }
 }

@@ -1,7 +1,28 @@
 //! What `mocap fit` writes: `result.json` (DESIGN §3.2) and, later, the scene cloud, skinned glTF,
 //! BVH, overlay video and figures.
 
+pub mod floor_patch;
+mod formats;
+pub mod npz;
 pub mod ply;
 mod result;
+pub mod world;
+
+pub use formats::{Format, write_exports};
 
 pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError};
+
+/// Why an export could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("{}: cannot write", path.display())]
+    Write {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(
+        "the result was made with body model {result:?}, not the {given:?} given (sha256 differs): pass --body-model with the result's model"
+    )]
+    BodyModel { result: String, given: String },
+}

@@ -20,6 +20,7 @@
 use glam::DVec3;
 
 use super::scene::Plane;
+use crate::video::Intrinsics;
 
 /// The mean stature of the adults in view, metres: a world-wide adult mean of both sexes
 /// (NCD-RisC 2016: about 1.63 m for women, 1.76 m for men, born 1996); the documented gauge of a
@@ -35,6 +36,9 @@ pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
 /// The floor is flat enough when its least spread is below this fraction of the next one
 /// (variances): feet of walkers on a floor give a thin, wide cloud.
 pub const MAX_FLATNESS: f64 = 0.1;
+/// Feet that trace one line (with the image's verticals to settle the tilt about it) must be
+/// thinner than this fraction of the walk (variances).
+pub const MAX_LINE_FLATNESS: f64 = 0.02;
 /// The floor's normal is at most this far from the camera's up, degrees.
 pub const MAX_TILT_DEG: f64 = 70.0;
 /// Fewer planted feet than this: no floor.
@@ -42,7 +46,17 @@ pub const MIN_FEET: usize = 12;
 /// The people's centred feet must spread at least this much across the floor (the second
 /// standard deviation, metres), else its tilt is not determined.
 pub const MIN_SPREAD_M: f64 = 0.2;
+/// How much the people's upright 2D axes count in the floor's normal, as a spread of feet (m²):
+/// as much as feet spread 20 cm across. Feet that spread far more decide the normal; where they
+/// do not (everyone walks nearly along one line, the depth noise not far below the sideways
+/// spread), the image's verticals settle the tilt about that line.
+pub const UPRIGHT_PRIOR_M2: f64 = 0.04;
+/// A 2D body axis (mid-ankles to mid-shoulders) shorter than this, pixels, says little about its
+/// direction.
+const MIN_AXIS_PX: f64 = 10.0;
 
+const COCO_LEFT_SHOULDER: usize = 5;
+const COCO_RIGHT_SHOULDER: usize = 6;
 const COCO_LEFT_ANKLE: usize = 15;
 const COCO_RIGHT_ANKLE: usize = 16;
 
@@ -86,16 +100,34 @@ pub fn planted_frames(
         .collect()
 }
 
-/// The floor's upward normal from the planted feet of several people, each at an unknown size.
+/// The floor's upward normal from the planted feet of several people, each at an unknown size,
+/// and the planes that hold their upright 2D axes (see [`axis_planes`]).
 ///
 /// Scaling a person about the camera centre moves their feet onto a plane parallel to the floor:
 /// so whatever their sizes, every person's feet (minus their own mean) lie in planes with the
 /// floor's normal, which is the direction of least spread of all people's centred feet pooled —
-/// a linear solve, no alternation. Feet further than three robust deviations from their
-/// person's plane (a misdetected ankle, a jump) are left out and the normal solved again.
-/// `None` when the feet cannot determine it: too few, or the pooled spread is not clearly flat
-/// (everyone stands still, or everyone walks along one line).
-pub fn normal_from_walkers(feet: &[Vec<DVec3>]) -> Option<DVec3> {
+/// a linear solve, no alternation. People stand upright, so the normal also lies in every plane
+/// through the camera centre that holds a standing person's 2D axis: those enter as a prior worth
+/// [`UPRIGHT_PRIOR_M2`] of spread (the normal is the smallest eigenvector of S + w·mean(m·mᵀ)
+/// over the planes' normals m), which settles the tilt about a line that everyone walked along.
+/// It is the image's own evidence (the verticals converge on the vertical vanishing point), so it
+/// does not lean on a lifted body's orientation. Feet further than three robust deviations from
+/// their person's plane (a misdetected ankle, a jump) are left out and the normal solved again.
+/// `None` when the feet cannot determine it: too few, nobody walked, or the pooled spread is not
+/// clearly flat (a plane, or with the axes a thin line: not a cloud of noisy feet).
+pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3]) -> Option<DVec3> {
+    let upright = (axes.len() >= MIN_FEET).then(|| {
+        let mut p = [[0.0; 3]; 3];
+        for m in axes {
+            let m = m.to_array();
+            for (i, row) in p.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v += UPRIGHT_PRIOR_M2 * m[i] * m[j] / axes.len() as f64;
+                }
+            }
+        }
+        p
+    });
     let mut kept: Vec<Vec<DVec3>> = feet.iter().filter(|f| f.len() >= 3).cloned().collect();
     let mut normal = None;
     for _ in 0..3 {
@@ -121,8 +153,21 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>]) -> Option<DVec3> {
             kept.len()
         );
         // Increasing: the floor is flat when its thickness is small against the spread.
-        if values[1].max(0.0).sqrt() < MIN_SPREAD_M || values[0].max(0.0) > MAX_FLATNESS * values[1] {
+        let walked = values[2].max(0.0).sqrt() >= MIN_SPREAD_M;
+        let spans_plane =
+            values[1].max(0.0).sqrt() >= MIN_SPREAD_M && values[0].max(0.0) <= MAX_FLATNESS * values[1];
+        // Along one line the feet fix only the slope along it: the axes settle the rest, as
+        // long as the feet are thin against the walk (not a cloud of noise).
+        let thin_line = upright.is_some() && values[0].max(0.0) <= MAX_LINE_FLATNESS * values[2];
+        if !walked || !(spans_plane || thin_line) {
             return None;
+        }
+        if let Some(p) = upright {
+            for (row, prior) in scatter.iter_mut().zip(p) {
+                for (v, w) in row.iter_mut().zip(prior) {
+                    *v += w;
+                }
+            }
         }
         let mut n = super::scene::smallest_eigenvector(scatter);
         if n.dot(DVec3::NEG_Y) < 0.0 {
@@ -146,6 +191,38 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>]) -> Option<DVec3> {
     normal.filter(|n| n.dot(DVec3::NEG_Y) >= MAX_TILT_DEG.to_radians().cos())
 }
 
+/// Per planted frame of one person with confident ankles and shoulders: the unit normal of the
+/// plane through the camera centre that holds their 2D body axis (mid-ankles to mid-shoulders,
+/// `k` the camera). An upright person's gravity direction lies in that plane.
+pub fn axis_planes(
+    keypoints: &[[[f32; 3]; 17]],
+    planted: &[bool],
+    k: &Intrinsics,
+    min_confidence: f32,
+) -> Vec<DVec3> {
+    let ray = |x: f64, y: f64| DVec3::new((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0);
+    keypoints
+        .iter()
+        .zip(planted)
+        .filter(|(_, planted)| **planted)
+        .filter_map(|(kp, _)| {
+            let joints = [COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE, COCO_LEFT_SHOULDER, COCO_RIGHT_SHOULDER];
+            if joints.iter().any(|&j| kp[j][2] < min_confidence) {
+                return None;
+            }
+            let mid = |a: usize, b: usize| {
+                (f64::from(kp[a][0] + kp[b][0]) / 2.0, f64::from(kp[a][1] + kp[b][1]) / 2.0)
+            };
+            let (feet, shoulders) =
+                (mid(COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE), mid(COCO_LEFT_SHOULDER, COCO_RIGHT_SHOULDER));
+            if (feet.0 - shoulders.0).hypot(feet.1 - shoulders.1) < MIN_AXIS_PX {
+                return None;
+            }
+            ray(feet.0, feet.1).cross(ray(shoulders.0, shoulders.1)).try_normalize()
+        })
+        .collect()
+}
+
 /// The plane with `normal` through feet of people already at their sizes: the offset is the
 /// median of −n·f, so a few feet in the air do not lift it.
 pub fn plane_with_normal(normal: DVec3, feet: &[DVec3]) -> Option<Plane> {
@@ -163,6 +240,8 @@ pub fn plane_with_normal(normal: DVec3, feet: &[DVec3]) -> Option<Plane> {
 pub struct SizedPerson {
     pub feet: Vec<DVec3>,
     pub height_m: f64,
+    /// The planes that hold their upright 2D axes ([`axis_planes`]).
+    pub axes: Vec<DVec3>,
 }
 
 /// Where the gauge of the scene's size comes from.
@@ -190,7 +269,8 @@ pub struct Sizing {
 /// group's gauge factor (no evidence of their own).
 pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
-    let normal = normal_from_walkers(&feet)?;
+    let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();
+    let normal = normal_from_walkers(&feet, &axes)?;
     // k_p for a floor at distance 1.
     let unit: Vec<Option<f64>> = people
         .iter()
@@ -313,7 +393,7 @@ mod tests {
                         on_plane(&truth, x, z) * k_wrong
                     })
                     .collect();
-                SizedPerson { feet, height_m: 1.586 }
+                SizedPerson { feet, height_m: 1.586, axes: Vec::new() }
             })
             .collect();
         let sizing = size_from_floor(&people, Gauge::Stature).expect("a floor");
@@ -343,11 +423,67 @@ mod tests {
                 (0..30).map(|t| on_plane(&truth, n as f64, 5.0) + DVec3::splat(t as f64 * 1e-4)).collect()
             })
             .collect();
-        assert!(normal_from_walkers(&still).is_none());
+        assert!(normal_from_walkers(&still, &[]).is_none());
+        let upright: Vec<DVec3> =
+            still.iter().flatten().map(|f| f.cross(*f + truth.normal).normalize()).collect();
+        assert!(normal_from_walkers(&still, &upright).is_none(), "nobody walked");
         let line: Vec<DVec3> =
             (0..30).map(|t| on_plane(&truth, 0.1 * t as f64, 5.0 + 0.1 * t as f64)).collect();
-        assert!(normal_from_walkers(std::slice::from_ref(&line)).is_none());
-        assert!(normal_from_walkers(&[line[..5].to_vec()]).is_none());
+        assert!(normal_from_walkers(std::slice::from_ref(&line), &[]).is_none());
+        assert!(normal_from_walkers(&[line[..5].to_vec()], &[]).is_none());
+    }
+
+    #[test]
+    fn upright_axes_settle_the_tilt_about_a_line_walked_by_everyone() {
+        let truth = floor();
+        // Two people walking nearly along parallel lines (a 35 cm sway sideways), their depth
+        // erring with the sway: the feet alone tilt the plane about the lines. Their bodies lean
+        // 5° forward along the walk.
+        let heading = DVec3::new(0.6, 0.0, 0.8);
+        let walk = (heading - truth.normal * truth.normal.dot(heading)).normalize();
+        let side = truth.normal.cross(walk);
+        let lean = (truth.normal * 5f64.to_radians().cos() + walk * 5f64.to_radians().sin()).normalize();
+        let mut axes = Vec::new();
+        let people: Vec<Vec<DVec3>> = (0..2)
+            .map(|n| {
+                (0..30)
+                    .map(|t| {
+                        let sway = 0.35 * ((t as f64) * 0.9 + n as f64).sin();
+                        let foot = on_plane(&truth, n as f64, 5.0) + walk * (0.1 * t as f64) + side * sway;
+                        // The plane through the camera holding the foot and the shoulders above it.
+                        axes.push(foot.cross(foot + lean * 1.4).normalize());
+                        // Depth errs with the sideways position (a lifted start often does).
+                        let noise = 0.3 * sway + 0.02 * (((t * 7 + n * 3) % 5) as f64 - 2.0);
+                        foot + DVec3::Z * noise
+                    })
+                    .collect()
+            })
+            .collect();
+        let error = |n: Option<DVec3>| n.expect("a normal").angle_between(truth.normal).to_degrees();
+        let (without, with) =
+            (error(normal_from_walkers(&people, &[])), error(normal_from_walkers(&people, &axes)));
+        assert!(without > 2.0, "the feet alone: {without:.2}°");
+        // The sway's variance (0.06 m²) is near the prior's weight (0.04 m²): the axes take away
+        // about half of the feet's error (none of it would be left with the weight far above).
+        assert!(with < 0.65 * without, "with the axes: {with:.2}° (the feet alone: {without:.2}°)");
+    }
+
+    #[test]
+    fn axis_planes_hold_the_gravity_of_an_upright_person() {
+        let truth = floor();
+        let k = Intrinsics { fx: 800.0, fy: 800.0, cx: 320.0, cy: 240.0 };
+        let project = |p: DVec3| [(k.fx * p.x / p.z + k.cx) as f32, (k.fy * p.y / p.z + k.cy) as f32, 0.9];
+        let mut kp = [[0.0f32, 0.0, 0.1]; 17];
+        let foot = on_plane(&truth, 1.0, 6.0);
+        let shoulder = foot + truth.normal * 1.4;
+        for (joint, p) in [(15, foot), (16, foot), (5, shoulder), (6, shoulder)] {
+            kp[joint] = project(p + DVec3::X * if joint % 2 == 0 { 0.15 } else { -0.15 });
+        }
+        let planes = axis_planes(&[kp, kp], &[true, false], &k, 0.5);
+        assert_eq!(planes.len(), 1, "planted frames only");
+        assert!(planes[0].dot(truth.normal).abs() < 1e-3, "{planes:?}");
+        kp[5][2] = 0.2; // an unsure shoulder
+        assert!(axis_planes(&[kp], &[true], &k, 0.5).is_empty());
     }
 
     #[test]

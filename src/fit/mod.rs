@@ -354,11 +354,45 @@ pub fn write_outputs(dir: &Path, fitted: &Fitted) -> Result<Vec<std::path::PathB
     let path = dir.join("result.json");
     fitted.result.write(&path)?;
     let mut written = vec![path];
-    if let Some(scene) = fitted.scene.as_ref().filter(|s| !s.is_empty()) {
+    let (mut points, mut colors) = match fitted.scene.as_ref() {
+        Some(scene) => {
+            (scene.points.clone(), crate::export::ply::height_colors(&scene.points, scene.gravity()))
+        }
+        None => (Vec::new(), Vec::new()),
+    };
+    if let Some(floor) = &fitted.result.floor {
+        let pelvises: Vec<glam::DVec3> = fitted
+            .result
+            .people
+            .iter()
+            .flat_map(|p| {
+                p.joints.iter().filter_map(|joints| joints.first()).map(|j| glam::DVec3::from_array(*j))
+            })
+            .collect();
+        let patch = crate::export::floor_patch::floor_patch(floor, &pelvises);
+        colors.extend(std::iter::repeat_n(crate::export::floor_patch::FLOOR_COLOR, patch.len()));
+        points.extend(patch);
+    }
+    if !points.is_empty() {
         let path = dir.join("scene.ply");
-        let colors = crate::export::ply::height_colors(&scene.points, scene.gravity());
-        crate::export::ply::write_ply(&path, &scene.points, Some(&colors))?;
+        crate::export::ply::write_ply(&path, &points, Some(&colors))?;
         written.push(path);
     }
     Ok(written)
+}
+
+impl Fitted {
+    /// The result of a capture with nobody in it: no people, `why` in the provenance.
+    pub fn nobody(obs: &Observations, model: &BodyModel, why: &str) -> Self {
+        let mut result = CaptureResult::new(obs.meta.fps, camera(obs), &model.name, &model.sha256);
+        result.provenance.insert("people".into(), serde_json::json!(why));
+        Self { result, scene: None }
+    }
+
+    /// The camera's height, tilt and roll against the fitted floor, when there is one.
+    pub fn camera_pose(&self) -> Option<floor::CameraPose> {
+        self.result.floor.as_ref().map(|f| {
+            floor::CameraPose::from_floor(&scene::Plane { normal: f.normal.into(), offset: f.offset })
+        })
+    }
 }

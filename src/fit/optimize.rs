@@ -142,6 +142,9 @@ struct PersonTerms {
     betas_hat: Vec<f64>,
     /// Per frame: a foot is planted (from the 2D ankles' speed), for the floor without depth.
     planted: Vec<bool>,
+    /// The planes through the camera that hold the person's upright 2D axis in planted frames
+    /// (`floor::axis_planes`): the image's verticals for the floor's normal.
+    axis_planes: Vec<DVec3>,
 }
 
 /// The optimised values.
@@ -480,7 +483,7 @@ pub fn optimize(
                 people_floor = Some(sizing.floor);
             }
             None => log::warn!(
-                "too few planted feet to find a floor (nobody walks, or they all walk along one line): \
+                "too few planted feet to find a floor (nobody walks, or the feet do not lie on one plane): \
                  the fit runs without a floor, everyone at the body model's mean size"
             ),
         }
@@ -681,14 +684,16 @@ fn person_terms(
         silhouettes: frames.iter().map(|&t| mask_at(t, 0)).collect(),
         betas_hat: fitted.betas.clone(),
         planted: Vec::new(),
+        axis_planes: Vec::new(),
         frames,
     }
-    .with_planted(obs.meta.fps, config.min_confidence)
+    .with_planted(obs.meta.fps, &super::camera(obs), config.min_confidence)
 }
 
 impl PersonTerms {
-    fn with_planted(mut self, fps: f64, min_confidence: f32) -> Self {
+    fn with_planted(mut self, fps: f64, k: &Intrinsics, min_confidence: f32) -> Self {
         self.planted = super::floor::planted_frames(&self.keypoints, &self.frames, fps, min_confidence);
+        self.axis_planes = super::floor::axis_planes(&self.keypoints, &self.planted, k, min_confidence);
         self
     }
 }
@@ -704,7 +709,8 @@ fn refit_floor(
     let gravity = old.map_or(DVec3::Y, |f| -f.normal);
     let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
     let all: Vec<DVec3> = people.iter().flatten().copied().collect();
-    let refitted = normal_from_walkers(&people).and_then(|n| plane_with_normal(n, &all));
+    let axes: Vec<DVec3> = problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
+    let refitted = normal_from_walkers(&people, &axes).and_then(|n| plane_with_normal(n, &all));
     let mut plane = refitted.or(old)?;
     if let Some(h) = camera_height_m {
         plane.offset = h;
@@ -777,7 +783,11 @@ impl Problem<'_> {
                     })
                     .collect();
                 let scale = 1.1f64.powf(x[self.layout.scale(n)]);
-                SizedPerson { feet, height_m: scale * self.model.height_m(&x[self.layout.betas(n)]) }
+                SizedPerson {
+                    feet,
+                    height_m: scale * self.model.height_m(&x[self.layout.betas(n)]),
+                    axes: p.axis_planes.clone(),
+                }
             })
             .collect()
     }
