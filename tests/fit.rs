@@ -171,7 +171,13 @@ fn energy_two_plants_the_feet_and_the_scene_has_the_true_floor() {
     let paths = mocap::fit::write_outputs(out.path(), &full).unwrap();
     assert_eq!(paths.len(), 2);
     let cloud = mocap::export::ply::read_ply(&out.path().join("scene.ply")).unwrap();
-    assert_eq!(cloud.points.len(), scene.points.len());
+    // The scene cloud, then the floor patch under the people, on the result's floor.
+    assert!(cloud.points.len() > scene.points.len() + 100, "{} points", cloud.points.len());
+    let written = full.result.floor.expect("the result's floor");
+    let n = glam::DVec3::from_array(written.normal);
+    for p in &cloud.points[scene.points.len()..] {
+        assert!((n.dot(*p) + written.offset).abs() < 1e-3, "{p} is off the floor");
+    }
 }
 
 #[test]

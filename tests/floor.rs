@@ -36,12 +36,12 @@ fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
     check_held_out(4);
 }
 
-/// Held-out seed 5 misses one target of issue #13: the median foot is 68 mm above the true floor
-/// (camera height −3.1 %, tilt, heights and MRPE pass since the bodies' up direction joined the
-/// floor's normal; before, the camera was −6.7 % and the feet 78 mm): kept as the open failure it
-/// is, run with `cargo test --test floor -- --ignored`.
+/// Held-out seed 5 misses targets of issue #13: the median foot is 75 mm above the true floor and
+/// the camera 1.52 m (−5 %, at the edge); tilt, heights and MRPE pass (before the image's verticals
+/// joined the floor's normal: camera −6.7 %, feet 78 mm). Kept as the open failure it is, run with
+/// `cargo test --test floor -- --ignored`.
 #[test]
-#[ignore = "open: seed 5 misses the feet-on-floor target (issue #13)"]
+#[ignore = "open: seed 5 misses the feet-on-floor and camera-height targets (issue #13)"]
 fn held_out_seed_5_meets_the_floor_targets() {
     check_held_out(5);
 }
