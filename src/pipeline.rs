@@ -134,8 +134,11 @@ pub fn capture(
         None => Fitted::nobody(&obs, &model, nobody_reason(tracks.as_ref())),
     };
     let mut written = write_outputs(out, &fitted)?;
-    written.extend(crate::export::write_exports(&fitted.result, &model, &crate::export::Format::ALL, out)?);
     stage_seconds.push(("fit", started.elapsed().as_secs_f64()));
+
+    let started = Instant::now();
+    written.extend(crate::export::write_exports(&fitted.result, &model, &crate::export::Format::ALL, out)?);
+    stage_seconds.push(("export", started.elapsed().as_secs_f64()));
 
     let people = fitted
         .result
