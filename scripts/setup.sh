@@ -6,9 +6,22 @@
 #   * the ONNX Runtime shared library, taken from the onnxruntime wheel on PyPI (Debian has no
 #     package) and unpacked into .local/onnxruntime/ next to this repository.
 #
+# With --tests it also installs what only the tests need, so the main job's set-up stays small:
+#   * Debian's Blender (3.4.1) and python3-numpy, which its glTF importer needs: tests/blender.rs
+#     imports the exports into it;
+#   * Node.js and the Khronos glTF validator (npm `gltf-validator`, pinned) in .local/gltf-validator.
+#
 # Only the package registries are contacted. Run it as root (or with sudo available). A second run
 # finds everything in place and finishes in seconds.
 set -euo pipefail
+
+for_tests=false
+for arg in "$@"; do
+  case "$arg" in
+    --tests) for_tests=true ;;
+    *) printf 'setup: unknown option %s (known: --tests)\n' "$arg" >&2; exit 2 ;;
+  esac
+done
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 ort_version=1.32.0
@@ -28,6 +41,11 @@ apt_packages=(
   mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri
   unzip python3 python3-venv
 )
+if $for_tests; then
+  apt_packages+=(blender python3-numpy)
+  command -v node >/dev/null 2>&1 || apt_packages+=(nodejs)
+  command -v npm >/dev/null 2>&1 || apt_packages+=(npm)
+fi
 missing=()
 for p in "${apt_packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
@@ -76,6 +94,20 @@ else
   rm -rf "$venv"
   python3 -m venv "$venv"
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "numpy==$numpy_version"
+fi
+
+# --- The glTF validator, for the tests ---------------------------------------------------------
+validator_version=2.0.0-dev.3.10
+validator_dir="$repo/.local/gltf-validator"
+if $for_tests; then
+  if [ -f "$validator_dir/node_modules/gltf-validator/package.json" ] &&
+    grep -q "\"version\": \"$validator_version\"" "$validator_dir/node_modules/gltf-validator/package.json"; then
+    log "gltf-validator $validator_version present"
+  else
+    log "installing gltf-validator $validator_version from npm into $validator_dir"
+    mkdir -p "$validator_dir"
+    npm install --silent --no-audit --no-fund --prefix "$validator_dir" "gltf-validator@$validator_version" >/dev/null
+  fi
 fi
 
 # --- Rust toolchain components used by scripts/test.sh ----------------------------------------

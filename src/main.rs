@@ -87,9 +87,12 @@ struct AssociateArgs {
 struct ExportArgs {
     /// The result.json written by `mocap fit` or `mocap VIDEO`.
     result: PathBuf,
-    /// Formats to write, comma-separated: npz.
-    #[arg(long, value_delimiter = ',', default_value = "npz")]
+    /// Formats to write, comma-separated: glb, bvh, npz.
+    #[arg(long, value_delimiter = ',', default_value = "glb,bvh,npz")]
     to: Vec<String>,
+    /// Leave the scene's points (scene.ply beside the result) out of motion.glb.
+    #[arg(long)]
+    no_scene: bool,
     /// The directory to write into (default: the result's own directory).
     #[arg(long, short)]
     out: Option<PathBuf>,
@@ -492,6 +495,7 @@ enum Job {
         formats: Vec<mocap::export::Format>,
         out: PathBuf,
         body_model: PathBuf,
+        no_scene: bool,
     },
     Demo {
         out: PathBuf,
@@ -718,7 +722,13 @@ impl Config {
                     Some(out) => out,
                     None => args.result.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf),
                 };
-                Job::Export { body_model: resolve_body_model(&args.body)?, result: args.result, formats, out }
+                Job::Export {
+                    body_model: resolve_body_model(&args.body)?,
+                    result: args.result,
+                    formats,
+                    out,
+                    no_scene: args.no_scene,
+                }
             }
             Some(Command::Eval(args)) => {
                 require_file(&args.result)?;
@@ -989,10 +999,13 @@ fn run(config: Config) -> Result<ExitCode> {
                 .timings
                 .insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
             let mut paths = mocap::fit::write_outputs(&out, &fitted)?;
+            let scene = fitted.scene_cloud();
+            let sources = mocap::export::ExportSources { scene: scene.as_ref() };
             paths.extend(mocap::export::write_exports(
                 &fitted.result,
                 &model,
                 &mocap::export::Format::ALL,
+                &sources,
                 &out,
             )?);
             let result = &fitted.result;
@@ -1012,10 +1025,18 @@ fn run(config: Config) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Job::Export { result, formats, out, body_model } => {
+        Job::Export { result, formats, out, body_model, no_scene } => {
             let model = BodyModel::load(&body_model)?;
+            let scene_path = result.with_file_name("scene.ply");
             let result = mocap::export::CaptureResult::read(&result)?;
-            let written = mocap::export::write_exports(&result, &model, &formats, &out)?;
+            // motion.glb carries the scene beside the result unless told not to.
+            let scene =
+                match no_scene || !formats.contains(&mocap::export::Format::Glb) || !scene_path.is_file() {
+                    true => None,
+                    false => Some(mocap::export::ply::read_ply(&scene_path)?),
+                };
+            let sources = mocap::export::ExportSources { scene: scene.as_ref() };
+            let written = mocap::export::write_exports(&result, &model, &formats, &sources, &out)?;
             println!("wrote {}", display_paths(&written));
             Ok(ExitCode::SUCCESS)
         }

@@ -137,7 +137,15 @@ pub fn capture(
     stage_seconds.push(("fit", started.elapsed().as_secs_f64()));
 
     let started = Instant::now();
-    written.extend(crate::export::write_exports(&fitted.result, &model, &crate::export::Format::ALL, out)?);
+    let scene = fitted.scene_cloud();
+    let sources = crate::export::ExportSources { scene: scene.as_ref() };
+    written.extend(crate::export::write_exports(
+        &fitted.result,
+        &model,
+        &crate::export::Format::ALL,
+        &sources,
+        out,
+    )?);
     stage_seconds.push(("export", started.elapsed().as_secs_f64()));
 
     let people = fitted

@@ -2,33 +2,15 @@
 //! as a Python user would (the arrays by name), and posed again from those arrays in the world
 //! frame: the same joints as the result's, moved into the world.
 
-use std::path::Path;
-
 use glam::DVec3;
-use mocap::associate::{AssociateConfig, associate};
-use mocap::body::{BodyModel, BodyParams, Vertices};
+use mocap::body::{BodyParams, Vertices};
 use mocap::export::world::WorldFrame;
-use mocap::export::{CaptureResult, Format, write_exports};
-use mocap::fit::{FitConfig, fit};
-use mocap::observe::read_cache;
-use mocap::synth::{SynthConfig, synthesize};
+use mocap::export::{Format, write_exports};
 use ndarray::{Array0, Array1, Array2, Array3};
 use ndarray_npy::NpzReader;
 
-fn model() -> BodyModel {
-    BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap()
-}
-
-/// A short fit of the family scene (with depth, so it has a floor from the scene cloud).
-fn fitted_result(model: &BodyModel) -> CaptureResult {
-    let dir = tempfile::tempdir().unwrap();
-    synthesize(dir.path(), &SynthConfig { frames: 24, ..SynthConfig::default() }, model).unwrap();
-    let obs = read_cache(&dir.path().join("obs")).unwrap();
-    let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
-    let mut config = FitConfig::default();
-    config.optimize.iterations = 20;
-    fit(&obs, &tracks, model, &config).unwrap().result
-}
+mod common;
+use common::{fitted_result, model, with_gap};
 
 #[test]
 fn capture_npz_poses_the_same_bodies_in_the_world_frame() {
@@ -36,7 +18,7 @@ fn capture_npz_poses_the_same_bodies_in_the_world_frame() {
     let result = fitted_result(&model);
     assert!(!result.people.is_empty());
     let out = tempfile::tempdir().unwrap();
-    let written = write_exports(&result, &model, &[Format::Npz], out.path()).unwrap();
+    let written = write_exports(&result, &model, &[Format::Npz], &Default::default(), out.path()).unwrap();
     assert_eq!(written, vec![out.path().join("capture.npz")]);
     let leftovers: Vec<_> = std::fs::read_dir(out.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(leftovers.len(), 1, "no staging directory left behind: {leftovers:?}");
@@ -95,7 +77,9 @@ fn a_result_of_another_body_model_is_refused_before_anything_is_written() {
     let mut result = fitted_result(&model);
     result.body_model.sha256 = "0".repeat(64);
     let out = tempfile::tempdir().unwrap();
-    let err = write_exports(&result, &model, &[Format::Npz], &out.path().join("exports")).unwrap_err();
+    let err =
+        write_exports(&result, &model, &[Format::Npz], &Default::default(), &out.path().join("exports"))
+            .unwrap_err();
     assert!(err.to_string().contains("sha256"), "{err}");
     assert!(!out.path().join("exports").exists(), "nothing written");
 }
@@ -103,6 +87,197 @@ fn a_result_of_another_body_model_is_refused_before_anything_is_written() {
 #[test]
 fn export_formats_not_built_yet_are_named_as_such() {
     assert_eq!(Format::parse("npz"), Ok(Format::Npz));
-    assert!(Format::parse("glb").unwrap_err().contains("not implemented yet"));
+    assert_eq!(Format::parse("glb"), Ok(Format::Glb));
+    assert!(Format::parse("overlay").unwrap_err().contains("not implemented yet"));
     assert!(Format::parse("fbx").unwrap_err().contains("unknown"));
+}
+
+/// A GLB file taken apart: its JSON document and binary chunk.
+struct Glb {
+    doc: serde_json::Value,
+    bin: Vec<u8>,
+}
+
+impl Glb {
+    fn parse(bytes: &[u8]) -> Self {
+        let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+        assert_eq!(&bytes[0..4], b"glTF");
+        assert_eq!((word(4), word(8)), (2, bytes.len()), "version 2 and the whole file's length");
+        let json_len = word(12);
+        assert_eq!(&bytes[16..20], b"JSON");
+        let doc = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+        let at = 20 + json_len;
+        let bin_len = word(at);
+        assert_eq!(&bytes[at + 4..at + 8], b"BIN\0");
+        Self { doc, bin: bytes[at + 8..at + 8 + bin_len].to_vec() }
+    }
+
+    /// An accessor's float values, `width` per element.
+    fn floats(&self, accessor: usize, width: usize) -> Vec<Vec<f32>> {
+        let a = &self.doc["accessors"][accessor];
+        assert_eq!(a["componentType"], 5126, "float accessor");
+        let view = &self.doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+        let start = view["byteOffset"].as_u64().unwrap_or(0) as usize
+            + a["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let count = a["count"].as_u64().unwrap() as usize;
+        (0..count)
+            .map(|i| {
+                (0..width)
+                    .map(|c| {
+                        let at = start + 4 * (i * width + c);
+                        f32::from_le_bytes(self.bin[at..at + 4].try_into().unwrap())
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn node_index(&self, name: &str) -> usize {
+        self.doc["nodes"].as_array().unwrap().iter().position(|n| n["name"] == name).unwrap()
+    }
+
+    /// Every node's world matrix at animation sample `k`.
+    fn world_matrices(&self, k: usize) -> Vec<glam::Mat4> {
+        let nodes = self.doc["nodes"].as_array().unwrap();
+        let mut trs: Vec<(glam::Vec3, glam::Quat, glam::Vec3)> = nodes
+            .iter()
+            .map(|n| {
+                let v = |key: &str, default: &[f32]| -> Vec<f32> {
+                    n[key]
+                        .as_array()
+                        .map_or(default.to_vec(), |a| a.iter().map(|x| x.as_f64().unwrap() as f32).collect())
+                };
+                let (t, r, s) = (
+                    v("translation", &[0.0; 3]),
+                    v("rotation", &[0.0, 0.0, 0.0, 1.0]),
+                    v("scale", &[1.0; 3]),
+                );
+                (glam::Vec3::from_slice(&t), glam::Quat::from_slice(&r), glam::Vec3::from_slice(&s))
+            })
+            .collect();
+        for animation in self.doc["animations"].as_array().unwrap() {
+            for channel in animation["channels"].as_array().unwrap() {
+                let sampler = &animation["samplers"][channel["sampler"].as_u64().unwrap() as usize];
+                let node = channel["target"]["node"].as_u64().unwrap() as usize;
+                let output = sampler["output"].as_u64().unwrap() as usize;
+                match channel["target"]["path"].as_str().unwrap() {
+                    "translation" => trs[node].0 = glam::Vec3::from_slice(&self.floats(output, 3)[k]),
+                    "rotation" => trs[node].1 = glam::Quat::from_slice(&self.floats(output, 4)[k]),
+                    "scale" => trs[node].2 = glam::Vec3::from_slice(&self.floats(output, 3)[k]),
+                    other => panic!("unexpected channel {other}"),
+                }
+            }
+        }
+        let mut parent = vec![None; nodes.len()];
+        for (i, n) in nodes.iter().enumerate() {
+            for c in n["children"].as_array().into_iter().flatten() {
+                parent[c.as_u64().unwrap() as usize] = Some(i);
+            }
+        }
+        fn world(
+            i: usize,
+            trs: &[(glam::Vec3, glam::Quat, glam::Vec3)],
+            parent: &[Option<usize>],
+        ) -> glam::Mat4 {
+            let local = glam::Mat4::from_scale_rotation_translation(trs[i].2, trs[i].1, trs[i].0);
+            parent[i].map_or(local, |p| world(p, trs, parent) * local)
+        }
+        (0..nodes.len()).map(|i| world(i, &trs, &parent)).collect()
+    }
+}
+
+#[test]
+fn motion_glb_moves_every_skeleton_and_skin_through_the_fitted_frames() {
+    let model = model();
+    // A person who leaves and comes back: motion.glb must hide them in between.
+    let result = with_gap(fitted_result(&model), 1, 8..14);
+    let out = tempfile::tempdir().unwrap();
+    write_exports(&result, &model, &[Format::Glb], &Default::default(), out.path()).unwrap();
+    let glb = Glb::parse(&std::fs::read(out.path().join("motion.glb")).unwrap());
+    let world = WorldFrame::new(result.floor.as_ref());
+    let frames = result.frames.len();
+
+    let times = glb.floats(glb.doc["animations"][0]["samplers"][0]["input"].as_u64().unwrap() as usize, 1);
+    assert_eq!(times.len(), frames, "one sample per video frame");
+    assert!((times[5][0] as f64 - 5.0 / result.fps).abs() < 1e-6);
+
+    let flat = model.clone().without_pose_correctives();
+    for person in &result.people {
+        let root = glb.node_index(&format!("person_{}", person.id));
+        let joints: Vec<usize> = glb.doc["skins"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["name"] == format!("person_{}_skeleton", person.id))
+            .unwrap()["joints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j.as_u64().unwrap() as usize)
+            .collect();
+        for t in 0..frames {
+            let matrices = glb.world_matrices(t);
+            let visible = matrices[root].to_scale_rotation_translation().0.x;
+            let Some(i) = person.frames.iter().position(|&f| f == t) else {
+                assert_eq!(visible, 0.0, "person {} hidden at frame {t}", person.id);
+                continue;
+            };
+            assert_eq!(visible, 1.0);
+            for (j, &node) in joints.iter().enumerate() {
+                let in_glb = matrices[node].w_axis.truncate().as_dvec3();
+                let expected = world.point(DVec3::from_array(person.joints[i][j]));
+                assert!(
+                    in_glb.distance(expected) < 1e-4,
+                    "person {} frame {t} joint {j}: {in_glb} vs {expected}",
+                    person.id
+                );
+            }
+        }
+        // The skin at the person's middle frame is the fitted body (plain LBS) in the world.
+        let i = person.frames.len() / 2;
+        let matrices = glb.world_matrices(person.frames[i]);
+        let body = &glb.doc["nodes"][glb.node_index(&format!("person_{}_body", person.id))];
+        let skin = &glb.doc["skins"][body["skin"].as_u64().unwrap() as usize];
+        let inverse_binds = glb.floats(skin["inverseBindMatrices"].as_u64().unwrap() as usize, 16);
+        let primitive = &glb.doc["meshes"][body["mesh"].as_u64().unwrap() as usize]["primitives"][0];
+        let attribute = |name: &str| primitive["attributes"][name].as_u64().unwrap() as usize;
+        let positions = glb.floats(attribute("POSITION"), 3);
+        let mut weights = glb.floats(attribute("WEIGHTS_0"), 4);
+        let ids_accessor = &glb.doc["accessors"][attribute("JOINTS_0")];
+        let ids_view = &glb.doc["bufferViews"][ids_accessor["bufferView"].as_u64().unwrap() as usize];
+        let mut ids: Vec<Vec<u8>> = glb.bin[ids_view["byteOffset"].as_u64().unwrap() as usize..]
+            [..4 * positions.len()]
+            .chunks(4)
+            .map(<[u8]>::to_vec)
+            .collect();
+        if primitive["attributes"].get("WEIGHTS_1").is_some() {
+            let more = glb.floats(attribute("WEIGHTS_1"), 4);
+            let view = &glb.doc["bufferViews"]
+                [glb.doc["accessors"][attribute("JOINTS_1")]["bufferView"].as_u64().unwrap() as usize];
+            let offset = view["byteOffset"].as_u64().unwrap() as usize;
+            for v in 0..positions.len() {
+                weights[v].extend(&more[v]);
+                ids[v].extend(&glb.bin[offset + 4 * v..offset + 4 * v + 4]);
+            }
+        }
+        let params = BodyParams {
+            betas: &person.betas,
+            pose: &person.pose[i],
+            scale: person.scale,
+            transl: DVec3::from_array(person.transl[i]),
+        };
+        let posed = flat.forward(&params, Vertices::All);
+        let mut worst = 0.0f64;
+        for v in (0..positions.len()).step_by(37) {
+            let rest = glam::Vec3::from_slice(&positions[v]).extend(1.0);
+            let mut skinned = glam::Vec4::ZERO;
+            for (w, &j) in weights[v].iter().zip(&ids[v]) {
+                let j = j as usize;
+                skinned += *w * (matrices[joints[j]] * glam::Mat4::from_cols_slice(&inverse_binds[j]) * rest);
+            }
+            let expected = world.point(posed.vertices[v]);
+            worst = worst.max(skinned.truncate().as_dvec3().distance(expected));
+        }
+        assert!(worst < 1e-4, "person {}: skinned vertices {worst} m from the fitted body", person.id);
+    }
 }

@@ -4,32 +4,59 @@
 
 use std::path::{Path, PathBuf};
 
+use super::ply::PlyCloud;
 use super::{CaptureResult, ExportError};
 use crate::body::BodyModel;
 
 /// One export format (DESIGN §3.4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// `motion.glb`: skinned, animated bodies, the camera and the scene (`export::glb`).
+    Glb,
+    /// `person_<id>.bvh`: one skeleton and its motion per person (`export::bvh`).
+    Bvh,
     /// `capture.npz`: SMPL-style arrays for Python (`export::npz`).
     Npz,
 }
 
-impl Format {
-    pub const ALL: [Format; 1] = [Format::Npz];
+/// What the exports draw on besides the result.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExportSources<'a> {
+    /// The static scene (scene.ply) for motion.glb's points; `None` leaves them out.
+    pub scene: Option<&'a PlyCloud>,
+}
 
-    pub fn parse(name: &str) -> Result<Self, String> {
-        match name {
-            "npz" => Ok(Self::Npz),
-            "glb" | "bvh" | "overlay" | "topview" => {
-                Err(format!("export format {name:?} is not implemented yet; available: npz"))
-            }
-            _ => Err(format!("unknown export format {name:?}; available: npz")),
+impl Format {
+    /// Every format, in the order they are written.
+    pub const ALL: [Format; 3] = [Format::Glb, Format::Bvh, Format::Npz];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Glb => "glb",
+            Self::Bvh => "bvh",
+            Self::Npz => "npz",
         }
     }
 
-    pub fn file_name(self) -> &'static str {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        let available = Self::ALL.map(Self::name).join(", ");
+        match name {
+            "overlay" | "topview" => {
+                Err(format!("export format {name:?} is not implemented yet; available: {available}"))
+            }
+            _ => Self::ALL
+                .into_iter()
+                .find(|f| f.name() == name)
+                .ok_or_else(|| format!("unknown export format {name:?}; available: {available}")),
+        }
+    }
+
+    /// The files this format makes of `result`.
+    pub fn file_names(self, result: &CaptureResult) -> Vec<String> {
         match self {
-            Self::Npz => "capture.npz",
+            Self::Glb => vec!["motion.glb".into()],
+            Self::Bvh => result.people.iter().map(|p| super::bvh::bvh_file_name(p.id)).collect(),
+            Self::Npz => vec!["capture.npz".into()],
         }
     }
 }
@@ -40,6 +67,7 @@ pub fn write_exports(
     result: &CaptureResult,
     model: &BodyModel,
     formats: &[Format],
+    sources: &ExportSources<'_>,
     out: &Path,
 ) -> Result<Vec<PathBuf>, ExportError> {
     if result.body_model.sha256 != model.sha256 {
@@ -53,17 +81,27 @@ pub fn write_exports(
     let _ = std::fs::remove_dir_all(&staging);
     std::fs::create_dir(&staging).map_err(|source| ExportError::Write { path: out.to_owned(), source })?;
     let written = (|| {
-        for format in formats {
-            let path = staging.join(format.file_name());
+        let mut names = Vec::new();
+        for &format in formats {
             match format {
-                Format::Npz => super::npz::write_npz(&path, result, model)?,
+                Format::Glb => {
+                    super::glb::write_glb(&staging.join("motion.glb"), result, model, sources.scene)?
+                }
+                Format::Bvh => {
+                    for person in &result.people {
+                        let path = staging.join(super::bvh::bvh_file_name(person.id));
+                        super::bvh::write_bvh(&path, result, person, model)?;
+                    }
+                }
+                Format::Npz => super::npz::write_npz(&staging.join("capture.npz"), result, model)?,
             }
+            names.extend(format.file_names(result));
         }
-        formats
+        names
             .iter()
-            .map(|format| {
-                let target = out.join(format.file_name());
-                std::fs::rename(staging.join(format.file_name()), &target)
+            .map(|name| {
+                let target = out.join(name);
+                std::fs::rename(staging.join(name), &target)
                     .map(|()| target.clone())
                     .map_err(|source| ExportError::Write { path: target, source })
             })

@@ -1,14 +1,17 @@
-//! What `mocap fit` writes: `result.json` (DESIGN §3.2) and, later, the scene cloud, skinned glTF,
-//! BVH, overlay video and figures.
+//! What `mocap fit` writes: `result.json` (DESIGN §3.2), the scene cloud, and the exports people
+//! open elsewhere (DESIGN §3.4): skinned glTF, BVH, NPZ, the overlay video and the top view.
 
+pub mod bvh;
 pub mod floor_patch;
 mod formats;
+pub mod glb;
 pub mod npz;
+pub mod palette;
 pub mod ply;
 mod result;
 pub mod world;
 
-pub use formats::{Format, write_exports};
+pub use formats::{ExportSources, Format, write_exports};
 
 pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError};
 

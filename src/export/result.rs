@@ -46,6 +46,11 @@ pub struct CaptureResult {
     pub body_model: BodyModelRecord,
     pub people: Vec<PersonResult>,
     pub frames: Vec<FrameRange>,
+    /// The video's [width, height] in pixels: the exports' camera and overlay take it. Absent in
+    /// results written before it was recorded (the exports then assume the principal point is
+    /// the image centre).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image_size: Option<[u32; 2]>,
     /// The floor n·X + offset = 0 in the camera frame (n the upward unit normal; DESIGN §3.3):
     /// from the scene cloud with depth, from the people's planted feet without. `None` when
     /// neither found one.
@@ -104,6 +109,7 @@ impl CaptureResult {
             body_model: BodyModelRecord { name: body_name.into(), sha256: body_sha256.into() },
             people: Vec::new(),
             frames: Vec::new(),
+            image_size: None,
             floor: None,
             energy: Default::default(),
             provenance: Default::default(),
@@ -131,6 +137,14 @@ impl CaptureResult {
         }
         for p in &result.people {
             let n = p.frames.len();
+            let in_video = |t: usize| result.frames.is_empty() || t < result.frames.len();
+            if !p.frames.windows(2).all(|w| w[0] < w[1]) || !p.frames.iter().all(|&t| in_video(t)) {
+                return malformed(format!(
+                    "person {}: frames must increase and lie within the {} video frames",
+                    p.id,
+                    result.frames.len()
+                ));
+            }
             if p.pose.len() != n || p.transl.len() != n || p.joints.len() != n {
                 return malformed(format!(
                     "person {}: {} frames but {} poses, {} translations, {} joint sets",

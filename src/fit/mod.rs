@@ -177,6 +177,7 @@ pub fn fit_with_progress(
         return Err(FitError::NoBodies);
     }
     let mut result = CaptureResult::new(obs.meta.fps, k, &model.name, &model.sha256);
+    result.image_size = Some([obs.meta.width, obs.meta.height]);
     result.provenance.insert("regressor_betas_used".into(), serde_json::json!(use_betas));
     let mut solved: Vec<optimize::SolvedPerson> = Vec::new();
     let mut ranges: Option<Vec<(f64, f64)>> = None;
@@ -354,37 +355,44 @@ pub fn write_outputs(dir: &Path, fitted: &Fitted) -> Result<Vec<std::path::PathB
     let path = dir.join("result.json");
     fitted.result.write(&path)?;
     let mut written = vec![path];
-    let (mut points, mut colors) = match fitted.scene.as_ref() {
-        Some(scene) => {
-            (scene.points.clone(), crate::export::ply::height_colors(&scene.points, scene.gravity()))
-        }
-        None => (Vec::new(), Vec::new()),
-    };
-    if let Some(floor) = &fitted.result.floor {
-        let pelvises: Vec<glam::DVec3> = fitted
-            .result
-            .people
-            .iter()
-            .flat_map(|p| {
-                p.joints.iter().filter_map(|joints| joints.first()).map(|j| glam::DVec3::from_array(*j))
-            })
-            .collect();
-        let patch = crate::export::floor_patch::floor_patch(floor, &pelvises);
-        colors.extend(std::iter::repeat_n(crate::export::floor_patch::FLOOR_COLOR, patch.len()));
-        points.extend(patch);
-    }
-    if !points.is_empty() {
+    if let Some(cloud) = fitted.scene_cloud() {
         let path = dir.join("scene.ply");
-        crate::export::ply::write_ply(&path, &points, Some(&colors))?;
+        crate::export::ply::write_ply(&path, &cloud.points, cloud.colors.as_deref())?;
         written.push(path);
     }
     Ok(written)
 }
 
 impl Fitted {
+    /// What scene.ply holds: the scene cloud coloured by height (the cache has no colours) and
+    /// the floor patch under the people; `None` when there is neither.
+    pub fn scene_cloud(&self) -> Option<crate::export::ply::PlyCloud> {
+        let (mut points, mut colors) = match self.scene.as_ref() {
+            Some(scene) => {
+                (scene.points.clone(), crate::export::ply::height_colors(&scene.points, scene.gravity()))
+            }
+            None => (Vec::new(), Vec::new()),
+        };
+        if let Some(floor) = &self.result.floor {
+            let pelvises: Vec<glam::DVec3> = self
+                .result
+                .people
+                .iter()
+                .flat_map(|p| {
+                    p.joints.iter().filter_map(|joints| joints.first()).map(|j| glam::DVec3::from_array(*j))
+                })
+                .collect();
+            let patch = crate::export::floor_patch::floor_patch(floor, &pelvises);
+            colors.extend(std::iter::repeat_n(crate::export::floor_patch::FLOOR_COLOR, patch.len()));
+            points.extend(patch);
+        }
+        (!points.is_empty()).then_some(crate::export::ply::PlyCloud { points, colors: Some(colors) })
+    }
+
     /// The result of a capture with nobody in it: no people, `why` in the provenance.
     pub fn nobody(obs: &Observations, model: &BodyModel, why: &str) -> Self {
         let mut result = CaptureResult::new(obs.meta.fps, camera(obs), &model.name, &model.sha256);
+        result.image_size = Some([obs.meta.width, obs.meta.height]);
         result.provenance.insert("people".into(), serde_json::json!(why));
         Self { result, scene: None }
     }

@@ -1,0 +1,37 @@
+//! What several integration tests build on: the open body model and a short fitted capture.
+
+use std::path::Path;
+
+use mocap::associate::{AssociateConfig, associate};
+use mocap::body::BodyModel;
+use mocap::export::CaptureResult;
+use mocap::fit::{FitConfig, fit};
+use mocap::observe::read_cache;
+use mocap::synth::{SynthConfig, synthesize};
+
+pub fn model() -> BodyModel {
+    BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap()
+}
+
+/// A short fit of the family scene (with depth, so it has a floor from the scene cloud).
+pub fn fitted_result(model: &BodyModel) -> CaptureResult {
+    let dir = tempfile::tempdir().unwrap();
+    synthesize(dir.path(), &SynthConfig { frames: 24, ..SynthConfig::default() }, model).unwrap();
+    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
+    let mut config = FitConfig::default();
+    config.optimize.iterations = 20;
+    fit(&obs, &tracks, model, &config).unwrap().result
+}
+
+/// The same capture with person `index` gone from `gap` (they leave and come back).
+pub fn with_gap(mut result: CaptureResult, index: usize, gap: std::ops::Range<usize>) -> CaptureResult {
+    let p = &mut result.people[index];
+    let keep: Vec<usize> = (0..p.frames.len()).filter(|&i| !gap.contains(&p.frames[i])).collect();
+    p.frames = keep.iter().map(|&i| p.frames[i]).collect();
+    p.pose = keep.iter().map(|&i| p.pose[i].clone()).collect();
+    p.transl = keep.iter().map(|&i| p.transl[i]).collect();
+    p.joints = keep.iter().map(|&i| p.joints[i].clone()).collect();
+    p.scores.clear();
+    result
+}
