@@ -87,9 +87,12 @@ struct AssociateArgs {
 struct ExportArgs {
     /// The result.json written by `mocap fit` or `mocap VIDEO`.
     result: PathBuf,
-    /// Formats to write, comma-separated: glb, bvh, npz.
-    #[arg(long, value_delimiter = ',', default_value = "glb,bvh,npz")]
+    /// Formats to write, comma-separated: glb, bvh, npz, topview, overlay (overlay needs --video).
+    #[arg(long, value_delimiter = ',', default_value = "glb,bvh,npz,topview")]
     to: Vec<String>,
+    /// The video the result was made from (for the overlay).
+    #[arg(long)]
+    video: Option<PathBuf>,
     /// Leave the scene's points (scene.ply beside the result) out of motion.glb.
     #[arg(long)]
     no_scene: bool,
@@ -496,6 +499,7 @@ enum Job {
         out: PathBuf,
         body_model: PathBuf,
         no_scene: bool,
+        video: Option<PathBuf>,
     },
     Demo {
         out: PathBuf,
@@ -728,6 +732,7 @@ impl Config {
                     formats,
                     out,
                     no_scene: args.no_scene,
+                    video: args.video,
                 }
             }
             Some(Command::Eval(args)) => {
@@ -1000,11 +1005,11 @@ fn run(config: Config) -> Result<ExitCode> {
                 .insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
             let mut paths = mocap::fit::write_outputs(&out, &fitted)?;
             let scene = fitted.scene_cloud();
-            let sources = mocap::export::ExportSources { scene: scene.as_ref() };
+            let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: None };
             paths.extend(mocap::export::write_exports(
                 &fitted.result,
                 &model,
-                &mocap::export::Format::ALL,
+                &mocap::export::Format::defaults(false),
                 &sources,
                 &out,
             )?);
@@ -1025,7 +1030,7 @@ fn run(config: Config) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Job::Export { result, formats, out, body_model, no_scene } => {
+        Job::Export { result, formats, out, body_model, no_scene, video } => {
             let model = BodyModel::load(&body_model)?;
             let scene_path = result.with_file_name("scene.ply");
             let result = mocap::export::CaptureResult::read(&result)?;
@@ -1035,7 +1040,7 @@ fn run(config: Config) -> Result<ExitCode> {
                     true => None,
                     false => Some(mocap::export::ply::read_ply(&scene_path)?),
                 };
-            let sources = mocap::export::ExportSources { scene: scene.as_ref() };
+            let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: video.as_deref() };
             let written = mocap::export::write_exports(&result, &model, &formats, &sources, &out)?;
             println!("wrote {}", display_paths(&written));
             Ok(ExitCode::SUCCESS)

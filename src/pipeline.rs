@@ -138,14 +138,9 @@ pub fn capture(
 
     let started = Instant::now();
     let scene = fitted.scene_cloud();
-    let sources = crate::export::ExportSources { scene: scene.as_ref() };
-    written.extend(crate::export::write_exports(
-        &fitted.result,
-        &model,
-        &crate::export::Format::ALL,
-        &sources,
-        out,
-    )?);
+    let sources = crate::export::ExportSources { scene: scene.as_ref(), video: Some(video) };
+    let formats = crate::export::Format::defaults(true);
+    written.extend(crate::export::write_exports(&fitted.result, &model, &formats, &sources, out)?);
     stage_seconds.push(("export", started.elapsed().as_secs_f64()));
 
     let people = fitted

@@ -5,12 +5,13 @@
 use glam::DVec3;
 use mocap::body::{BodyParams, Vertices};
 use mocap::export::world::WorldFrame;
-use mocap::export::{Format, write_exports};
+use mocap::export::{ExportError, ExportSources, Format, write_exports};
+use mocap::video::{DecodeOptions, Decoder};
 use ndarray::{Array0, Array1, Array2, Array3};
 use ndarray_npy::NpzReader;
 
 mod common;
-use common::{fitted_result, model, with_gap};
+use common::{fitted_result, fitted_with_video, model, with_gap};
 
 #[test]
 fn capture_npz_poses_the_same_bodies_in_the_world_frame() {
@@ -85,11 +86,103 @@ fn a_result_of_another_body_model_is_refused_before_anything_is_written() {
 }
 
 #[test]
-fn export_formats_not_built_yet_are_named_as_such() {
-    assert_eq!(Format::parse("npz"), Ok(Format::Npz));
-    assert_eq!(Format::parse("glb"), Ok(Format::Glb));
-    assert!(Format::parse("overlay").unwrap_err().contains("not implemented yet"));
-    assert!(Format::parse("fbx").unwrap_err().contains("unknown"));
+fn export_formats_are_parsed_by_name() {
+    for format in Format::ALL {
+        assert_eq!(Format::parse(format.name()), Ok(format));
+    }
+    let unknown = Format::parse("fbx").unwrap_err();
+    assert!(unknown.contains("unknown") && unknown.contains("glb, bvh, npz, topview, overlay"), "{unknown}");
+    assert!(!Format::defaults(false).contains(&Format::Overlay));
+    assert_eq!(Format::defaults(true), Format::ALL.to_vec());
+}
+
+#[test]
+fn the_overlay_draws_every_person_over_their_video_and_the_top_view_their_paths() {
+    let model = model();
+    let dir = tempfile::tempdir().unwrap();
+    let result = fitted_with_video(dir.path(), &model);
+    let video = dir.path().join("video.mp4");
+    let out = dir.path().join("exports");
+    let sources = ExportSources { scene: None, video: Some(&video) };
+    write_exports(&result, &model, &[Format::Overlay, Format::Topview], &sources, &out).unwrap();
+
+    let frames = |path: &std::path::Path| -> Vec<image::RgbImage> {
+        Decoder::open(path, DecodeOptions::new()).unwrap().map(|f| f.unwrap().image).collect()
+    };
+    let (original, overlay) = (frames(&video), frames(&out.join("overlay.mp4")));
+    assert_eq!(overlay.len(), original.len());
+    assert_eq!(overlay[0].dimensions(), original[0].dimensions());
+    let info = mocap::video::probe(&out.join("overlay.mp4")).unwrap();
+    assert!((info.fps - result.fps).abs() < 1e-6);
+
+    let k = &result.intrinsics;
+    let distance = |a: [u8; 3], b: [u8; 3]| {
+        a.iter().zip(b).map(|(x, y)| (*x as f64 - y as f64).powi(2)).sum::<f64>().sqrt()
+    };
+    let mut own_colour_wins = vec![0; result.people.len()];
+    let checked = [0, 11, 23];
+    for t in checked {
+        for (n, person) in result.people.iter().enumerate() {
+            let Ok(i) = person.frames.binary_search(&t) else { continue };
+            let p = person.joints[i][0];
+            let (u, v) = ((k.fx * p[0] / p[2] + k.cx) as u32, (k.fy * p[1] / p[2] + k.cy) as u32);
+            let (before, after) = (original[t].get_pixel(u, v).0, overlay[t].get_pixel(u, v).0);
+            let colour = mocap::export::palette::person_color(person.id);
+            assert!(
+                distance(before, after) > 20.0,
+                "frame {t}: person {} is drawn at their pelvis",
+                person.id
+            );
+            if distance(after, colour) < distance(before, colour) {
+                own_colour_wins[n] += 1;
+            }
+        }
+        // Away from the people and the floor (the top rows: the back wall), the video is as it was.
+        let rows = 8 * original[t].width() as usize * 3;
+        let change: f64 = original[t].as_raw()[..rows]
+            .iter()
+            .zip(&overlay[t].as_raw()[..rows])
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / rows as f64;
+        assert!(change < 4.0, "frame {t}: the top rows changed by {change}");
+    }
+    assert!(
+        own_colour_wins.iter().all(|&w| w * 2 >= checked.len()),
+        "each person mostly in their colour: {own_colour_wins:?}"
+    );
+
+    let topview = image::open(out.join("topview.png")).unwrap().to_rgb8();
+    assert_eq!(topview.dimensions(), mocap::export::topview::SIZE);
+    let layout = mocap::export::topview::Layout::of(&result);
+    let world = WorldFrame::new(result.floor.as_ref());
+    for person in &result.people {
+        let end = world.point(DVec3::from_array(person.joints.last().unwrap()[0]));
+        let (x, y) = layout.pixel(end.x, -end.z);
+        let colour = mocap::export::palette::person_color(person.id);
+        let near = (-6..=6).flat_map(|dy| (-6..=6).map(move |dx| (dx, dy))).any(|(dx, dy)| {
+            let (px, py) = ((x as i64 + dx) as u32, (y as i64 + dy) as u32);
+            px < topview.width()
+                && py < topview.height()
+                && distance(topview.get_pixel(px, py).0, colour) < 40.0
+        });
+        assert!(near, "person {}'s path ends at pixel ({x:.0}, {y:.0}) in their colour", person.id);
+    }
+}
+
+#[test]
+fn an_overlay_without_its_video_or_on_another_video_writes_nothing() {
+    let model = model();
+    let result = fitted_result(&model);
+    let out = tempfile::tempdir().unwrap();
+    let target = out.path().join("exports");
+    let none = write_exports(&result, &model, &Format::ALL, &Default::default(), &target).unwrap_err();
+    assert!(matches!(none, ExportError::NoVideo), "{none}");
+    let other = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/video/square-h264.mp4");
+    let sources = ExportSources { scene: None, video: Some(&other) };
+    let wrong = write_exports(&result, &model, &Format::ALL, &sources, &target).unwrap_err();
+    assert!(wrong.to_string().contains("not the video of this result"), "{wrong}");
+    assert!(!target.exists(), "nothing written");
 }
 
 /// A GLB file taken apart: its JSON document and binary chunk.

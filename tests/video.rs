@@ -269,3 +269,47 @@ fn wrong_input_gives_a_clear_error() {
         Err(VideoError::InvalidOption(_))
     ));
 }
+
+#[test]
+fn encoded_frames_decode_back_at_the_same_size_rate_and_colours() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("out.mp4");
+    let (w, h) = (66u32, 50u32);
+    let frame =
+        |t: u32| RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 3 + t * 4) as u8, (y * 4) as u8, 128]));
+    let mut encoder = video::Encoder::create(&path, w, h, 12.5).unwrap();
+    for t in 0..15 {
+        encoder.push(&frame(t)).unwrap();
+    }
+    encoder.finish().unwrap();
+    let info = video::probe(&path).unwrap();
+    assert_eq!((info.width, info.height, info.codec.as_str()), (w, h, "h264"));
+    assert!((info.fps - 12.5).abs() < 1e-9, "{}", info.fps);
+    let decoded: Vec<RgbImage> =
+        Decoder::open(&path, DecodeOptions::new()).unwrap().map(|f| f.unwrap().image).collect();
+    assert_eq!(decoded.len(), 15);
+    for (t, image) in decoded.iter().enumerate() {
+        let expected = frame(t as u32);
+        let error: f64 = image
+            .as_raw()
+            .iter()
+            .zip(expected.as_raw())
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / image.as_raw().len() as f64;
+        assert!(error < 4.0, "frame {t}: mean error {error}");
+    }
+}
+
+#[test]
+fn the_encoder_refuses_odd_sizes_wrong_frames_and_absurd_rates() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("out.mp4");
+    let odd = video::Encoder::create(&path, 65, 50, 10.0).err().unwrap();
+    assert!(odd.to_string().contains("65x50 is not an even size"), "{odd}");
+    let rate = video::Encoder::create(&path, 64, 50, f64::NAN).err().unwrap();
+    assert!(rate.to_string().contains("not a frame rate"), "{rate}");
+    let mut encoder = video::Encoder::create(&path, 64, 50, 10.0).unwrap();
+    let wrong = encoder.push(&RgbImage::new(32, 50)).unwrap_err();
+    assert!(wrong.to_string().contains("a 32x50 frame in a 64x50 video"), "{wrong}");
+}

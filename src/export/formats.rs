@@ -17,6 +17,10 @@ pub enum Format {
     Bvh,
     /// `capture.npz`: SMPL-style arrays for Python (`export::npz`).
     Npz,
+    /// `topview.png`: everyone's path on the floor from above (`export::topview`).
+    Topview,
+    /// `overlay.mp4`: the bodies drawn over the video (`export::overlay`); needs the video.
+    Overlay,
 }
 
 /// What the exports draw on besides the result.
@@ -24,31 +28,36 @@ pub enum Format {
 pub struct ExportSources<'a> {
     /// The static scene (scene.ply) for motion.glb's points; `None` leaves them out.
     pub scene: Option<&'a PlyCloud>,
+    /// The video the result was made from, for overlay.mp4.
+    pub video: Option<&'a Path>,
 }
 
 impl Format {
     /// Every format, in the order they are written.
-    pub const ALL: [Format; 3] = [Format::Glb, Format::Bvh, Format::Npz];
+    pub const ALL: [Format; 5] = [Format::Glb, Format::Bvh, Format::Npz, Format::Topview, Format::Overlay];
+
+    /// What `mocap VIDEO`, `mocap fit` and the demo write: everything, the overlay only when the
+    /// video is at hand.
+    pub fn defaults(video_known: bool) -> Vec<Format> {
+        Self::ALL.into_iter().filter(|f| video_known || *f != Format::Overlay).collect()
+    }
 
     pub fn name(self) -> &'static str {
         match self {
             Self::Glb => "glb",
             Self::Bvh => "bvh",
             Self::Npz => "npz",
+            Self::Topview => "topview",
+            Self::Overlay => "overlay",
         }
     }
 
     pub fn parse(name: &str) -> Result<Self, String> {
         let available = Self::ALL.map(Self::name).join(", ");
-        match name {
-            "overlay" | "topview" => {
-                Err(format!("export format {name:?} is not implemented yet; available: {available}"))
-            }
-            _ => Self::ALL
-                .into_iter()
-                .find(|f| f.name() == name)
-                .ok_or_else(|| format!("unknown export format {name:?}; available: {available}")),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|f| f.name() == name)
+            .ok_or_else(|| format!("unknown export format {name:?}; available: {available}"))
     }
 
     /// The files this format makes of `result`.
@@ -57,12 +66,15 @@ impl Format {
             Self::Glb => vec!["motion.glb".into()],
             Self::Bvh => result.people.iter().map(|p| super::bvh::bvh_file_name(p.id)).collect(),
             Self::Npz => vec!["capture.npz".into()],
+            Self::Topview => vec!["topview.png".into()],
+            Self::Overlay => vec!["overlay.mp4".into()],
         }
     }
 }
 
 /// Writes `formats` of `result` into `out` (created when missing) and returns the paths. The
-/// result must have been made with `model` (same sha256).
+/// result must have been made with `model` (same sha256) and the overlay's video must be the
+/// result's (size, frame count, frame rate): both are checked before anything is written.
 pub fn write_exports(
     result: &CaptureResult,
     model: &BodyModel,
@@ -75,6 +87,9 @@ pub fn write_exports(
             result: result.body_model.name.clone(),
             given: model.name.clone(),
         });
+    }
+    if formats.contains(&Format::Overlay) {
+        super::overlay::check_video(result, sources.video.ok_or(ExportError::NoVideo)?)?;
     }
     std::fs::create_dir_all(out).map_err(|source| ExportError::Write { path: out.to_owned(), source })?;
     let staging = out.join(format!(".mocap-export.{}", std::process::id()));
@@ -94,6 +109,13 @@ pub fn write_exports(
                     }
                 }
                 Format::Npz => super::npz::write_npz(&staging.join("capture.npz"), result, model)?,
+                Format::Topview => {
+                    super::topview::write_topview(&staging.join("topview.png"), result, model)?
+                }
+                Format::Overlay => {
+                    let video = sources.video.ok_or(ExportError::NoVideo)?;
+                    super::overlay::write_overlay(&staging.join("overlay.mp4"), result, model, video)?
+                }
             }
             names.extend(format.file_names(result));
         }

@@ -6,14 +6,16 @@ pub mod floor_patch;
 mod formats;
 pub mod glb;
 pub mod npz;
+pub mod overlay;
 pub mod palette;
 pub mod ply;
 mod result;
+pub mod topview;
 pub mod world;
 
 pub use formats::{ExportSources, Format, write_exports};
 
-pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError};
+pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError, SourceFrames};
 
 /// Why an export could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -28,4 +30,13 @@ pub enum ExportError {
         "the result was made with body model {result:?}, not the {given:?} given (sha256 differs): pass --body-model with the result's model"
     )]
     BodyModel { result: String, given: String },
+    #[error("the overlay needs the video the result was made from: pass --video")]
+    NoVideo,
+    #[error("{}: not the video of this result: {why}", video.display())]
+    VideoMismatch { video: std::path::PathBuf, why: String },
+    #[error(transparent)]
+    Video {
+        #[from]
+        source: crate::video::VideoError,
+    },
 }

@@ -51,6 +51,10 @@ pub struct CaptureResult {
     /// the image centre).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub image_size: Option<[u32; 2]>,
+    /// Which video frames the result's frames are: frame t is video frame start + t·stride (the
+    /// cache's `--frames` and `--stride`). Absent for caches that do not come from a video.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_frames: Option<SourceFrames>,
     /// The floor n·X + offset = 0 in the camera frame (n the upward unit normal; DESIGN §3.3):
     /// from the scene cloud with depth, from the people's planted feet without. `None` when
     /// neither found one.
@@ -63,6 +67,13 @@ pub struct CaptureResult {
     pub provenance: serde_json::Map<String, serde_json::Value>,
     #[serde(default)]
     pub timings: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Where a result's frames lie in its video.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SourceFrames {
+    pub start: usize,
+    pub stride: usize,
 }
 
 /// A plane in the camera frame, metres.
@@ -110,6 +121,7 @@ impl CaptureResult {
             people: Vec::new(),
             frames: Vec::new(),
             image_size: None,
+            source_frames: None,
             floor: None,
             energy: Default::default(),
             provenance: Default::default(),

@@ -178,6 +178,7 @@ pub fn fit_with_progress(
     }
     let mut result = CaptureResult::new(obs.meta.fps, k, &model.name, &model.sha256);
     result.image_size = Some([obs.meta.width, obs.meta.height]);
+    result.source_frames = source_frames(obs);
     result.provenance.insert("regressor_betas_used".into(), serde_json::json!(use_betas));
     let mut solved: Vec<optimize::SolvedPerson> = Vec::new();
     let mut ranges: Option<Vec<(f64, f64)>> = None;
@@ -346,6 +347,12 @@ fn write_energy_log(path: &Path, solution: &optimize::Solution) -> std::io::Resu
     })
 }
 
+/// Which video frames the cache holds, as perception recorded it (`None` for synthetic caches).
+fn source_frames(obs: &Observations) -> Option<crate::export::SourceFrames> {
+    let frames = obs.meta.extra.get("perception")?.get("source_frames")?;
+    serde_json::from_value(frames.clone()).ok().filter(|f: &crate::export::SourceFrames| f.stride >= 1)
+}
+
 /// Writes `result.json` and, when there is a scene, `scene.ply` (coloured by height, as the
 /// cache has no colours) into `dir` (created if needed); each file appears whole or not at all.
 /// Returns the paths written.
@@ -393,6 +400,7 @@ impl Fitted {
     pub fn nobody(obs: &Observations, model: &BodyModel, why: &str) -> Self {
         let mut result = CaptureResult::new(obs.meta.fps, camera(obs), &model.name, &model.sha256);
         result.image_size = Some([obs.meta.width, obs.meta.height]);
+        result.source_frames = source_frames(obs);
         result.provenance.insert("people".into(), serde_json::json!(why));
         Self { result, scene: None }
     }

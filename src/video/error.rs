@@ -57,6 +57,14 @@ pub enum VideoError {
 
     #[error("invalid decode option: {0}")]
     InvalidOption(String),
+
+    #[error("{}: cannot encode the video: {what}", path.display())]
+    Encode {
+        path: PathBuf,
+        what: String,
+        #[source]
+        source: Option<ffmpeg_next::Error>,
+    },
 }
 
 impl VideoError {

@@ -1,5 +1,5 @@
-//! Video input: probing a file, streaming its frames as RGB8 images, and the camera intrinsics
-//! that go with them.
+//! Video input and output: probing a file, streaming its frames as RGB8 images, the camera
+//! intrinsics that go with them, and encoding RGB8 frames as H.264 (the overlay video).
 //!
 //! Frames are decoded lazily by [`Decoder`], an iterator that holds only what FFmpeg's decoder
 //! needs, so a long video never sits in memory. Every frame is delivered upright: a display
@@ -8,11 +8,13 @@
 
 mod camera;
 mod decode;
+mod encode;
 mod error;
 mod probe;
 
 pub use camera::{Intrinsics, IntrinsicsSource, IntrinsicsSpec};
 pub use decode::{DecodeOptions, Decoder, Frame, FrameRange, WorkingSize};
+pub use encode::Encoder;
 pub use error::VideoError;
 pub use probe::{FrameCountSource, StreamInfo, StreamKind, VideoInfo, probe};
 

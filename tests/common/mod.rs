@@ -1,3 +1,4 @@
+#![allow(dead_code)] // each test binary uses its own part of these helpers
 //! What several integration tests build on: the open body model and a short fitted capture.
 
 use std::path::Path;
@@ -16,8 +17,18 @@ pub fn model() -> BodyModel {
 /// A short fit of the family scene (with depth, so it has a floor from the scene cloud).
 pub fn fitted_result(model: &BodyModel) -> CaptureResult {
     let dir = tempfile::tempdir().unwrap();
-    synthesize(dir.path(), &SynthConfig { frames: 24, ..SynthConfig::default() }, model).unwrap();
-    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    fitted_in(dir.path(), model, false)
+}
+
+/// The same fit with the scene's video, which stays in `dir` (video.mp4).
+pub fn fitted_with_video(dir: &Path, model: &BodyModel) -> CaptureResult {
+    fitted_in(dir, model, true)
+}
+
+fn fitted_in(dir: &Path, model: &BodyModel, video: bool) -> CaptureResult {
+    let config = SynthConfig { frames: 24, video, ..SynthConfig::default() };
+    synthesize(dir, &config, model).unwrap();
+    let obs = read_cache(&dir.join("obs")).unwrap();
     let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
     let mut config = FitConfig::default();
     config.optimize.iterations = 20;
