@@ -1373,8 +1373,17 @@ fn synth(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosi
     Ok(summary)
 }
 
+/// "DIR: a, b, c" when the files share a directory (as a run's outputs do), else the paths.
 fn display_paths(paths: &[PathBuf]) -> String {
-    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" and ")
+    let parent = paths.first().and_then(|p| p.parent());
+    match parent.filter(|dir| paths.len() > 1 && paths.iter().all(|p| p.parent() == Some(*dir))) {
+        Some(dir) => {
+            let names: Vec<String> =
+                paths.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).collect();
+            format!("{}: {}", dir.display(), names.join(", "))
+        }
+        None => paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+    }
 }
 
 /// `mocap bench fit`: every scene × seed × variant, a row printed as each finishes, the table at
@@ -1443,7 +1452,14 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
         let started = Instant::now();
         let config = mocap::fit::FitConfig { method, ..Default::default() };
         let fitted = mocap::fit::fit(&obs, &tracks, &model, &config)?;
-        let paths = mocap::fit::write_outputs(&out.join(name), &fitted)?;
+        let mut paths = mocap::fit::write_outputs(&out.join(name), &fitted)?;
+        if method == mocap::fit::Method::Full {
+            // The exports of the full fit, the overlay drawn on the demo's own video.
+            let scene = fitted.scene_cloud();
+            let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: Some(video) };
+            let formats = mocap::export::Format::defaults(true);
+            paths.extend(mocap::export::write_exports(&fitted.result, &model, &formats, &sources, &out.join(name))?);
+        }
         println!(
             "{name} fit written to {} in {:.1} s",
             display_paths(&paths),

@@ -1,9 +1,10 @@
-//! `mocap VIDEO`: the stages chained, perceive → associate → fit, with the observation cache
-//! reused when nothing it was made from has changed.
+//! `mocap VIDEO`: the stages chained, perceive → associate → fit → export, with the observation
+//! cache reused when nothing it was made from has changed.
 //!
 //! ```text
 //! OUT/obs/       the observation cache (kept: a second run with the same inputs starts at the fit)
-//! OUT/result.json, OUT/scene.ply, OUT/capture.npz (and the other exports as they land)
+//! OUT/result.json, OUT/scene.ply
+//! OUT/motion.glb, OUT/person_<id>.bvh, OUT/capture.npz, OUT/topview.png, OUT/overlay.mp4
 //! ```
 //!
 //! Whether the cache can be reused is decided by a key recorded in its meta.json: a SHA-256 over
