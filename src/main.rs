@@ -1378,8 +1378,11 @@ fn display_paths(paths: &[PathBuf]) -> String {
     let parent = paths.first().and_then(|p| p.parent());
     match parent.filter(|dir| paths.len() > 1 && paths.iter().all(|p| p.parent() == Some(*dir))) {
         Some(dir) => {
-            let names: Vec<String> =
-                paths.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).collect();
+            let names: Vec<String> = paths
+                .iter()
+                .filter_map(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .collect();
             format!("{}: {}", dir.display(), names.join(", "))
         }
         None => paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
@@ -1458,7 +1461,13 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
             let scene = fitted.scene_cloud();
             let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: Some(video) };
             let formats = mocap::export::Format::defaults(true);
-            paths.extend(mocap::export::write_exports(&fitted.result, &model, &formats, &sources, &out.join(name))?);
+            paths.extend(mocap::export::write_exports(
+                &fitted.result,
+                &model,
+                &formats,
+                &sources,
+                &out.join(name),
+            )?);
         }
         println!(
             "{name} fit written to {} in {:.1} s",

@@ -139,8 +139,10 @@ pub fn capture(
 
     let started = Instant::now();
     let scene = fitted.scene_cloud();
-    let sources = crate::export::ExportSources { scene: scene.as_ref(), video: Some(video) };
-    let formats = crate::export::Format::defaults(true);
+    // Nobody to draw: no overlay (the result has no frames to lay over the video).
+    let overlay = !fitted.result.people.is_empty();
+    let sources = crate::export::ExportSources { scene: scene.as_ref(), video: overlay.then_some(video) };
+    let formats = crate::export::Format::defaults(overlay);
     written.extend(crate::export::write_exports(&fitted.result, &model, &formats, &sources, out)?);
     stage_seconds.push(("export", started.elapsed().as_secs_f64()));
 

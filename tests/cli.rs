@@ -173,6 +173,9 @@ fn a_video_with_nobody_in_it_runs_the_default_models_and_says_so() {
     assert!(result.people.is_empty());
     assert!(result.provenance["people"].as_str().unwrap().contains("no person"));
     assert!(out.join("obs/meta.json").is_file(), "the observations are kept");
+    // The exports of nobody: the camera in motion.glb and the top view, no overlay to draw.
+    assert!(out.join("motion.glb").is_file() && out.join("topview.png").is_file());
+    assert!(!out.join("overlay.mp4").exists());
 }
 
 #[test]
@@ -275,7 +278,15 @@ fn demo_runs_on_a_fresh_checkout() {
     assert!(text.contains("observations"), "{text}");
     assert!(out.join("video.mp4").is_file());
     // The full fit's exports, the overlay on the demo's own video among them.
-    for file in ["result.json", "scene.ply", "motion.glb", "person_0.bvh", "capture.npz", "topview.png", "overlay.mp4"] {
+    for file in [
+        "result.json",
+        "scene.ply",
+        "motion.glb",
+        "person_0.bvh",
+        "capture.npz",
+        "topview.png",
+        "overlay.mp4",
+    ] {
         assert!(out.join("full").join(file).is_file(), "demo/full/{file}: {text}");
     }
 }
@@ -433,7 +444,11 @@ fn export_names_unknown_formats_and_what_is_missing() {
     let missing = dir.path().join("result.json");
     assert_fails(&mocap(&["export", missing.to_str().unwrap()]), 1, "no such file");
     std::fs::write(&missing, "{}").unwrap();
-    assert_fails(&mocap(&["export", missing.to_str().unwrap(), "--to", "npz,fbx"]), 2, "unknown export format");
+    assert_fails(
+        &mocap(&["export", missing.to_str().unwrap(), "--to", "npz,fbx"]),
+        2,
+        "unknown export format",
+    );
     assert_fails(&mocap(&["export", missing.to_str().unwrap()]), 1, "not a mocap result");
 }
 
@@ -442,16 +457,28 @@ fn export_writes_every_format_from_a_fit_and_refuses_a_foreign_video_before_writ
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
     let s = scene.to_str().unwrap();
-    assert!(mocap(&["synth", "-q", "--out", s, "--frames", "12", "--size", "320x180", "--video"]).status.success());
+    assert!(
+        mocap(&["synth", "-q", "--out", s, "--frames", "12", "--size", "320x180", "--video"])
+            .status
+            .success()
+    );
     let fit = dir.path().join("fit");
-    let run = mocap(&["fit", scene.join("obs").to_str().unwrap(), "--out", fit.to_str().unwrap(), "--iterations", "5"]);
+    let run = mocap(&[
+        "fit",
+        scene.join("obs").to_str().unwrap(),
+        "--out",
+        fit.to_str().unwrap(),
+        "--iterations",
+        "5",
+    ]);
     assert!(run.status.success(), "{}", stderr(&run));
     let result = fit.join("result.json");
     let result = result.to_str().unwrap();
     let out = dir.path().join("exports");
     let o = out.to_str().unwrap();
     let foreign = fixture("square-h264.mp4");
-    let refused = mocap(&["export", result, "--to", "glb,overlay", "--video", foreign.to_str().unwrap(), "--out", o]);
+    let refused =
+        mocap(&["export", result, "--to", "glb,overlay", "--video", foreign.to_str().unwrap(), "--out", o]);
     assert_fails(&refused, 1, "not the video of this result");
     assert!(!out.exists(), "nothing written when the video is wrong");
     assert_fails(&mocap(&["export", result, "--to", "overlay", "--out", o]), 1, "pass --video");
@@ -459,8 +486,10 @@ fn export_writes_every_format_from_a_fit_and_refuses_a_foreign_video_before_writ
     let all = "glb,bvh,npz,topview,overlay";
     let run = mocap(&["export", result, "--to", all, "--video", video.to_str().unwrap(), "--out", o]);
     assert!(run.status.success(), "{}", stderr(&run));
-    let mut files: Vec<String> =
-        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     files.sort();
     let people = mocap::export::CaptureResult::read(&fit.join("result.json")).unwrap().people.len();
     assert_eq!(files.len(), 4 + people, "{files:?}");
