@@ -1,6 +1,11 @@
 //! Files that appear whole or not at all: written to a hidden sibling, flushed to disk, then
 //! renamed over the target (atomic on one file system). A failed or interrupted write leaves the
 //! previous file, if any, untouched and no partial file behind.
+//!
+//! A run's outputs as a set ([`Staging`]): every file is written into a hidden directory beside
+//! them and renamed into place only once all are written, so a failure leaves the previous run's
+//! outputs as they were. Temporaries of a run that was killed (its process gone) are removed by
+//! the next run into the same directory ([`remove_stale_temporaries`]).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -34,9 +39,134 @@ pub fn write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_with(path, |out| out.write_all(bytes))
 }
 
+/// A hidden directory `<out>/.mocap-staging.<pid>` that a run's files are written into before
+/// they are published together; removed when dropped.
+pub struct Staging {
+    out: PathBuf,
+    dir: PathBuf,
+}
+
+impl Staging {
+    /// Creates `out` (if missing) and the staging directory in it, first removing what killed
+    /// runs left there.
+    pub fn new(out: &Path) -> std::io::Result<Self> {
+        std::fs::create_dir_all(out)?;
+        remove_stale_temporaries(out);
+        let dir = out.join(format!(".mocap-staging.{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir(&dir)?;
+        Ok(Self { out: out.to_owned(), dir })
+    }
+
+    /// Where a file to publish as `name` is written.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Moves the staged `names` into the output directory and returns their final paths.
+    pub fn publish(self, names: &[String]) -> Result<Vec<PathBuf>, (PathBuf, std::io::Error)> {
+        names
+            .iter()
+            .map(|name| {
+                let target = self.out.join(name);
+                std::fs::rename(self.dir.join(name), &target)
+                    .map(|()| target.clone())
+                    .map_err(|e| (target, e))
+            })
+            .collect()
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Removes from `dir` the temporaries of mocap processes that no longer run: staging
+/// directories, `.NAME.<pid>.partial` files, and perception's `.NAME.partial-<pid>` and
+/// `.NAME.old-<pid>` directories. Those of running processes (this one included) are kept.
+pub fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = temporary_owner(&name) else { continue };
+        if Path::new(&format!("/proc/{pid}")).exists() {
+            continue;
+        }
+        let path = entry.path();
+        let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+    }
+}
+
+/// The process id in the name of one of mocap's temporaries, if it is one.
+fn temporary_owner(name: &str) -> Option<u32> {
+    if !name.starts_with('.') {
+        return None;
+    }
+    let digits = |s: &str| s.parse::<u32>().ok();
+    if let Some(pid) = name.strip_prefix(".mocap-staging.").and_then(digits) {
+        return Some(pid);
+    }
+    if let Some(rest) = name.strip_suffix(".partial") {
+        return rest.rsplit_once('.').and_then(|(_, pid)| digits(pid));
+    }
+    ["partial-", "old-"].iter().find_map(|tag| {
+        name.rsplit_once(tag).filter(|(head, _)| head.ends_with('.')).and_then(|(_, pid)| digits(pid))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_staged_set_is_published_together_and_leaves_no_staging_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.txt"), b"old").unwrap();
+        let staging = Staging::new(dir.path()).unwrap();
+        std::fs::write(staging.path("a.txt"), b"new").unwrap();
+        std::fs::write(staging.path("b.txt"), b"new").unwrap();
+        let published = staging.publish(&["a.txt".into(), "b.txt".into()]).unwrap();
+        assert_eq!(published, vec![dir.path().join("a.txt"), dir.path().join("b.txt")]);
+        assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"new");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "no staging directory left");
+        // A set abandoned half-way (dropped) leaves the old files.
+        let staging = Staging::new(dir.path()).unwrap();
+        std::fs::write(staging.path("a.txt"), b"newer").unwrap();
+        drop(staging);
+        assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"new");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        // pid 4194304 is past Linux's largest (2^22): never a running process.
+        let dead = 4_194_304u32;
+        let live = std::process::id();
+        for name in [
+            format!(".mocap-staging.{dead}"),
+            format!(".obs.partial-{dead}"),
+            format!(".obs.old-{dead}"),
+            format!(".mocap-staging.{live}"),
+        ] {
+            std::fs::create_dir(dir.path().join(name)).unwrap();
+        }
+        std::fs::write(dir.path().join(format!(".scene.ply.{dead}.partial")), b"x").unwrap();
+        std::fs::write(dir.path().join("result.json"), b"{}").unwrap();
+        std::fs::write(dir.path().join(".hidden-but-not-ours"), b"x").unwrap();
+        remove_stale_temporaries(dir.path());
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            vec![".hidden-but-not-ours".to_string(), format!(".mocap-staging.{live}"), "result.json".into()]
+        );
+    }
 
     #[test]
     fn a_failed_write_keeps_the_old_file_and_leaves_nothing_behind() {

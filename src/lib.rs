@@ -23,6 +23,7 @@ pub mod eval;
 pub mod export;
 pub mod filter;
 pub mod fit;
+pub mod limits;
 pub mod observe;
 pub mod perceive;
 pub mod pipeline;

@@ -243,8 +243,8 @@ struct RuntimeArgs {
     /// Where the models run; gpu uses CUDA when the library has it, else falls back with a warning.
     #[arg(long, value_enum, default_value = "cpu")]
     device: DeviceArg,
-    /// ONNX Runtime intra-op threads (default: its own choice).
-    #[arg(long, value_name = "N")]
+    /// ONNX Runtime intra-op threads (default: the cores shared among the models), 1 to 256.
+    #[arg(long, value_name = "N", value_parser = parse_threads)]
     threads: Option<usize>,
 }
 
@@ -414,10 +414,20 @@ struct BenchFitArgs {
     start_scale: f64,
 }
 
+fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=mocap::limits::MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("expected a number of threads from 1 to {}, got {s:?}", mocap::limits::MAX_THREADS)),
+    }
+}
+
 fn parse_focal(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(f) if f.is_finite() && f > 0.0 => Ok(f),
-        _ => Err(format!("expected a positive number of pixels, got {s:?}")),
+        Ok(f) if f.is_finite() && f > 0.0 && f <= mocap::video::Intrinsics::MAX_PIXELS => Ok(f),
+        _ => Err(format!(
+            "expected a positive number of pixels up to {:e}, got {s:?}",
+            mocap::video::Intrinsics::MAX_PIXELS
+        )),
     }
 }
 
@@ -694,8 +704,12 @@ impl Config {
                 if args.seeds.is_empty() || args.frames < 2 {
                     bail!(UsageError("mocap bench fit needs a seed and at least 2 frames".into()));
                 }
-                if !(args.start_scale.is_finite() && args.start_scale > 0.0) {
-                    bail!(UsageError(format!("--start-scale {} is not a positive number", args.start_scale)));
+                // A start far from any body's size (1e300) once wrote a row of NaN.
+                if !(args.start_scale.is_finite() && args.start_scale > 0.0 && args.start_scale <= 10.0) {
+                    bail!(UsageError(format!(
+                        "--start-scale {} is not a positive number up to 10 (a size relative to the truth's)",
+                        args.start_scale
+                    )));
                 }
                 let config = mocap::eval::bench::BenchConfig {
                     scenes: args.scenes,
@@ -985,6 +999,7 @@ fn run(config: Config) -> Result<ExitCode> {
         Job::Fit { observations, out, body_model, config } => {
             let model = BodyModel::load(&body_model)?;
             let obs = mocap::observe::read_cache(&observations)?;
+            mocap::fit::check_outputs(&out, &config)?;
             let started = Instant::now();
             let tracks = mocap::associate::associate(
                 &obs,
@@ -1003,16 +1018,7 @@ fn run(config: Config) -> Result<ExitCode> {
                 .result
                 .timings
                 .insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
-            let mut paths = mocap::fit::write_outputs(&out, &fitted)?;
-            let scene = fitted.scene_cloud();
-            let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: None };
-            paths.extend(mocap::export::write_exports(
-                &fitted.result,
-                &model,
-                &mocap::export::Format::defaults(false),
-                &sources,
-                &out,
-            )?);
+            let paths = mocap::pipeline::write_run(&out, &fitted, &model, None)?;
             let result = &fitted.result;
             if verbosity != Verbosity::Quiet {
                 eprintln!(
@@ -1455,20 +1461,13 @@ fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosit
         let started = Instant::now();
         let config = mocap::fit::FitConfig { method, ..Default::default() };
         let fitted = mocap::fit::fit(&obs, &tracks, &model, &config)?;
-        let mut paths = mocap::fit::write_outputs(&out.join(name), &fitted)?;
-        if method == mocap::fit::Method::Full {
-            // The exports of the full fit, the overlay drawn on the demo's own video.
-            let scene = fitted.scene_cloud();
-            let sources = mocap::export::ExportSources { scene: scene.as_ref(), video: Some(video) };
-            let formats = mocap::export::Format::defaults(true);
-            paths.extend(mocap::export::write_exports(
-                &fitted.result,
-                &model,
-                &formats,
-                &sources,
-                &out.join(name),
-            )?);
-        }
+        // The full fit with every export, the overlay drawn on the demo's own video.
+        let paths = match method {
+            mocap::fit::Method::Full => {
+                mocap::pipeline::write_run(&out.join(name), &fitted, &model, Some(video))?
+            }
+            mocap::fit::Method::Baseline => mocap::fit::write_outputs(&out.join(name), &fitted)?,
+        };
         println!(
             "{name} fit written to {} in {:.1} s",
             display_paths(&paths),

@@ -20,7 +20,7 @@ use sha2::{Digest, Sha256};
 
 use crate::associate::{AssociateConfig, AssociateError, Tracks, associate};
 use crate::body::{BodyError, BodyModel};
-use crate::fit::{FitConfig, FitError, Fitted, fit_with_progress, optimize::Progress, write_outputs};
+use crate::fit::{FitConfig, FitError, Fitted, fit_with_progress, optimize::Progress};
 use crate::observe::{CacheError, META_FILE, read_cache};
 use crate::perceive::{Manifest, PerceiveConfig, PerceiveError, PerceiveSummary, perceive};
 
@@ -89,6 +89,42 @@ impl fmt::Display for CaptureReport {
     }
 }
 
+/// The files a run writes beside its result: `result.json`, `scene.ply` and every export.
+const RUN_OUTPUTS: [&str; 6] =
+    ["result.json", "scene.ply", "motion.glb", "capture.npz", "topview.png", "overlay.mp4"];
+
+/// Writes a fit's result, scene and default exports (the overlay when `video` is the result's and
+/// someone is in it) into `out` as one set: all are written into a hidden directory first and
+/// moved into place together, so a failure leaves the previous run's files as they were. Files of
+/// an earlier run that this one does not make (a scene, an overlay, another person's BVH) are
+/// removed, so nothing stale sits beside the new result.
+pub fn write_run(
+    out: &Path,
+    fitted: &Fitted,
+    model: &BodyModel,
+    video: Option<&Path>,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    use crate::export::{ExportSources, Format};
+    // Nobody to draw: no overlay (the result has no frames to lay over the video).
+    let video = video.filter(|_| !fitted.result.people.is_empty());
+    let scene = fitted.scene_cloud();
+    let sources = ExportSources { scene: scene.as_ref(), video };
+    let formats = Format::defaults(video.is_some());
+    crate::export::check_exports(&fitted.result, model, &formats, &sources)?;
+    let write = |source| crate::export::ResultError::Write { path: out.to_owned(), source };
+    let staging = crate::atomic::Staging::new(out).map_err(|e| FitError::from(write(e)))?;
+    let mut names = crate::fit::write_outputs_into(&staging, fitted)?;
+    names.extend(crate::export::write_exports_into(&staging, &fitted.result, model, &formats, &sources)?);
+    let written = staging
+        .publish(&names)
+        .map_err(|(path, source)| FitError::from(crate::export::ResultError::Write { path, source }))?;
+    for stale in RUN_OUTPUTS.iter().filter(|n| !names.iter().any(|m| m == *n)) {
+        let _ = std::fs::remove_file(out.join(stale));
+    }
+    crate::export::remove_other_bvh(out, &[Format::Bvh], &names);
+    Ok(written)
+}
+
 /// Runs the whole capture of `video` into `out`. `progress` sees the fit's iterations.
 pub fn capture(
     video: &Path,
@@ -99,6 +135,8 @@ pub fn capture(
     progress: Option<Progress<'_>>,
 ) -> Result<CaptureReport, PipelineError> {
     let model = BodyModel::load(body_model)?;
+    // An output that cannot be written fails now, not after perception and the fit.
+    crate::fit::check_outputs(out, &config.fit)?;
     let obs_dir = out.join("obs");
     let key = inputs_key(video, manifest, &config.perceive)?;
     let mut stage_seconds = Vec::new();
@@ -134,16 +172,10 @@ pub fn capture(
         Some(tracks) => fit_with_progress(&obs, tracks, &model, &config.fit, progress)?,
         None => Fitted::nobody(&obs, &model, nobody_reason(tracks.as_ref())),
     };
-    let mut written = write_outputs(out, &fitted)?;
     stage_seconds.push(("fit", started.elapsed().as_secs_f64()));
 
     let started = Instant::now();
-    let scene = fitted.scene_cloud();
-    // Nobody to draw: no overlay (the result has no frames to lay over the video).
-    let overlay = !fitted.result.people.is_empty();
-    let sources = crate::export::ExportSources { scene: scene.as_ref(), video: overlay.then_some(video) };
-    let formats = crate::export::Format::defaults(overlay);
-    written.extend(crate::export::write_exports(&fitted.result, &model, &formats, &sources, out)?);
+    let written = write_run(out, &fitted, &model, Some(video))?;
     stage_seconds.push(("export", started.elapsed().as_secs_f64()));
 
     let people = fitted

@@ -122,6 +122,10 @@ fn bad_flags_are_usage_errors() {
         vec!["info", "--verify", "--frames", "9:3", video],
         vec!["info", "--verify", "--stride", "0", video],
         vec!["info", "--verify", "--size", "0x5", video],
+        // Once a panic in FFmpeg's bindings (exit 101), and a NaN result with exit 0.
+        vec!["info", "--verify", "--size", "20000x20000", video],
+        vec!["info", "--focal", "1e308", video],
+        vec!["info", "--intrinsics", "1e308,1e308,10,10", video],
         vec!["frobnicate"],
         vec!["--focal", "100", "info", video],
     ] {
@@ -131,7 +135,38 @@ fn bad_flags_are_usage_errors() {
         assert!(stderr(&out).contains("error"), "{args:?}: {}", stderr(&out));
     }
     assert_fails(&mocap(&["info", "--verify", "--scale", "nan", video]), 2, "scale");
+    // Once minutes of thread start-up, or "std::bad_alloc".
+    for threads in ["2000", "99999999999", "0"] {
+        // clap's own usage error (with its "try --help" lines).
+        let run = mocap(&["perceive", video, "--out", "x", "--threads", threads]);
+        assert_eq!(run.status.code(), Some(2), "--threads {threads}");
+        assert!(stderr(&run).contains("from 1 to 256"), "{}", stderr(&run));
+    }
+    // Once an abort out of memory; once exit 1 and an empty directory left behind.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scene");
+    let o = out.to_str().unwrap();
+    assert_fails(&mocap(&["synth", "--out", o, "--frames", "99999999999"]), 2, "would need about");
+    assert_fails(&mocap(&["synth", "--out", o, "--size", "63x35", "--video"]), 2, "must be even");
+    assert!(!out.exists(), "nothing created for a refused synth");
     assert_fails(&mocap(&["--quiet", "-v", "info", video]), 2, "contradict");
+}
+
+#[test]
+fn perception_errors_are_said_once() {
+    // Once "X: cannot open as a video: X: cannot open as a video".
+    let dir = tempfile::tempdir().unwrap();
+    let video = fixture("not-a-video.mp4");
+    for args in [
+        vec!["perceive", video.to_str().unwrap(), "--out", dir.path().join("obs").to_str().unwrap()],
+        vec![video.to_str().unwrap(), "--out", dir.path().join("run").to_str().unwrap()],
+    ] {
+        let run = mocap(&args);
+        assert_eq!(run.status.code(), Some(1), "{args:?}");
+        let text = stderr(&run);
+        assert_eq!(text.matches("cannot open as a video").count(), 1, "{args:?}: {text}");
+        assert_eq!(text.lines().count(), 1, "one line: {text}");
+    }
 }
 
 #[test]
@@ -155,6 +190,7 @@ fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
+    assert_fails(&mocap(&["bench", "fit", "--start-scale", "1e300"]), 2, "not a positive number up to 10");
     assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "0.01"]), 2, "not a camera height");
 }
 
@@ -436,6 +472,72 @@ fn fit_takes_its_shape_start_from_the_command_line() {
     let bad = mocap(&["fit", obs.to_str().unwrap(), "--out", "x", "--regressor-betas", "maybe"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values: auto, use, ignore"));
+}
+
+#[test]
+fn an_unwritable_output_fails_before_the_optimisation() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    assert!(
+        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
+            .status
+            .success()
+    );
+    // /proc refuses new directories even to root. The energy log is written during the fit: a
+    // fit that ran before failing would have left it.
+    let log = dir.path().join("energies.csv");
+    let obs = scene.join("obs");
+    let run =
+        mocap(&["fit", obs.to_str().unwrap(), "--out", "/proc/mocap-out", "--log", log.to_str().unwrap()]);
+    assert_fails(&run, 1, "/proc/mocap-out");
+    assert!(!log.exists(), "nothing was fitted");
+    let run = mocap(&[
+        "fit",
+        obs.to_str().unwrap(),
+        "--out",
+        dir.path().join("fit").to_str().unwrap(),
+        "--log",
+        "/proc/x.csv",
+    ]);
+    assert_fails(&run, 1, "energy log");
+    assert!(!dir.path().join("fit/result.json").exists());
+}
+
+#[test]
+fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    assert!(
+        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
+            .status
+            .success()
+    );
+    let out = dir.path().join("fit");
+    // What an earlier run with more people and a video left, and what a killed one left.
+    std::fs::create_dir_all(&out).unwrap();
+    for stale in ["person_7.bvh", "overlay.mp4", ".scene.ply.4194304.partial"] {
+        std::fs::write(out.join(stale), b"old").unwrap();
+    }
+    std::fs::create_dir(out.join(".mocap-staging.4194304")).unwrap();
+    let obs = scene.join("obs");
+    let run = mocap(&["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iterations", "3"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let expected = [
+        "capture.npz",
+        "motion.glb",
+        "person_0.bvh",
+        "person_1.bvh",
+        "person_2.bvh",
+        "result.json",
+        "scene.ply",
+        "topview.png",
+    ];
+    assert_eq!(files, expected.map(String::from).to_vec());
 }
 
 #[test]

@@ -287,6 +287,14 @@ fn invalid_meta_fields() {
     assert!(matches!(error, CacheError::InvalidMeta { field: "keypoints", .. }), "{error}");
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["intrinsics"]["fx"] = json!(0.0)));
     assert!(matches!(error, CacheError::InvalidMeta { field: "intrinsics", .. }), "{error}");
+    // A focal of 1e308 once fitted into a result.json of nulls with exit 0.
+    let error = damaged(|p| {
+        edit_json(&p.join("meta.json"), |m| {
+            m["intrinsics"]["fx"] = json!(1e308);
+            m["intrinsics"]["fy"] = json!(1e308);
+        })
+    });
+    assert!(matches!(error, CacheError::InvalidMeta { field: "intrinsics", .. }), "{error}");
     let error =
         damaged(|p| edit_json(&p.join("meta.json"), |m| m["models"]["pose2d"]["sha256"] = json!("xyz")));
     assert!(matches!(error, CacheError::InvalidMeta { field: "models", .. }), "{error}");
@@ -481,6 +489,24 @@ fn truncated_npy() {
     assert!(matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("truncated")), "{error}");
     let error = damaged(|p| fs::write(p.join("masks.npy"), b"not numpy").unwrap());
     assert!(matches!(error, CacheError::BadArray { .. }), "{error}");
+}
+
+#[test]
+fn a_small_npy_whose_header_claims_terabytes_is_refused_before_allocating() {
+    // 1 KB on disk, (20, 10⁶, 10⁶) float32 in its header: 80 TB if believed.
+    let error = damaged(|p| {
+        let dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (20, 1000000, 1000000), }";
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        let padded = format!("{dict:<117}\n");
+        bytes.extend_from_slice(&(padded.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(padded.as_bytes());
+        bytes.resize(1024, 0);
+        fs::write(p.join("depth.npy"), bytes).unwrap();
+    });
+    assert!(
+        matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("80000000000000 bytes promised")),
+        "{error}"
+    );
 }
 
 #[test]

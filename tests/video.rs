@@ -313,3 +313,15 @@ fn the_encoder_refuses_odd_sizes_wrong_frames_and_absurd_rates() {
     let wrong = encoder.push(&RgbImage::new(32, 50)).unwrap_err();
     assert!(wrong.to_string().contains("a 32x50 frame in a 64x50 video"), "{wrong}");
 }
+
+#[test]
+fn absurd_working_sizes_are_refused_before_decoding() {
+    // Once a panic inside FFmpeg's bindings (exit 101): now a clear error before any allocation.
+    let huge = DecodeOptions { size: WorkingSize::Exact(20000, 20000), ..DecodeOptions::new() };
+    let error = Decoder::open(&fixture("square-h264.mp4"), huge).err().unwrap();
+    assert!(error.to_string().contains("larger than 8192 px a side"), "{error}");
+    let wide = DecodeOptions { size: WorkingSize::Exact(8193, 16), ..DecodeOptions::new() };
+    assert!(Decoder::open(&fixture("square-h264.mp4"), wide).is_err());
+    let largest = DecodeOptions { size: WorkingSize::Exact(8192, 16), ..DecodeOptions::new() };
+    assert!(Decoder::open(&fixture("square-h264.mp4"), largest).is_ok());
+}

@@ -1,11 +1,12 @@
 //! `mocap export`: which files a result becomes, written as a set. Every file is made in a hidden
-//! directory beside the outputs and moved into place only once all of them are written, so a
-//! failure leaves the earlier exports as they were and nothing half-written.
+//! directory beside the outputs (`atomic::Staging`) and moved into place only once all of them are
+//! written, so a failure leaves the earlier exports as they were and nothing half-written.
 
 use std::path::{Path, PathBuf};
 
 use super::ply::PlyCloud;
 use super::{CaptureResult, ExportError};
+use crate::atomic::Staging;
 use crate::body::BodyModel;
 
 /// One export format (DESIGN §3.4).
@@ -72,16 +73,14 @@ impl Format {
     }
 }
 
-/// Writes `formats` of `result` into `out` (created when missing) and returns the paths. The
-/// result must have been made with `model` (same sha256) and the overlay's video must be the
-/// result's (size, frame count, frame rate): both are checked before anything is written.
-pub fn write_exports(
+/// Refuses, before anything is written, a result made with another body model than `model`
+/// (sha256) and an overlay without its video or on another video (size, frame count, rate).
+pub fn check_exports(
     result: &CaptureResult,
     model: &BodyModel,
     formats: &[Format],
     sources: &ExportSources<'_>,
-    out: &Path,
-) -> Result<Vec<PathBuf>, ExportError> {
+) -> Result<(), ExportError> {
     if result.body_model.sha256 != model.sha256 {
         return Err(ExportError::BodyModel {
             result: result.body_model.name.clone(),
@@ -91,44 +90,73 @@ pub fn write_exports(
     if formats.contains(&Format::Overlay) {
         super::overlay::check_video(result, sources.video.ok_or(ExportError::NoVideo)?)?;
     }
-    std::fs::create_dir_all(out).map_err(|source| ExportError::Write { path: out.to_owned(), source })?;
-    let staging = out.join(format!(".mocap-export.{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&staging);
-    std::fs::create_dir(&staging).map_err(|source| ExportError::Write { path: out.to_owned(), source })?;
-    let written = (|| {
-        let mut names = Vec::new();
-        for &format in formats {
-            match format {
-                Format::Glb => {
-                    super::glb::write_glb(&staging.join("motion.glb"), result, model, sources.scene)?
-                }
-                Format::Bvh => {
-                    for person in &result.people {
-                        let path = staging.join(super::bvh::bvh_file_name(person.id));
-                        super::bvh::write_bvh(&path, result, person, model)?;
-                    }
-                }
-                Format::Npz => super::npz::write_npz(&staging.join("capture.npz"), result, model)?,
-                Format::Topview => {
-                    super::topview::write_topview(&staging.join("topview.png"), result, model)?
-                }
-                Format::Overlay => {
-                    let video = sources.video.ok_or(ExportError::NoVideo)?;
-                    super::overlay::write_overlay(&staging.join("overlay.mp4"), result, model, video)?
+    Ok(())
+}
+
+/// Writes `formats` of `result` into `out` (created when missing) as one set and returns the
+/// paths; BVH files of people this result does not have (an earlier run's) are removed. The
+/// result must have been made with `model` (same sha256) and the overlay's video must be the
+/// result's (size, frame count, frame rate): both are checked before anything is written.
+pub fn write_exports(
+    result: &CaptureResult,
+    model: &BodyModel,
+    formats: &[Format],
+    sources: &ExportSources<'_>,
+    out: &Path,
+) -> Result<Vec<PathBuf>, ExportError> {
+    check_exports(result, model, formats, sources)?;
+    let staging = Staging::new(out).map_err(|source| ExportError::Write { path: out.to_owned(), source })?;
+    let names = write_exports_into(&staging, result, model, formats, sources)?;
+    let written = staging.publish(&names).map_err(|(path, source)| ExportError::Write { path, source })?;
+    remove_other_bvh(out, formats, &names);
+    Ok(written)
+}
+
+/// Writes the exports into `staging` (after [`check_exports`]) and returns the names to publish.
+pub fn write_exports_into(
+    staging: &Staging,
+    result: &CaptureResult,
+    model: &BodyModel,
+    formats: &[Format],
+    sources: &ExportSources<'_>,
+) -> Result<Vec<String>, ExportError> {
+    let mut names = Vec::new();
+    for &format in formats {
+        match format {
+            Format::Glb => super::glb::write_glb(&staging.path("motion.glb"), result, model, sources.scene)?,
+            Format::Bvh => {
+                for person in &result.people {
+                    let path = staging.path(&super::bvh::bvh_file_name(person.id));
+                    super::bvh::write_bvh(&path, result, person, model)?;
                 }
             }
-            names.extend(format.file_names(result));
+            Format::Npz => super::npz::write_npz(&staging.path("capture.npz"), result, model)?,
+            Format::Topview => super::topview::write_topview(&staging.path("topview.png"), result, model)?,
+            Format::Overlay => {
+                let video = sources.video.ok_or(ExportError::NoVideo)?;
+                super::overlay::write_overlay(&staging.path("overlay.mp4"), result, model, video)?
+            }
         }
-        names
-            .iter()
-            .map(|name| {
-                let target = out.join(name);
-                std::fs::rename(staging.join(name), &target)
-                    .map(|()| target.clone())
-                    .map_err(|source| ExportError::Write { path: target, source })
-            })
-            .collect::<Result<Vec<_>, _>>()
-    })();
-    let _ = std::fs::remove_dir_all(&staging);
-    written
+        names.extend(format.file_names(result));
+    }
+    Ok(names)
+}
+
+/// After a set with BVH files is published: the `person_<id>.bvh` in `out` that are not in it
+/// belong to an earlier run's people and would be taken for this run's.
+pub fn remove_other_bvh(out: &Path, formats: &[Format], names: &[String]) {
+    if !formats.contains(&Format::Bvh) {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(out) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let ours = name
+            .strip_prefix("person_")
+            .and_then(|n| n.strip_suffix(".bvh"))
+            .is_some_and(|id| id.parse::<usize>().is_ok());
+        if ours && !names.contains(&name) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }

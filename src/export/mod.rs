@@ -13,7 +13,9 @@ mod result;
 pub mod topview;
 pub mod world;
 
-pub use formats::{ExportSources, Format, write_exports};
+pub use formats::{
+    ExportSources, Format, check_exports, remove_other_bvh, write_exports, write_exports_into,
+};
 
 pub use result::{CaptureResult, Floor, FrameRange, PersonResult, RESULT_FORMAT, ResultError, SourceFrames};
 

@@ -347,6 +347,29 @@ fn write_energy_log(path: &Path, solution: &optimize::Solution) -> std::io::Resu
     })
 }
 
+/// Fails now, not after the whole optimisation, when `dir` (created if missing) or the energy log
+/// cannot be written.
+pub fn check_outputs(dir: &Path, config: &FitConfig) -> Result<(), FitError> {
+    let unwritable =
+        |path: &Path, source| crate::export::ResultError::Write { path: path.to_owned(), source };
+    std::fs::create_dir_all(dir).map_err(|e| unwritable(dir, e))?;
+    let probe = dir.join(format!(".mocap-write-check.{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| unwritable(dir, e))?;
+    let _ = std::fs::remove_file(&probe);
+    if let Some(log) = &config.energy_log {
+        let existed = log.exists();
+        std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(log)
+            .map_err(|source| FitError::Log { path: log.clone(), source })?;
+        if !existed {
+            let _ = std::fs::remove_file(log);
+        }
+    }
+    Ok(())
+}
+
 /// Which video frames the cache holds, as perception recorded it (`None` for synthetic caches).
 fn source_frames(obs: &Observations) -> Option<crate::export::SourceFrames> {
     let frames = obs.meta.extra.get("perception")?.get("source_frames")?;
@@ -354,20 +377,35 @@ fn source_frames(obs: &Observations) -> Option<crate::export::SourceFrames> {
 }
 
 /// Writes `result.json` and, when there is a scene, `scene.ply` (coloured by height, as the
-/// cache has no colours) into `dir` (created if needed); each file appears whole or not at all.
+/// cache has no colours) into `dir` (created if needed) as one set: both appear or neither.
 /// Returns the paths written.
 pub fn write_outputs(dir: &Path, fitted: &Fitted) -> Result<Vec<std::path::PathBuf>, FitError> {
-    std::fs::create_dir_all(dir)
+    let staging = crate::atomic::Staging::new(dir)
         .map_err(|source| crate::export::ResultError::Write { path: dir.to_owned(), source })?;
-    let path = dir.join("result.json");
-    fitted.result.write(&path)?;
-    let mut written = vec![path];
-    if let Some(cloud) = fitted.scene_cloud() {
-        let path = dir.join("scene.ply");
-        crate::export::ply::write_ply(&path, &cloud.points, cloud.colors.as_deref())?;
-        written.push(path);
+    let names = write_outputs_into(&staging, fitted)?;
+    let written = staging
+        .publish(&names)
+        .map_err(|(path, source)| crate::export::ResultError::Write { path, source })?;
+    if !names.iter().any(|n| n == "scene.ply") {
+        // An earlier run's scene would be taken for this one's.
+        let _ = std::fs::remove_file(dir.join("scene.ply"));
     }
     Ok(written)
+}
+
+/// Writes `result.json` and `scene.ply` (when there is a scene) into `staging` and returns the
+/// names to publish.
+pub fn write_outputs_into(
+    staging: &crate::atomic::Staging,
+    fitted: &Fitted,
+) -> Result<Vec<String>, FitError> {
+    fitted.result.write(&staging.path("result.json"))?;
+    let mut names = vec!["result.json".to_string()];
+    if let Some(cloud) = fitted.scene_cloud() {
+        crate::export::ply::write_ply(&staging.path("scene.ply"), &cloud.points, cloud.colors.as_deref())?;
+        names.push("scene.ply".into());
+    }
+    Ok(names)
 }
 
 impl Fitted {

@@ -104,11 +104,58 @@ fn header(descr: &str, shape: [usize; 3]) -> Vec<u8> {
     out
 }
 
+/// How many bytes of data the .npy header at the start of `bytes` promises after itself (shape
+/// times element size), or why the header cannot be read. Reading a file checks this against the
+/// file's real length before allocating: a 1 KB file whose header claims (20, 10⁶, 10⁶) is refused,
+/// not an 80 TB allocation.
+pub(super) fn promised_bytes(bytes: &[u8]) -> Result<(usize, u128), String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy file (no \\x93NUMPY magic)".into());
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => {
+            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+        }
+        v => return Err(format!("unknown .npy version {v}")),
+    };
+    let dict = bytes.get(start..start + header_len).ok_or("the header is cut short")?;
+    let dict = std::str::from_utf8(dict).map_err(|_| "the header is not text")?;
+    let field = |name: &str| dict.find(&format!("'{name}'")).map(|at| &dict[at + name.len() + 2..]);
+    let shape = field("shape").ok_or("the header has no shape")?;
+    let shape =
+        shape.split_once('(').and_then(|(_, rest)| rest.split_once(')')).ok_or("the shape is not a tuple")?.0;
+    let mut count: u128 = 1;
+    for side in shape.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let side: u64 = side.parse().map_err(|_| format!("the shape ({shape}) is not a tuple of sizes"))?;
+        count = count.saturating_mul(side as u128);
+    }
+    let descr = field("descr").ok_or("the header has no descr")?;
+    let descr = descr.split('\'').nth(1).ok_or("the descr is not a string")?;
+    let item: u128 = descr
+        .trim_start_matches(['<', '>', '|', '='])
+        .get(1..)
+        .and_then(|n| n.parse().ok())
+        .ok_or_else(|| format!("unknown element type {descr:?}"))?;
+    Ok((start + header_len, count.saturating_mul(item)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use ndarray::Array3;
     use ndarray_npy::ReadNpyExt;
+
+    #[test]
+    fn the_promised_size_comes_from_the_header_without_reading_the_data() {
+        let h = header("<f4", [20, 1_000_000, 1_000_000]);
+        assert_eq!(promised_bytes(&h), Ok((HEADER_LEN, 20 * 1_000_000 * 1_000_000 * 4)));
+        assert_eq!(promised_bytes(&header("|u1", [2, 3, 4])), Ok((HEADER_LEN, 24)));
+        assert!(promised_bytes(b"not numpy at all").unwrap_err().contains("magic"));
+        let mut cut = header("<u2", [1, 2, 3]);
+        cut.truncate(40);
+        assert!(promised_bytes(&cut).unwrap_err().contains("cut short"));
+    }
 
     #[test]
     fn streamed_file_reads_back_with_ndarray_npy() {

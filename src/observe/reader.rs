@@ -240,7 +240,26 @@ fn read_disparity(path: &Path) -> Result<Disparity, CacheError> {
 const WRONG_TYPE: &str = "wrong element type";
 
 fn read_npy<T: ndarray_npy::ReadableElement>(path: &Path) -> Result<Array3<T>, CacheError> {
-    let file = File::open(path).map_err(|source| CacheError::Read { path: path.to_owned(), source })?;
+    let mut file = File::open(path).map_err(|source| CacheError::Read { path: path.to_owned(), source })?;
+    // The header's promise against the file's real length, before anything is allocated for it.
+    let length = file.metadata().map_err(|source| CacheError::Read { path: path.to_owned(), source })?.len();
+    let mut start = vec![0u8; 4096.min(length as usize)];
+    std::io::Read::read_exact(&mut file, &mut start)
+        .map_err(|source| CacheError::Read { path: path.to_owned(), source })?;
+    let bad = |reason: String| CacheError::BadArray { path: path.to_owned(), reason };
+    let (header, data) =
+        super::npy::promised_bytes(&start).map_err(|r| bad(format!("not a readable .npy file: {r}")))?;
+    let held = u128::from(length.saturating_sub(header as u64));
+    if data > held {
+        return Err(bad(format!(
+            "is truncated: the data is shorter than its header says ({data} bytes promised, {held} held)"
+        )));
+    }
+    if data < held {
+        return Err(bad(format!("has {} bytes after the data its header describes", held - data)));
+    }
+    std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(0))
+        .map_err(|source| CacheError::Read { path: path.to_owned(), source })?;
     Array3::<T>::read_npy(BufReader::new(file)).map_err(|e| {
         let reason = match e {
             ReadNpyError::WrongDescriptor(descr) => format!("{WRONG_TYPE} {descr}"),

@@ -72,6 +72,10 @@ impl CacheWriter {
         refuse_to_clobber(dir)?;
 
         let partial = sibling(dir, "partial")?;
+        // What killed earlier runs left beside the cache (their processes are gone).
+        if let Some(parent) = partial.parent() {
+            crate::atomic::remove_stale_temporaries(parent);
+        }
         if partial.exists() {
             fs::remove_dir_all(&partial)
                 .map_err(|source| CacheError::Write { path: partial.clone(), source })?;

@@ -44,10 +44,10 @@ pub enum PerceiveError {
     #[error("model {model}: frame {frame}: output {output}: {reason}")]
     Output { model: String, frame: usize, output: String, reason: String },
 
-    #[error("{0}")]
+    #[error(transparent)]
     Video(#[from] VideoError),
 
-    #[error("{0}")]
+    #[error(transparent)]
     Cache(#[from] CacheError),
 
     #[error("{0}")]

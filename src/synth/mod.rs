@@ -122,6 +122,18 @@ impl SynthConfig {
         if !(self.working_scale > 0.0 && self.working_scale <= 1.0) {
             return bad(format!("working scale must be in (0, 1], got {}", self.working_scale));
         }
+        if self.video && (self.width % 2 == 1 || self.height % 2 == 1) {
+            return bad(format!(
+                "video size {}x{} must be even for H.264 (yuv420p)",
+                self.width, self.height
+            ));
+        }
+        // Depth (float32) and masks (uint8) at the working size for every frame, and the frames'
+        // detections and truth (a few kilobytes each), before anything is made.
+        let (w, h) = self.working_size();
+        let per_frame = (w * h * 5) as u128 + 8192;
+        crate::limits::check_memory(&format!("{} frames", self.frames), per_frame * self.frames as u128)
+            .map_err(SynthError::InvalidOption)?;
         scene::scene(&self.scene).map(|_| ())
     }
 

@@ -21,6 +21,8 @@ impl Intrinsics {
     /// The field of view assumed when the user gives no intrinsics, over the shorter image side.
     /// This is the reference implementation's default for internet videos.
     pub const DEFAULT_FOV_SHORTER_SIDE_DEG: f64 = 60.0;
+    /// The largest focal length or principal point coordinate accepted, in pixels.
+    pub const MAX_PIXELS: f64 = 1e7;
 
     /// A camera whose field of view over the shorter image side is `fov_deg`, principal point at
     /// the image centre.
@@ -60,6 +62,11 @@ impl Intrinsics {
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
             return Err(format!("focal lengths must be positive, got {self}"));
+        }
+        // Past these every projection underflows or overflows in f64 arithmetic downstream; no
+        // real camera comes near them (a 1e7 px focal is a 0.0001° field of view on 4K).
+        if all.iter().any(|v| v.abs() > Self::MAX_PIXELS) {
+            return Err(format!("intrinsics must be at most {:e} pixels, got {self}", Self::MAX_PIXELS));
         }
         Ok(())
     }

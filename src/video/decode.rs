@@ -92,6 +92,10 @@ pub enum WorkingSize {
     Exact(u32, u32),
 }
 
+/// The largest working size mocap decodes to, per side (8K video): larger frames are refused with
+/// a clear error rather than left to allocate gigabytes per frame.
+pub const MAX_WORKING_SIDE: u32 = 8192;
+
 impl WorkingSize {
     fn validate(&self) -> Result<(), VideoError> {
         match *self {
@@ -100,6 +104,11 @@ impl WorkingSize {
             }
             Self::Exact(w, h) if w == 0 || h == 0 => {
                 Err(VideoError::InvalidOption(format!("the size {w}x{h} is empty")))
+            }
+            Self::Exact(w, h) if w > MAX_WORKING_SIDE || h > MAX_WORKING_SIDE => {
+                Err(VideoError::InvalidOption(format!(
+                    "the size {w}x{h} is larger than {MAX_WORKING_SIDE} px a side"
+                )))
             }
             _ => Ok(()),
         }
@@ -204,6 +213,12 @@ impl Decoder {
         let (cw, ch) = (decoder.width(), decoder.height());
         let displayed = if rotation_deg % 180 == 90 { (ch, cw) } else { (cw, ch) };
         let output_size = options.size.resolve(displayed.0, displayed.1);
+        if output_size.0 > MAX_WORKING_SIDE || output_size.1 > MAX_WORKING_SIDE {
+            return Err(VideoError::InvalidOption(format!(
+                "frames of {}x{} are larger than {MAX_WORKING_SIDE} px a side: choose a smaller --scale or --size",
+                output_size.0, output_size.1
+            )));
+        }
         let scaled_size = if rotation_deg % 180 == 90 { (output_size.1, output_size.0) } else { output_size };
 
         Ok(Self {

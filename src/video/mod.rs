@@ -13,7 +13,7 @@ mod error;
 mod probe;
 
 pub use camera::{Intrinsics, IntrinsicsSource, IntrinsicsSpec};
-pub use decode::{DecodeOptions, Decoder, Frame, FrameRange, WorkingSize};
+pub use decode::{DecodeOptions, Decoder, Frame, FrameRange, MAX_WORKING_SIDE, WorkingSize};
 pub use encode::Encoder;
 pub use error::VideoError;
 pub use probe::{FrameCountSource, StreamInfo, StreamKind, VideoInfo, probe};
