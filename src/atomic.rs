@@ -99,6 +99,37 @@ pub fn remove_stale_temporaries(dir: &Path) {
     }
 }
 
+/// Refuses to write into `dir` when it holds something that is not one of mocap's outputs: a name
+/// `ours` does not claim, or a `result.json` that is not a mocap result. A missing or empty
+/// directory, an earlier run's outputs and mocap's temporaries are fine. The error names the first
+/// stranger found.
+pub fn check_output_dir(dir: &Path, ours: &dyn Fn(&str) -> bool) -> Result<(), String> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    let mut names: Vec<String> =
+        entries.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    for name in names {
+        if temporary_owner(&name).is_some() || name.starts_with(".mocap-") {
+            continue;
+        }
+        let stranger = !ours(&name) || (name == "result.json" && !is_mocap_result(&dir.join(&name)));
+        if stranger {
+            return Err(format!(
+                "{} holds {name:?}, which mocap did not write: choose another output directory or pass --force",
+                dir.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn is_mocap_result(path: &Path) -> bool {
+    std::fs::read(path)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())
+        .is_some_and(|v| v["format"] == crate::export::RESULT_FORMAT)
+}
+
 /// The process id in the name of one of mocap's temporaries, if it is one.
 fn temporary_owner(name: &str) -> Option<u32> {
     if !name.starts_with('.') {
@@ -137,6 +168,25 @@ mod tests {
         drop(staging);
         assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"new");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn a_directory_with_other_files_is_refused_and_one_with_ours_accepted() {
+        let dir = tempfile::tempdir().unwrap();
+        let ours = |name: &str| ["result.json", "scene.ply"].contains(&name);
+        assert!(check_output_dir(&dir.path().join("missing"), &ours).is_ok());
+        assert!(check_output_dir(dir.path(), &ours).is_ok());
+        std::fs::write(dir.path().join("scene.ply"), b"ply").unwrap();
+        std::fs::create_dir(dir.path().join(".mocap-staging.4194304")).unwrap();
+        assert!(check_output_dir(dir.path(), &ours).is_ok());
+        std::fs::write(dir.path().join("result.json"), br#"{"format": "mocap-result"}"#).unwrap();
+        assert!(check_output_dir(dir.path(), &ours).is_ok());
+        std::fs::write(dir.path().join("result.json"), br#"{"my": "thesis results"}"#).unwrap();
+        let error = check_output_dir(dir.path(), &ours).unwrap_err();
+        assert!(error.contains("\"result.json\", which mocap did not write"), "{error}");
+        std::fs::remove_file(dir.path().join("result.json")).unwrap();
+        std::fs::write(dir.path().join("notes.txt"), b"mine").unwrap();
+        assert!(check_output_dir(dir.path(), &ours).unwrap_err().contains("notes.txt"));
     }
 
     #[test]

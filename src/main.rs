@@ -37,6 +37,10 @@ struct Cli {
     /// More detail on stderr: -v info, -vv debug, -vvv also FFmpeg's own warnings.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
+
+    /// Write into an output directory even when it holds files mocap did not write.
+    #[arg(long, global = true)]
+    force: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -564,6 +568,13 @@ impl Config {
                     .into()
             ));
         }
+        // An output directory is mocap's, or empty, unless --force: nothing of the user's is replaced.
+        let force = cli.force;
+        let own_output = |dir: &Path, ours: &dyn Fn(&str) -> bool| match force {
+            true => Ok(()),
+            false => mocap::atomic::check_output_dir(dir, ours).map_err(anyhow::Error::msg),
+        };
+        let synth_output = |name: &str| ["obs", "gt.json", "video.mp4"].contains(&name);
         let job = match cli.command {
             None => match cli.run.video {
                 Some(video) => {
@@ -577,6 +588,7 @@ impl Config {
                     let camera = resolve_camera(&cli.run.camera)?;
                     let manifest = resolve_manifest(cli.run.models.as_deref())?;
                     let out = cli.run.out.unwrap_or_else(|| video.with_extension("mocap"));
+                    own_output(&out, &mocap::pipeline::is_run_output)?;
                     let config = mocap::perceive::PerceiveConfig {
                         show_progress: verbosity != Verbosity::Quiet,
                         ..Default::default()
@@ -653,6 +665,7 @@ impl Config {
                         ))),
                     }
                 }
+                own_output(&args.out, &mocap::pipeline::is_run_output)?;
                 Job::Fit {
                     body_model: resolve_body_model(&args.body)?,
                     observations: args.observations,
@@ -674,12 +687,14 @@ impl Config {
                     ..SynthConfig::default()
                 };
                 config.validate().map_err(|e| UsageError(e.to_string()))?;
+                own_output(&args.out, &synth_output)?;
                 Job::Synth { out: args.out, config, body_model: resolve_body_model(&args.body)? }
             }
             Some(Command::Demo(args)) => {
                 let config = SynthConfig { frames: args.frames, video: true, ..SynthConfig::default() };
                 config.validate().map_err(|e| UsageError(e.to_string()))?;
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                own_output(&args.out, &|name| synth_output(name) || name == "baseline" || name == "full")?;
                 Job::Demo { out: args.out, config, body_model }
             }
             Some(Command::Models { command: ModelsCommand::Check { manifest, runtime } }) => {
@@ -721,6 +736,14 @@ impl Config {
                     start_scale: args.start_scale,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                // bench.json and a `<scene>-<seed>` directory per synthetic scene.
+                let bench_output = |name: &str| {
+                    name == "bench.json"
+                        || name.rsplit_once('-').is_some_and(|(scene, seed)| {
+                            mocap::synth::SCENE_NAMES.contains(&scene) && seed.parse::<u64>().is_ok()
+                        })
+                };
+                own_output(&args.out, &bench_output)?;
                 Job::BenchFit { out: args.out, config, body_model }
             }
             Some(Command::Associate(args)) => Job::Associate {

@@ -93,6 +93,18 @@ impl fmt::Display for CaptureReport {
 const RUN_OUTPUTS: [&str; 6] =
     ["result.json", "scene.ply", "motion.glb", "capture.npz", "topview.png", "overlay.mp4"];
 
+/// Whether `name` in an output directory is something `mocap VIDEO` or `mocap fit` writes there
+/// (the observation cache, the result, the scene, the exports, the energy log).
+pub fn is_run_output(name: &str) -> bool {
+    RUN_OUTPUTS.contains(&name)
+        || name == "obs"
+        || name == "energies.csv"
+        || name
+            .strip_prefix("person_")
+            .and_then(|n| n.strip_suffix(".bvh"))
+            .is_some_and(|id| id.parse::<usize>().is_ok())
+}
+
 /// Writes a fit's result, scene and default exports (the overlay when `video` is the result's and
 /// someone is in it) into `out` as one set: all are written into a hidden directory first and
 /// moved into place together, so a failure leaves the previous run's files as they were. Files of

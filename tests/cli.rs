@@ -541,6 +541,42 @@ fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_l
 }
 
 #[test]
+fn a_directory_holding_someone_elses_files_is_refused_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    assert!(
+        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
+            .status
+            .success()
+    );
+    let theirs = dir.path().join("theirs");
+    std::fs::create_dir(&theirs).unwrap();
+    // Once replaced by the fit's own result.json.
+    std::fs::write(theirs.join("result.json"), br#"{"thesis": "results"}"#).unwrap();
+    let t = theirs.to_str().unwrap();
+    let obs = scene.join("obs");
+    let o = obs.to_str().unwrap();
+    for args in [
+        vec!["fit", o, "--out", t, "--iterations", "2"],
+        vec!["synth", "--out", t, "--frames", "4"],
+        vec!["demo", "--out", t, "--frames", "4"],
+        vec!["bench", "fit", "--out", t, "--frames", "4"],
+    ] {
+        assert_fails(&mocap(&args), 1, "which mocap did not write");
+        assert_eq!(
+            std::fs::read(theirs.join("result.json")).unwrap(),
+            br#"{"thesis": "results"}"#,
+            "{args:?}"
+        );
+    }
+    let forced = mocap(&["--force", "fit", o, "--out", t, "--iterations", "2"]);
+    assert!(forced.status.success(), "{}", stderr(&forced));
+    // A second fit into its own outputs needs no --force.
+    let again = mocap(&["fit", o, "--out", t, "--iterations", "2"]);
+    assert!(again.status.success(), "{}", stderr(&again));
+}
+
+#[test]
 fn export_names_unknown_formats_and_what_is_missing() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("result.json");
