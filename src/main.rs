@@ -1131,6 +1131,12 @@ fn info(job: &InfoJob, verbosity: Verbosity) -> Result<()> {
     out.flush()?;
     match verified.as_mut().and_then(|report| report.error.take()) {
         Some(error) => Err(error.into()),
+        // A verification that decoded nothing verified nothing (a range past the end, say).
+        None if verified.as_ref().is_some_and(|r| r.frames == 0) => Err(anyhow::anyhow!(
+            "{}: no frame was decoded (the video has {} frames; the range or stride selects none of them)",
+            job.video.display(),
+            info.frame_count
+        )),
         None => Ok(()),
     }
 }

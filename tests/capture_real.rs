@@ -25,6 +25,12 @@ fn the_street_clip_gives_tracked_people_with_a_lifted_start_and_adult_sizes() {
     let first = capture(&video, &out);
     let err = String::from_utf8_lossy(&first.stderr).into_owned();
     assert!(first.status.success(), "{err}");
+    // Every export of a real capture, the overlay on the clip itself among them.
+    for file in ["result.json", "motion.glb", "person_0.bvh", "capture.npz", "topview.png", "overlay.mp4"] {
+        assert!(out.join(file).is_file(), "{file} missing: {err}");
+    }
+    let overlay = mocap::video::probe(&out.join("overlay.mp4")).unwrap();
+    assert_eq!((overlay.width, overlay.height, overlay.frame_count), (768, 576, 40));
 
     // Perception with the default manifest: every frame has poses, masks and lifted bodies.
     let detections: Value =

@@ -153,6 +153,22 @@ fn bad_flags_are_usage_errors() {
 }
 
 #[test]
+fn a_frame_range_past_the_end_is_named_as_such() {
+    let video = fixture("square-h264.mp4");
+    let v = video.to_str().unwrap();
+    // Once exit 0 having decoded nothing, and "no frames were written".
+    assert_fails(
+        &mocap(&["info", "--verify", "--frames", "100:200", v]),
+        1,
+        "no frame was decoded (the video has 25 frames",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("obs");
+    let run = mocap(&["perceive", v, "--frames", "100:200", "--out", out.to_str().unwrap()]);
+    assert_fails(&run, 1, "starts at frame 100, but the video has 25 frames");
+}
+
+#[test]
 fn perception_errors_are_said_once() {
     // Once "X: cannot open as a video: X: cannot open as a video".
     let dir = tempfile::tempdir().unwrap();
@@ -345,6 +361,19 @@ fn baseline_fit_and_eval_on_a_synthetic_scene() {
     assert_eq!(metrics["people"].as_array().unwrap().len(), 3);
     assert!(metrics["mrpe_mm"].as_f64().unwrap() > 0.0);
     assert_fails(&mocap(&["eval", "nope.json", "--gt", "gt.json"]), 1, "no such file");
+    // Once "cannot write" for a truth of random bytes, and "invalid synthetic scene option" for one
+    // that does not parse.
+    let noise = dir.path().join("noise.json");
+    std::fs::write(&noise, [0xffu8, 0x00, 0x93, 0x42, 0x17]).unwrap();
+    assert_fails(
+        &mocap(&["eval", result.to_str().unwrap(), "--gt", noise.to_str().unwrap()]),
+        1,
+        "not a synthetic scene's truth",
+    );
+    std::fs::write(&noise, "{\"scene\": 3}").unwrap();
+    let run = mocap(&["eval", result.to_str().unwrap(), "--gt", noise.to_str().unwrap()]);
+    assert_fails(&run, 1, "not a synthetic scene's truth");
+    assert!(!stderr(&run).contains("option"), "{}", stderr(&run));
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"format\": \"mocap-result\"}").unwrap();
     assert_fails(

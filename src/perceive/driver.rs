@@ -116,6 +116,14 @@ pub fn perceive(
     }
     let runtime = init_runtime(&config.runtime)?;
     let info = probe(video)?;
+    if config.decode.range.start as u64 >= info.frame_count {
+        return Err(PerceiveError::InvalidOption(format!(
+            "{}: the frame range starts at frame {}, but the video has {} frames",
+            video.display(),
+            config.decode.range.start,
+            info.frame_count
+        )));
+    }
     let rotated = config.decode.ignore_rotation && info.rotation_deg % 180 == 90;
     let video_size = if rotated { (info.height, info.width) } else { (info.width, info.height) };
     let grid = Grid::new(video_size, config.working_scale);

@@ -37,11 +37,11 @@ pub enum PerceiveError {
     #[error("model {model}: does not fit family {family}: {}", mismatches.join("; "))]
     Contract { model: String, family: String, mismatches: Vec<String> },
 
-    #[error("model {model}: frame {frame}: inference failed: {reason}")]
+    #[error("model {model}: {}: inference failed: {reason}", frame_label(*frame))]
     Inference { model: String, frame: usize, reason: String },
 
     /// An output with the wrong shape or non-finite values.
-    #[error("model {model}: frame {frame}: output {output}: {reason}")]
+    #[error("model {model}: {}: output {output}: {reason}", frame_label(*frame))]
     Output { model: String, frame: usize, output: String, reason: String },
 
     #[error(transparent)]
@@ -57,5 +57,34 @@ pub enum PerceiveError {
 impl PerceiveError {
     pub(crate) fn runtime(reason: impl Into<String>) -> Self {
         Self::Runtime { reason: reason.into() }
+    }
+}
+
+/// The frame index of the run each model makes on a blank image before the video (to load and
+/// check it): not a frame of the video.
+pub const WARM_UP_FRAME: usize = usize::MAX;
+
+fn frame_label(frame: usize) -> String {
+    match frame {
+        WARM_UP_FRAME => "the warm-up run on a blank image".into(),
+        t => format!("frame {t}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_warm_up_run_is_not_named_as_a_frame() {
+        let e = PerceiveError::Output {
+            model: "depth".into(),
+            frame: WARM_UP_FRAME,
+            output: "d".into(),
+            reason: "NaN".into(),
+        };
+        assert_eq!(e.to_string(), "model depth: the warm-up run on a blank image: output d: NaN");
+        let e = PerceiveError::Inference { model: "depth".into(), frame: 7, reason: "x".into() };
+        assert_eq!(e.to_string(), "model depth: frame 7: inference failed: x");
     }
 }

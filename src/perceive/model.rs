@@ -137,7 +137,7 @@ impl Model {
 
     pub fn warm_up(&mut self, width: u32, height: u32) -> Result<(), PerceiveError> {
         let batch = TensorBatch::new(1, width, height, self.spec.input.format.layout);
-        self.run(usize::MAX, batch).map(|_| ())
+        self.run(super::error::WARM_UP_FRAME, batch).map(|_| ())
     }
 
     /// Runs one batch; the time goes to `times.infer`.

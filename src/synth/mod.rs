@@ -53,6 +53,16 @@ pub enum SynthError {
     #[error(transparent)]
     Cache(#[from] CacheError),
 
+    #[error("{}: cannot read", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("{}: not a synthetic scene's truth (gt.json): {reason}", path.display())]
+    BadTruth { path: PathBuf, reason: String },
+
     #[error("{}: cannot write", path.display())]
     Write {
         path: PathBuf,

@@ -137,9 +137,10 @@ impl Truth {
 
     /// Reads a `gt.json`.
     pub fn read(path: &Path) -> Result<Self, SynthError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| SynthError::Write { path: path.to_owned(), source })?;
-        serde_json::from_str(&text).map_err(|e| SynthError::InvalidOption(format!("{}: {e}", path.display())))
+        let bytes =
+            std::fs::read(path).map_err(|source| SynthError::Read { path: path.to_owned(), source })?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| SynthError::BadTruth { path: path.to_owned(), reason: e.to_string() })
     }
 
     /// Writes through a temporary file renamed into place.
