@@ -5,10 +5,40 @@
 //! A run's outputs as a set ([`Staging`]): every file is written into a hidden directory beside
 //! them and renamed into place only once all are written, so a failure leaves the previous run's
 //! outputs as they were. Temporaries of a run that was killed (its process gone) are removed by
-//! the next run into the same directory ([`remove_stale_temporaries`]).
+//! the next run into the same directory ([`remove_stale_temporaries`]); those of a run stopped by
+//! SIGINT or SIGTERM are removed on the way out ([`remove_registered_temporaries`], which
+//! `mocap`'s signal handler calls).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// The temporaries this process is writing right now (partial files, staging directories).
+static TEMPORARIES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Notes a temporary to remove if the process is stopped before it is renamed or removed.
+pub fn register_temporary(path: &Path) {
+    if let Ok(mut list) = TEMPORARIES.lock() {
+        list.push(path.to_owned());
+    }
+}
+
+/// The temporary is gone (renamed into place or removed).
+pub fn unregister_temporary(path: &Path) {
+    if let Ok(mut list) = TEMPORARIES.lock()
+        && let Some(i) = list.iter().rposition(|p| p == path)
+    {
+        list.remove(i);
+    }
+}
+
+/// Removes every registered temporary (on SIGINT or SIGTERM, before exiting).
+pub fn remove_registered_temporaries() {
+    let paths = TEMPORARIES.lock().map(|mut list| std::mem::take(&mut *list)).unwrap_or_default();
+    for path in paths {
+        let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+    }
+}
 
 /// `<dir>/.<name>.<pid>.partial`: beside the target, so the rename stays on one file system.
 pub fn partial_path(path: &Path) -> PathBuf {
@@ -22,6 +52,7 @@ pub fn write_with(
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
     let partial = partial_path(path);
+    register_temporary(&partial);
     let result = (|| {
         let mut out = std::io::BufWriter::new(std::fs::File::create(&partial)?);
         fill(&mut out)?;
@@ -31,6 +62,7 @@ pub fn write_with(
     if result.is_err() {
         let _ = std::fs::remove_file(&partial);
     }
+    unregister_temporary(&partial);
     result
 }
 
@@ -55,6 +87,7 @@ impl Staging {
         let dir = out.join(format!(".mocap-staging.{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir(&dir)?;
+        register_temporary(&dir);
         Ok(Self { out: out.to_owned(), dir })
     }
 
@@ -80,6 +113,7 @@ impl Staging {
 impl Drop for Staging {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.dir);
+        unregister_temporary(&self.dir);
     }
 }
 

@@ -923,6 +923,7 @@ fn main() -> ExitCode {
         }
     };
     init_logging(cli.quiet, cli.verbose);
+    remove_temporaries_when_stopped();
     match Config::resolve(cli).and_then(run) {
         Ok(code) => code,
         Err(e) => {
@@ -930,6 +931,23 @@ fn main() -> ExitCode {
             ExitCode::from(if e.is::<UsageError>() { 2 } else { 1 })
         }
     }
+}
+
+/// On SIGINT or SIGTERM: the run's temporaries (a partial cache, a staging directory, a partial
+/// file) are removed and mocap exits 128 + the signal, as a shell reports a process it stopped.
+/// Earlier outputs are untouched: nothing is published until it is whole.
+fn remove_temporaries_when_stopped() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return; // without the handler a stop leaves temporaries the next run removes
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            mocap::atomic::remove_registered_temporaries();
+            eprintln!("mocap: stopped by signal {signal}; this run's temporary files are removed");
+            std::process::exit(128 + signal);
+        }
+    });
 }
 
 fn init_logging(quiet: bool, verbose: u8) {

@@ -169,6 +169,32 @@ fn a_frame_range_past_the_end_is_named_as_such() {
 }
 
 #[test]
+fn a_stopped_perception_leaves_no_temporaries_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("obs");
+    let video = fixture("street-40.mp4");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mocap"))
+        .args(["--quiet", "perceive", video.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for its partial cache to appear (the default models take seconds per frame batch).
+    let partial = dir.path().join(format!(".obs.partial-{}", child.id()));
+    let started = std::time::Instant::now();
+    while !partial.exists() && started.elapsed().as_secs() < 120 {
+        assert!(child.try_wait().unwrap().is_none(), "perceive ended before it could be stopped");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(partial.exists(), "perceive started a partial cache");
+    let kill = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(128 + 15), "{}", String::from_utf8_lossy(&output.stderr));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "nothing left: {left:?}");
+}
+
+#[test]
 fn perception_errors_are_said_once() {
     // Once "X: cannot open as a video: X: cannot open as a video".
     let dir = tempfile::tempdir().unwrap();

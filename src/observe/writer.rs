@@ -81,6 +81,8 @@ impl CacheWriter {
                 .map_err(|source| CacheError::Write { path: partial.clone(), source })?;
         }
         fs::create_dir_all(&partial).map_err(|source| CacheError::Write { path: partial.clone(), source })?;
+        // Removed on SIGINT/SIGTERM too (`atomic::remove_registered_temporaries`).
+        crate::atomic::register_temporary(&partial);
         let mut writer = Self {
             target: dir.to_owned(),
             partial,
@@ -178,6 +180,7 @@ impl Drop for CacheWriter {
         if !self.published {
             let _ = fs::remove_dir_all(&self.partial);
         }
+        crate::atomic::unregister_temporary(&self.partial);
     }
 }
 
