@@ -1096,6 +1096,16 @@ fn run(config: Config) -> Result<ExitCode> {
             let model = BodyModel::load(&body_model)?;
             let result = mocap::export::CaptureResult::read(&result)?;
             let truth = synth::Truth::read(&gt)?;
+            // A result of another scene or length would be scored against frames it never saw.
+            let last = result.people.iter().filter_map(|p| p.frames.last()).max();
+            if let Some(&last) = last.filter(|&&t| t >= truth.frames.len()) {
+                bail!(
+                    "{}: the result has frame {last}, the truth {} only {} frames: not this scene's result",
+                    gt.display(),
+                    truth.scene,
+                    truth.frames.len()
+                );
+            }
             let metrics = mocap::eval::evaluate(&result, &truth, &model);
             if json {
                 println!("{}", serde_json::to_string_pretty(&metrics)?);

@@ -407,6 +407,35 @@ fn baseline_fit_and_eval_on_a_synthetic_scene() {
         1,
         "not a mocap result",
     );
+    // Accepted silently once: a truth of another version, a truth shorter than the result, a joint
+    // at 1e308 m (MPJPE inf).
+    let gt: Value = serde_json::from_slice(&std::fs::read(scene.join("gt.json")).unwrap()).unwrap();
+    let other = dir.path().join("other-gt.json");
+    let mut newer = gt.clone();
+    newer["version"] = serde_json::json!(2);
+    std::fs::write(&other, newer.to_string()).unwrap();
+    assert_fails(
+        &mocap(&["eval", result.to_str().unwrap(), "--gt", other.to_str().unwrap()]),
+        1,
+        "version 2",
+    );
+    let mut shorter = gt.clone();
+    shorter["frames"].as_array_mut().unwrap().truncate(5);
+    std::fs::write(&other, shorter.to_string()).unwrap();
+    assert_fails(
+        &mocap(&["eval", result.to_str().unwrap(), "--gt", other.to_str().unwrap()]),
+        1,
+        "not this scene's result",
+    );
+    let mut far: Value = serde_json::from_slice(&std::fs::read(&result).unwrap()).unwrap();
+    far["people"][0]["joints"][0][0][0] = serde_json::json!(1e308);
+    let far_path = dir.path().join("far.json");
+    std::fs::write(&far_path, far.to_string()).unwrap();
+    assert_fails(
+        &mocap(&["eval", far_path.to_str().unwrap(), "--gt", scene.join("gt.json").to_str().unwrap()]),
+        1,
+        "positions beyond",
+    );
     assert_fails(
         &mocap(&["fit", "no-such-cache", "--out", out.to_str().unwrap(), "--baseline"]),
         1,

@@ -492,6 +492,23 @@ fn truncated_npy() {
 }
 
 #[test]
+fn empty_grids_and_absurd_video_sizes_are_refused() {
+    let error = damaged(|p| write_npy(&p.join("depth.npy"), &Array3::<f32>::zeros((T, 0, 8))));
+    assert!(
+        matches!(&error, CacheError::BadArray { reason, .. } if reason.contains("0x8: empty")),
+        "{error}"
+    );
+    // Once "needs SMPL-regressor bodies" from deep in the fit.
+    let error = damaged(|p| {
+        edit_json(&p.join("meta.json"), |m| {
+            m["width"] = json!(4_000_000_000u64);
+            m["height"] = json!(4_000_000_000u64);
+        })
+    });
+    assert!(matches!(&error, CacheError::InvalidMeta { field: "width", .. }), "{error}");
+}
+
+#[test]
 fn a_small_npy_whose_header_claims_terabytes_is_refused_before_allocating() {
     // 1 KB on disk, (20, 10⁶, 10⁶) float32 in its header: 80 TB if believed.
     let error = damaged(|p| {

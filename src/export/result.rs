@@ -10,6 +10,9 @@ use crate::video::Intrinsics;
 
 pub const RESULT_FORMAT: &str = "mocap-result";
 
+/// The largest coordinate (metres) a result may hold.
+pub const MAX_COORDINATE_M: f64 = 1e6;
+
 #[derive(Debug, Error)]
 pub enum ResultError {
     #[error("{}: cannot read", path.display())]
@@ -170,11 +173,19 @@ impl CaptureResult {
             if p.joints.iter().any(|j| j.len() != 24) || p.pose.iter().any(|q| q.len() != 72) {
                 return malformed(format!("person {}: poses need 72 values and 24 joints per frame", p.id));
             }
+            // Finite and within a thousand kilometres: 1e308 m is finite, but every metric of it
+            // overflows.
+            let sane = |v: &f64| v.is_finite() && v.abs() <= MAX_COORDINATE_M;
             let finite = p.scale.is_finite()
-                && p.transl.iter().flatten().all(|v| v.is_finite())
-                && p.joints.iter().flatten().flatten().all(|v| v.is_finite());
+                && p.scale > 0.0
+                && p.transl.iter().flatten().all(sane)
+                && p.joints.iter().flatten().flatten().all(sane)
+                && p.pose.iter().flatten().all(|v| v.is_finite());
             if !finite {
-                return malformed(format!("person {}: non-finite values", p.id));
+                return malformed(format!(
+                    "person {}: values that are not finite, a scale that is not positive, or positions beyond {MAX_COORDINATE_M:e} m",
+                    p.id
+                ));
             }
             let bad_scores =
                 |reason: String| Err(ResultError::Scores { path: path.to_owned(), person: p.id, reason });

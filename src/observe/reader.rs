@@ -36,6 +36,7 @@ pub fn read_cache(dir: &Path) -> Result<Observations, CacheError> {
                 None => read_disparity(&path)?,
             };
             check_frames(&path, depth.dim().0, &meta)?;
+            check_grid(&path, depth.dim())?;
             for t in 0..depth.dim().0 {
                 validate::depth_frame(&path, t, depth.frame(t).view())?;
             }
@@ -50,6 +51,7 @@ pub fn read_cache(dir: &Path) -> Result<Observations, CacheError> {
                 None => Frames::from(read_npy::<u8>(&path)?),
             };
             check_frames(&path, masks.dim().0, &meta)?;
+            check_grid(&path, masks.dim())?;
             for (t, frame) in detections.iter().enumerate() {
                 validate::mask_frame(&path, t, masks.frame(t), frame.instances.len())?;
             }
@@ -207,6 +209,17 @@ impl<'de> Visitor<'de> for FrameList<'_> {
         }
         self.failed_frame.set(None);
         Ok(Some(frames))
+    }
+}
+
+/// A per-frame grid needs pixels: a [20, 0, 160] depth holds none (and was once taken silently).
+fn check_grid(path: &Path, (_, rows, cols): (usize, usize, usize)) -> Result<(), CacheError> {
+    match rows == 0 || cols == 0 {
+        true => Err(CacheError::BadArray {
+            path: path.to_owned(),
+            reason: format!("its frames are {rows}x{cols}: empty"),
+        }),
+        false => Ok(()),
     }
 }
 

@@ -35,6 +35,15 @@ pub fn meta(path: &Path, meta: &Meta) -> Result<(), CacheError> {
     if meta.width == 0 || meta.height == 0 {
         return Err(invalid("width", format!("the video size {}x{} is empty", meta.width, meta.height)));
     }
+    // The largest video mocap decodes (`video::MAX_WORKING_SIDE`); a 4e9-pixel side is a damaged
+    // file, not a camera.
+    let max = crate::video::MAX_WORKING_SIDE;
+    if meta.width > max || meta.height > max {
+        return Err(invalid(
+            "width",
+            format!("the video size {}x{} is larger than {max} px a side", meta.width, meta.height),
+        ));
+    }
     if !(meta.fps.is_finite() && meta.fps > 0.0) {
         return Err(invalid("fps", format!("must be a positive number, got {}", meta.fps)));
     }

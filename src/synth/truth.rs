@@ -139,8 +139,15 @@ impl Truth {
     pub fn read(path: &Path) -> Result<Self, SynthError> {
         let bytes =
             std::fs::read(path).map_err(|source| SynthError::Read { path: path.to_owned(), source })?;
-        serde_json::from_slice(&bytes)
-            .map_err(|e| SynthError::BadTruth { path: path.to_owned(), reason: e.to_string() })
+        let bad = |reason: String| SynthError::BadTruth { path: path.to_owned(), reason };
+        let truth: Self = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+        if truth.format != TRUTH_FORMAT || truth.version != 1 {
+            return Err(bad(format!(
+                "format {:?} version {} (expected {TRUTH_FORMAT:?} 1)",
+                truth.format, truth.version
+            )));
+        }
+        Ok(truth)
     }
 
     /// Writes through a temporary file renamed into place.
