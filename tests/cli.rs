@@ -494,6 +494,13 @@ fn a_malformed_manifest_names_the_key_and_line() {
     let err = stderr(&out);
     assert!(err.contains("frobnicate") && err.contains(":4"), "{err}");
     assert!(!err.contains("panicked"));
+    // An empty size was once "is required".
+    let text = "[pose2d]\nfamily = \"movenet-multipose\"\nfile = \"x.onnx\"\n[pose2d.input]\nsize = [0, 0]\n";
+    std::fs::write(&manifest, text).unwrap();
+    let out = mocap(&["models", "check", manifest.to_str().unwrap()]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("[0, 0] is empty") && err.contains(":5"), "{err}");
 }
 
 #[test]

@@ -336,6 +336,14 @@ fn malformed_frame_structure_names_the_frame() {
     assert!(matches!(error, CacheError::MalformedFrame { frame: 1, .. }), "{error}");
     let error = damaged(|p| edit_json(&p.join("detections.json"), |d| d["frames"] = json!({})));
     assert!(matches!(error, CacheError::Malformed { .. }), "{error}");
+    // A keypoint with four values was once "not valid JSON".
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| {
+            d["frames"][3]["poses"][0]["keypoints"][0] = json!([1.0, 2.0, 0.9, 7.0])
+        })
+    });
+    assert!(matches!(error, CacheError::MalformedFrame { frame: 3, .. }), "{error}");
+    assert!(error.to_string().contains("wrong shape"), "{error}");
 }
 
 #[test]

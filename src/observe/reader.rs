@@ -134,6 +134,15 @@ fn read_detections(path: &Path, meta: &Meta) -> Result<Vec<FrameDetections>, Cac
         Err(e) if e.is_data() => {
             return Err(CacheError::Malformed { path: path.to_owned(), reason: e.to_string() });
         }
+        // serde_json reports an array longer than its type (a keypoint [x, y, c, extra]) as
+        // "trailing characters", a syntax error: if the file is well-formed JSON, it is the shape.
+        Err(e) if failed_frame.get().is_some() && is_well_formed_json(path) => {
+            return Err(CacheError::MalformedFrame {
+                path: path.to_owned(),
+                frame: failed_frame.get().unwrap_or_default(),
+                reason: format!("a value has the wrong shape (e.g. a keypoint is [x, y, confidence]): {e}"),
+            });
+        }
         Err(source) => return Err(CacheError::Json { path: path.to_owned(), source }),
     };
     check_frames(path, frames.len(), meta)?;
@@ -141,6 +150,13 @@ fn read_detections(path: &Path, meta: &Meta) -> Result<Vec<FrameDetections>, Cac
         validate::frame_detections(path, t, detections)?;
     }
     Ok(frames)
+}
+
+fn is_well_formed_json(path: &Path) -> bool {
+    File::open(path).is_ok_and(|file| {
+        let mut reader = serde_json::Deserializer::from_reader(BufReader::new(file));
+        <IgnoredAny as serde::Deserialize>::deserialize(&mut reader).is_ok() && reader.end().is_ok()
+    })
 }
 
 /// The top level of detections.json: an object whose "frames" array is read frame by frame

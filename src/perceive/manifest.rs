@@ -533,6 +533,21 @@ fn input_spec(
                 "give either size or long_side, not both",
             ));
         }
+        // Once "is required" for a size that was given, only empty.
+        (Some([w, h]), None) => {
+            return Err(s.ctx.error(
+                s.line_of_key("size"),
+                &s.child_key("size"),
+                &format!("[{w}, {h}] is empty: both sides must be at least 1 pixel"),
+            ));
+        }
+        (None, Some(0)) => {
+            return Err(s.ctx.error(
+                s.line_of_key("long_side"),
+                &s.child_key("long_side"),
+                "must be at least 1",
+            ));
+        }
         _ if top_down => {
             return Err(s.ctx.error(
                 s.line,
