@@ -565,15 +565,27 @@ fn fit_takes_its_shape_start_from_the_command_line() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values: auto, use, ignore"));
 }
 
+/// An 8-frame synthetic scene at 320×180 in `dir` (obs/ and gt.json).
+fn small_scene(dir: &Path) {
+    let run = mocap(&["synth", "-q", "--out", dir.to_str().unwrap(), "--frames", "8", "--size", "320x180"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+}
+
+/// The names in `dir`, sorted.
+fn file_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
 #[test]
 fn an_unwritable_output_fails_before_the_optimisation() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    assert!(
-        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
-            .status
-            .success()
-    );
+    small_scene(&scene);
     // /proc refuses new directories even to root. The energy log is written during the fit: a
     // fit that ran before failing would have left it.
     let log = dir.path().join("energies.csv");
@@ -598,11 +610,7 @@ fn an_unwritable_output_fails_before_the_optimisation() {
 fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_left() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    assert!(
-        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
-            .status
-            .success()
-    );
+    small_scene(&scene);
     let out = dir.path().join("fit");
     // What an earlier run with more people and a video left, and what a killed one left.
     std::fs::create_dir_all(&out).unwrap();
@@ -613,11 +621,7 @@ fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_l
     let obs = scene.join("obs");
     let run = mocap(&["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iterations", "3"]);
     assert!(run.status.success(), "{}", stderr(&run));
-    let mut files: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort();
+    let files = file_names(&out);
     let expected = [
         "capture.npz",
         "motion.glb",
@@ -635,11 +639,7 @@ fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_l
 fn a_directory_holding_someone_elses_files_is_refused_unless_forced() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    assert!(
-        mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "8", "--size", "320x180"])
-            .status
-            .success()
-    );
+    small_scene(&scene);
     let theirs = dir.path().join("theirs");
     std::fs::create_dir(&theirs).unwrap();
     // Once replaced by the fit's own result.json.
@@ -715,11 +715,7 @@ fn export_writes_every_format_from_a_fit_and_refuses_a_foreign_video_before_writ
     let all = "glb,bvh,npz,topview,overlay";
     let run = mocap(&["export", result, "--to", all, "--video", video.to_str().unwrap(), "--out", o]);
     assert!(run.status.success(), "{}", stderr(&run));
-    let mut files: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort();
+    let files = file_names(&out);
     let people = mocap::export::CaptureResult::read(&fit.join("result.json")).unwrap().people.len();
     assert_eq!(files.len(), 4 + people, "{files:?}");
     for file in ["capture.npz", "motion.glb", "overlay.mp4", "person_0.bvh", "topview.png"] {
