@@ -41,7 +41,8 @@ pub fn write_bvh(
 /// The whole file.
 pub fn bvh_text(result: &CaptureResult, person: &PersonResult, model: &BodyModel) -> String {
     let world = WorldFrame::new(result.floor.as_ref());
-    let rest: Vec<DVec3> = model.rest_joints(&person.betas).iter().map(|j| *j * person.scale).collect();
+    let unscaled = model.rest_joints(&person.betas);
+    let rest: Vec<DVec3> = unscaled.iter().map(|j| *j * person.scale).collect();
     let parents = model.parents();
     let children: Vec<Vec<usize>> =
         (0..NUM_JOINTS).map(|j| (0..NUM_JOINTS).filter(|&c| c > 0 && parents[c] == j).collect()).collect();
@@ -57,7 +58,7 @@ pub fn bvh_text(result: &CaptureResult, person: &PersonResult, model: &BodyModel
         while k + 1 < person.frames.len() && person.frames[k + 1] <= t {
             k += 1;
         }
-        let (pelvis, rotations) = frame_pose(person, k, &world, model);
+        let (pelvis, rotations) = frame_pose(person, k, &world, unscaled[0]);
         let mut angles: Vec<DVec3> = rotations.iter().map(|r| zxy_degrees(*r)).collect();
         if let Some(previous) = &previous {
             for (a, p) in angles.iter_mut().zip(previous) {
@@ -120,11 +121,10 @@ fn depth_first(children: &[Vec<usize>]) -> Vec<usize> {
 }
 
 /// The pelvis's world position and every joint's local rotation (the root's in the world) at the
-/// person's `i`-th frame.
-fn frame_pose(person: &PersonResult, i: usize, world: &WorldFrame, model: &BodyModel) -> (DVec3, Vec<DMat3>) {
+/// person's `i`-th frame (`root`: the pelvis's rest joint at the person's β, unscaled).
+fn frame_pose(person: &PersonResult, i: usize, world: &WorldFrame, root: DVec3) -> (DVec3, Vec<DMat3>) {
     let pose = &person.pose[i];
     let axis = |j: usize| DVec3::new(pose[3 * j], pose[3 * j + 1], pose[3 * j + 2]);
-    let root = model.rest_joints(&person.betas)[0];
     let (global, transl) = world.body(axis(0), DVec3::from_array(person.transl[i]), person.scale, root);
     let mut rotations: Vec<DMat3> = (0..NUM_JOINTS).map(|j| rodrigues(axis(j))).collect();
     rotations[0] = rodrigues(global);

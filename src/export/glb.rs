@@ -52,8 +52,10 @@ pub fn glb_bytes(result: &CaptureResult, model: &BodyModel, scene: Option<&PlyCl
         samplers: Vec::new(),
     };
     let mut roots = Vec::new();
+    // The skin weights are the model's, the same for everyone: sorted into glTF's sets once.
+    let skin = skin_sets(model);
     for person in &result.people {
-        let nodes = doc.person(person, model, &world, frames);
+        let nodes = doc.person(person, model, &skin, &world, frames);
         if let Some(input) = time_input {
             doc.animate_person(&mut animation, input, person, model, &world, frames, &nodes);
         }
@@ -176,6 +178,17 @@ impl Document {
         self.accessor(&bytes, values.len(), json::accessor::ComponentType::F32, type_, false, bounds, target)
     }
 
+    /// Four unsigned bytes per element (joint indices; `normalized`: colours).
+    fn bytes4(
+        &mut self,
+        values: &[[u8; 4]],
+        normalized: bool,
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::Accessor> {
+        use json::accessor::{ComponentType, Type};
+        self.accessor(&values.concat(), values.len(), ComponentType::U8, Type::Vec4, normalized, None, target)
+    }
+
     fn animation_input(&mut self, times: &[f32]) -> json::Index<json::Accessor> {
         let values: Vec<[f32; 1]> = times.iter().map(|&t| [t]).collect();
         self.floats(&values, true, None)
@@ -199,6 +212,7 @@ impl Document {
         &mut self,
         person: &PersonResult,
         model: &BodyModel,
+        skin: &[SkinSet],
         world: &WorldFrame,
         frames: usize,
     ) -> PersonNodes {
@@ -241,22 +255,12 @@ impl Document {
         attributes
             .insert(Valid(json::mesh::Semantic::Positions), self.floats(&positions, true, array_buffer));
         attributes.insert(Valid(json::mesh::Semantic::Normals), self.floats(&normals, false, array_buffer));
-        for (set, (joint_ids, weights)) in skin_sets(model).into_iter().enumerate() {
+        for (set, (joint_ids, weights)) in skin.iter().enumerate() {
             let set = set as u32;
-            let ids = self.accessor(
-                &joint_ids.concat(),
-                joint_ids.len(),
-                json::accessor::ComponentType::U8,
-                json::accessor::Type::Vec4,
-                false,
-                None,
-                array_buffer,
-            );
+            let ids = self.bytes4(joint_ids, false, array_buffer);
             attributes.insert(Valid(json::mesh::Semantic::Joints(set)), ids);
-            attributes.insert(
-                Valid(json::mesh::Semantic::Weights(set)),
-                self.floats(&weights, false, array_buffer),
-            );
+            attributes
+                .insert(Valid(json::mesh::Semantic::Weights(set)), self.floats(weights, false, array_buffer));
         }
         let faces: Vec<u8> = model.faces.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
         let indices = self.accessor(
@@ -423,16 +427,8 @@ impl Document {
         attributes
             .insert(Valid(json::mesh::Semantic::Positions), self.floats(&positions, true, array_buffer));
         if let Some(colors) = &cloud.colors {
-            let rgba: Vec<u8> = colors.iter().flat_map(|c| [c[0], c[1], c[2], 255]).collect();
-            let colors = self.accessor(
-                &rgba,
-                colors.len(),
-                json::accessor::ComponentType::U8,
-                json::accessor::Type::Vec4,
-                true,
-                None,
-                array_buffer,
-            );
+            let rgba: Vec<[u8; 4]> = colors.iter().map(|c| [c[0], c[1], c[2], 255]).collect();
+            let colors = self.bytes4(&rgba, true, array_buffer);
             attributes.insert(Valid(json::mesh::Semantic::Colors(0)), colors);
         }
         let mesh = self.root.push(json::Mesh {
@@ -539,10 +535,12 @@ fn vertex_normals(vertices: &[DVec3], faces: &[[u32; 3]]) -> Vec<[f32; 3]> {
     sums.iter().map(|n| n.try_normalize().unwrap_or(DVec3::Y).as_vec3().normalize().to_array()).collect()
 }
 
+/// One of glTF's JOINTS_n/WEIGHTS_n pairs: four (joint, weight) slots per vertex.
+type SkinSet = (Vec<[u8; 4]>, Vec<[f32; 4]>);
+
 /// The model's skinning as glTF's sets of four (joint, weight) pairs per vertex: as many sets as
 /// the most influenced vertex needs, unused slots joint 0 with weight 0, the weights summing to 1.
-#[allow(clippy::type_complexity)]
-fn skin_sets(model: &BodyModel) -> Vec<(Vec<[u8; 4]>, Vec<[f32; 4]>)> {
+fn skin_sets(model: &BodyModel) -> Vec<SkinSet> {
     let skinning = model.skinning();
     let influences: Vec<Vec<(usize, f64)>> = (0..skinning.num_rows())
         .map(|v| {
