@@ -661,7 +661,7 @@ impl Config {
                         Some(w) => *w = 0.0,
                         None => bail!(UsageError(format!(
                             "--disable {term:?}: the terms are {}",
-                            mocap::fit::energy::Weights::NAMES.join(", ")
+                            mocap::fit::energy::names_list()
                         ))),
                     }
                 }

@@ -191,7 +191,7 @@ fn the_scale_term_sets_the_metric_scale_from_a_start_of_the_wrong_size() {
     config.optimize.iterations = 150;
     config.optimize.start_scale = 1.25;
     let with = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
-    config.optimize.weights.scale = 0.0;
+    *config.optimize.weights.get_mut("scale").expect("a term") = 0.0;
     let without = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
     let mean_height_error =
         |m: &Metrics| m.people.iter().map(|p| p.height_error_pct).sum::<f64>() / m.people.len() as f64;

@@ -56,7 +56,7 @@ impl Variant {
                     if weights.get_mut(term).is_none() {
                         return Err(format!(
                             "variant {name:?}: no term {term:?}; the terms are {}",
-                            crate::fit::energy::Weights::NAMES.join(", ")
+                            crate::fit::energy::names_list()
                         ));
                     }
                 }
@@ -240,9 +240,9 @@ mod tests {
         let config = v.config(&bench);
         assert_eq!((config.optimize.iterations, config.optimize.start_scale), (10, 1.25));
         assert_eq!(config.regressor_betas, RegressorBetas::Ignore);
-        assert_eq!(config.optimize.weights.depth, 0.0);
-        assert_eq!(config.optimize.weights.scale, 0.0);
-        assert_eq!(config.optimize.weights.joints, 1.0);
+        assert_eq!(config.optimize.weights.get("depth"), Some(0.0));
+        assert_eq!(config.optimize.weights.get("scale"), Some(0.0));
+        assert_eq!(config.optimize.weights.get("joints"), Some(1.0));
         assert!(Variant::parse("no-colour").unwrap_err().contains("no term"));
         let depthless = Variant::parse(NO_DEPTH_MODEL).unwrap();
         assert!(depthless.without_depth && depthless.disabled.is_empty() && !depthless.baseline);

@@ -42,21 +42,19 @@ pub enum FitError {
     },
 }
 
-/// Where the fit knowingly departs from the authors' code (research/reference-implementation.md),
-/// recorded in every result's provenance.
+/// Where the fit knowingly departs from the authors' code (research/reference-implementation.md)
+/// beyond its terms' own departures (`energy::Term::deviations`); both are recorded in every
+/// result's provenance.
 pub const DEVIATIONS: &[&str] = &[
-    "E_slip pairs consecutive video frames (the reference pairs neighbours of a shuffled batch)",
-    "1€ filters use a constant time step and run forward and backward (the reference's step grows)",
-    "E_scale pins the median person's scale, not the sum of deviations (a child does not inflate the adults)",
-    "E_temporal moves the pose (global orientation included), not shape, scale or translation; over every 8th vertex of the render mesh",
-    "E_contact pulls the lowest vertex along the floor's gravity, gated by zeta = 20 cm, through the whole body",
     "z_far's gradient reaches z_near",
-    "no +0.2 m offset on rendered depth; masked means over |M| pixels",
-    "the soft silhouette is a sigmoid of the distance to the outline of the union of triangles (not SoftRas' product over \
-     faces), edges about a pixel wide, drawn from a coarser mesh on every third frame with its weight tripled",
-    "E_range: an added smoothness prior on the per-frame depth ranges (log z_near, log z_far); --disable range removes it",
     "bodies posed and rendered over a decimated mesh (about 1 600 vertices)",
 ];
+
+/// Every departure from the authors' code: the optimiser's, then each term's in registry order.
+pub fn deviations() -> Vec<&'static str> {
+    let terms = energy::TERMS.iter().flat_map(|t| t.deviations().iter().copied());
+    DEVIATIONS.iter().copied().chain(terms).collect()
+}
 
 /// A `--camera-height` further than this (relative) from what the stature prior implies is
 /// reported: the user's number is used, but one of the two is wrong.
@@ -89,9 +87,6 @@ pub struct FitConfig {
     pub method: Method,
     pub optimize: optimize::OptimizeConfig,
     pub regressor_betas: RegressorBetas,
-    /// Keypoints below this confidence are left out of the 2D term (the reference: 0.5); a cache
-    /// whose meta.json has a pose calibration (README "Association") replaces it with that.
-    pub min_confidence: f32,
     /// Write every term's value per iteration to this CSV file (full method).
     pub energy_log: Option<std::path::PathBuf>,
 }
@@ -102,7 +97,6 @@ impl Default for FitConfig {
             method: Method::Full,
             optimize: optimize::OptimizeConfig::default(),
             regressor_betas: RegressorBetas::Auto,
-            min_confidence: 0.5,
             energy_log: None,
         }
     }
@@ -144,7 +138,6 @@ pub fn fit_with_progress(
         // AlphaPose's); that replaces the reference's 0.5 in the start and in E_joints.
         Some(calibration) => {
             calibrated = FitConfig {
-                min_confidence: calibration.joint_confidence,
                 optimize: optimize::OptimizeConfig {
                     min_confidence: calibration.joint_confidence,
                     ..config.optimize.clone()
@@ -170,7 +163,8 @@ pub fn fit_with_progress(
         .iter()
         .enumerate()
         .filter_map(|(n, person)| {
-            init::fit_person(person, model, &coco, &k, use_betas, config.min_confidence).map(|f| (n, f))
+            init::fit_person(person, model, &coco, &k, use_betas, config.optimize.min_confidence)
+                .map(|f| (n, f))
         })
         .collect();
     if start.is_empty() {
@@ -210,12 +204,10 @@ pub fn fit_with_progress(
                      energy II (contact, slip, temporal)"
                 ),
             );
-            result.provenance.insert("deviations_from_reference".into(), serde_json::json!(DEVIATIONS));
+            result.provenance.insert("deviations_from_reference".into(), serde_json::json!(deviations()));
             let w = &config.optimize.weights;
-            let weights: serde_json::Map<String, serde_json::Value> = energy::Weights::NAMES
-                .iter()
-                .map(|name| ((*name).to_owned(), serde_json::json!(w.get(name))))
-                .collect();
+            let weights: serde_json::Map<String, serde_json::Value> =
+                w.iter().map(|(name, weight)| (name.to_owned(), serde_json::json!(weight))).collect();
             result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             if obs.depth.is_none() {
@@ -231,7 +223,7 @@ pub fn fit_with_progress(
                 optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;
             result.timings.insert("iterations_s".into(), serde_json::json!(solution.seconds));
             for (name, value) in solution.times.named() {
-                result.timings.insert(name.into(), serde_json::json!(value));
+                result.timings.insert(name, serde_json::json!(value));
             }
             for (name, value) in &solution.energy {
                 result.energy.insert((*name).into(), serde_json::json!(value));
@@ -304,24 +296,36 @@ pub fn fit_with_progress(
     result.frames = match ranges {
         Some(r) => r.into_iter().map(|(z_near, z_far)| FrameRange { z_near, z_far }).collect(),
         // The baseline has no scene depth; the range spans its people.
-        None => (0..obs.meta.num_frames)
-            .map(|t| {
-                let depths: Vec<f64> = result
-                    .people
-                    .iter()
-                    .filter_map(|p| p.frames.iter().position(|&f| f == t).map(|i| p.transl[i][2]))
-                    .collect();
-                let near = depths.iter().copied().fold(f64::INFINITY, f64::min);
-                let far = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                if near.is_finite() {
-                    FrameRange { z_near: near.max(0.1), z_far: far.max(near) + 1.0 }
-                } else {
-                    FrameRange { z_near: 1.0, z_far: 10.0 }
-                }
-            })
-            .collect(),
+        None => people_ranges(&result.people, obs.meta.num_frames),
     };
     Ok(Fitted { result, scene })
+}
+
+/// Per video frame, the depth range its people span (the baseline's, and the full method's
+/// without depth). A frame without people takes its nearest neighbour's (the earlier one on a
+/// tie): an invented range would be read as a scene depth. Empty when nobody is anywhere.
+fn people_ranges(people: &[PersonResult], num_frames: usize) -> Vec<FrameRange> {
+    let spans: Vec<Option<FrameRange>> = (0..num_frames)
+        .map(|t| {
+            let depths: Vec<f64> = people
+                .iter()
+                .filter_map(|p| p.frames.iter().position(|&f| f == t).map(|i| p.transl[i][2]))
+                .collect();
+            let near = depths.iter().copied().fold(f64::INFINITY, f64::min);
+            let far = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            near.is_finite().then(|| FrameRange { z_near: near.max(0.1), z_far: far.max(near) + 1.0 })
+        })
+        .collect();
+    let seen: Vec<usize> = (0..num_frames).filter(|&t| spans[t].is_some()).collect();
+    if seen.is_empty() {
+        return Vec::new();
+    }
+    (0..num_frames)
+        .map(|t| {
+            let nearest = *seen.iter().min_by_key(|&&s| (s.abs_diff(t), s)).expect("not empty");
+            spans[nearest].expect("a frame with people")
+        })
+        .collect()
 }
 
 /// A person-frame's confidence for score-ranked metrics: the mean confidence of its observed
@@ -448,5 +452,33 @@ impl Fitted {
         self.result.floor.as_ref().map(|f| {
             floor::CameraPose::from_floor(&scene::Plane { normal: f.normal.into(), offset: f.offset })
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_without_people_takes_its_neighbours_range_not_an_invented_one() {
+        let person = |frames: Vec<usize>, z: Vec<f64>| PersonResult {
+            id: 0,
+            scale: 1.0,
+            betas: Vec::new(),
+            pose: vec![Vec::new(); frames.len()],
+            transl: z.iter().map(|&z| [0.0, 0.0, z]).collect(),
+            joints: Vec::new(),
+            scores: vec![1.0; frames.len()],
+            frames,
+        };
+        // People in frames 2 and 3 (and a second person in 3) of six.
+        let people = [person(vec![2, 3], vec![4.0, 4.5]), person(vec![3], vec![6.0])];
+        let ranges = people_ranges(&people, 6);
+        let at = |t: usize| (ranges[t].z_near, ranges[t].z_far);
+        assert_eq!(at(2), (4.0, 5.0));
+        assert_eq!(at(3), (4.5, 7.0));
+        assert_eq!((at(0), at(1)), (at(2), at(2)), "before anyone: the first frame with people");
+        assert_eq!((at(4), at(5)), (at(3), at(3)), "after everyone: the last frame with people");
+        assert!(people_ranges(&[], 4).is_empty());
     }
 }

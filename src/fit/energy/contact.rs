@@ -10,6 +10,7 @@
 //! only the vertical translation with a detached target); the ζ gate applies (the reference pulls
 //! every person in every frame, even a jumping one); no 2 cm offset below the floor point.
 
+use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Stage, Term};
 use glam::DVec3;
 
 /// Smoothing of the penalty near zero, metres.
@@ -37,6 +38,40 @@ pub fn energy(
 /// The index of the lowest of `vertices` along `gravity` (the largest projection on it).
 pub fn lowest(vertices: &[DVec3], gravity: DVec3) -> Option<usize> {
     vertices.iter().enumerate().max_by(|a, b| gravity.dot(*a.1).total_cmp(&gravity.dot(*b.1))).map(|(i, _)| i)
+}
+
+/// The term in the fit's registry: the body's footing against the scene cloud.
+pub struct Contact;
+
+impl Term for Contact {
+    fn name(&self) -> &'static str {
+        "contact"
+    }
+    fn default_weight(&self) -> f64 {
+        0.001
+    }
+    fn stage(&self) -> Stage {
+        Stage::EnergyTwo
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::PersonFrame(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "E_contact pulls the lowest vertex along the floor's gravity, gated by zeta = 20 cm, through the whole body",
+        ]
+    }
+}
+
+impl PersonFrameTerm for Contact {
+    fn add(&self, at: &FrameAt<'_>, weight: f64, value: &mut f64, grad: &mut FrameGradient<'_>) {
+        let Some(footing) = at.footing else { return };
+        let Some(target) = footing.scene_target else { return };
+        let zeta = at.problem.config.contact_zeta_m;
+        let mut d = DVec3::ZERO;
+        *value += energy(at.body.vertices[footing.vertex], target, at.gravity, zeta, weight, &mut d);
+        grad.vertices[footing.vertex] += d;
+    }
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@
 
 use glam::DVec3;
 
+use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Term};
 use crate::raster::{Mesh, Raster};
 use crate::video::Intrinsics;
 
@@ -116,6 +117,53 @@ pub fn energy(
         d_range.z_far -= e * (1.0 - d) / (z_far * z_far * inverse);
     }
     weight * gap * gap
+}
+
+/// The term in the fit's registry: the person's eroded mask against the frame's disparity, on
+/// the depth grid; the fragments are re-rasterised when the optimiser asks.
+pub struct Depth;
+
+impl Term for Depth {
+    fn name(&self) -> &'static str {
+        "depth"
+    }
+    fn default_weight(&self) -> f64 {
+        0.05
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::PersonFrame(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &["no +0.2 m offset on rendered depth; masked means over |M| pixels"]
+    }
+}
+
+impl PersonFrameTerm for Depth {
+    fn add(&self, at: &FrameAt<'_>, weight: f64, value: &mut f64, grad: &mut FrameGradient<'_>) {
+        let problem = at.problem;
+        let (Some(kg), Some((gw, gh)), Some(disparity)) = (&problem.k_grid, problem.grid, &problem.obs.depth)
+        else {
+            return;
+        };
+        let Some(mask) = &problem.people[at.person].masks[at.index] else {
+            return;
+        };
+        let (vertices, faces) = (&at.body.vertices, &problem.subset.faces);
+        let frags = match at.kept_fragments {
+            Some(kept) => kept,
+            None => {
+                let clock = std::time::Instant::now();
+                let fresh =
+                    grad.fresh_fragments.insert(fragments(vertices, faces, kg, gw, gh, &mask.to_bools()));
+                *grad.raster_seconds += clock.elapsed().as_secs_f64();
+                fresh
+            }
+        };
+        let values = disparity.sample(at.frame, frags.iter().map(|f| f.pixel as usize));
+        let ((zn, zf), _) = problem.layout.range_of(at.x, at.frame);
+        let d_range = grad.range.insert(RangeGradient::default());
+        *value += energy(frags, vertices, faces, &values, zn, zf, weight, grad.vertices, d_range);
+    }
 }
 
 #[cfg(test)]

@@ -9,23 +9,22 @@
 use glam::DVec3;
 
 use super::contact::EPSILON_M;
+use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Stage, Term};
 use crate::fit::scene::Plane;
 
 /// How much more a body below the floor pays than a planted foot above it.
 pub const PENETRATION_FACTOR: f64 = 10.0;
 
-/// Value for one body; adds dE/dv* into `d_foot`. Returns `(value, in_contact)`, in contact when
-/// planted and within `zeta_m` of the plane (the slip term keeps such feet still).
-pub fn energy(
-    foot: DVec3,
-    floor: &Plane,
-    planted: bool,
-    zeta_m: f64,
-    weight: f64,
-    d_foot: &mut DVec3,
-) -> (f64, bool) {
+/// Whether a foot at height `h_m` above the floor stands on it: planted and within `zeta_m`
+/// (the slip term then keeps it still).
+pub fn in_contact(h_m: f64, planted: bool, zeta_m: f64) -> bool {
+    planted && h_m.abs() < zeta_m
+}
+
+/// Value for one body whose lowest vertex is `foot`; adds dE/dv* into `d_foot`. `contact`: the
+/// foot stands on the floor ([`in_contact`]).
+pub fn energy(foot: DVec3, floor: &Plane, contact: bool, weight: f64, d_foot: &mut DVec3) -> f64 {
     let h = floor.height(foot);
-    let contact = planted && h.abs() < zeta_m;
     // A planted foot is pulled from both sides alike (a one-sided push would ratchet the feet,
     // and the floor refitted to them, upwards); anything else below the floor is pushed up.
     let factor = if contact {
@@ -36,11 +35,46 @@ pub fn energy(
         0.0
     };
     if factor == 0.0 {
-        return (0.0, false);
+        return 0.0;
     }
     let root = (h * h + EPSILON_M * EPSILON_M).sqrt();
     *d_foot += floor.normal * (factor * weight * h / root);
-    (factor * weight * (root - EPSILON_M), contact)
+    factor * weight * (root - EPSILON_M)
+}
+
+/// The term in the fit's registry: without a scene, the body's footing against the floor found
+/// from the people.
+pub struct Floor;
+
+impl Term for Floor {
+    fn name(&self) -> &'static str {
+        "floor"
+    }
+    fn default_weight(&self) -> f64 {
+        0.01
+    }
+    fn stage(&self) -> Stage {
+        Stage::EnergyTwo
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::PersonFrame(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "without depth, E_floor pulls planted feet onto a floor found from the people's feet (the paper needs a depth model for its scene)",
+        ]
+    }
+}
+
+impl PersonFrameTerm for Floor {
+    fn add(&self, at: &FrameAt<'_>, weight: f64, value: &mut f64, grad: &mut FrameGradient<'_>) {
+        let (None, Some(floor), Some(footing)) = (at.state.scene, at.state.floor, at.footing) else {
+            return;
+        };
+        let mut d = DVec3::ZERO;
+        *value += energy(at.body.vertices[footing.vertex], floor, footing.in_contact, weight, &mut d);
+        grad.vertices[footing.vertex] += d;
+    }
 }
 
 #[cfg(test)]
@@ -50,21 +84,21 @@ mod tests {
     #[test]
     fn gradient_matches_finite_differences() {
         let floor = Plane { normal: DVec3::new(0.05, -0.95, -0.3).normalize(), offset: 2.0 };
-        // Above (planted and not), below, far above.
-        for (foot, planted) in [
+        // Above (in contact and not), below, far above.
+        for (foot, contact) in [
             (DVec3::new(0.2, 1.6, 5.0), true),
             (DVec3::new(0.2, 1.6, 5.0), false),
             (DVec3::new(-0.3, 2.4, 4.0), false),
             (DVec3::new(0.0, 0.5, 3.0), true),
         ] {
             let mut g = DVec3::ZERO;
-            energy(foot, &floor, planted, 0.5, 0.01, &mut g);
+            energy(foot, &floor, contact, 0.01, &mut g);
             for a in 0..3 {
                 let h = 1e-7;
                 let (mut p, mut m) = (foot, foot);
                 p[a] += h;
                 m[a] -= h;
-                let e = |f| energy(f, &floor, planted, 0.5, 0.01, &mut DVec3::default()).0;
+                let e = |f| energy(f, &floor, contact, 0.01, &mut DVec3::default());
                 let numeric = (e(p) - e(m)) / (2.0 * h);
                 assert!((g[a] - numeric).abs() < 1e-8, "{a}: {} vs {numeric}", g[a]);
             }
@@ -74,16 +108,23 @@ mod tests {
     #[test]
     fn planted_feet_are_pulled_and_bodies_below_pushed_up() {
         let floor = Plane { normal: DVec3::NEG_Y, offset: 1.5 };
-        // 10 cm above the floor (y = 1.4, camera y down), planted: pulled down (+y).
+        // 10 cm above the floor (y = 1.4, camera y down), planted: in contact, pulled down (+y).
+        let above = DVec3::new(0.0, 1.4, 4.0);
+        assert!(in_contact(floor.height(above), true, 0.5));
         let mut g = DVec3::ZERO;
-        let (e, contact) = energy(DVec3::new(0.0, 1.4, 4.0), &floor, true, 0.5, 1.0, &mut g);
-        assert!(contact && e > 0.08 && g.y < 0.0, "{e} {g}");
-        // Not planted and above: free.
+        let e = energy(above, &floor, true, 1.0, &mut g);
+        assert!(e > 0.08 && g.y < 0.0, "{e} {g}");
+        // Not planted and above: not in contact, free.
+        assert!(!in_contact(floor.height(above), false, 0.5));
         let mut g = DVec3::ZERO;
-        assert_eq!(energy(DVec3::new(0.0, 1.4, 4.0), &floor, false, 0.5, 1.0, &mut g), (0.0, false));
+        assert_eq!(energy(above, &floor, false, 1.0, &mut g), 0.0);
+        // Planted but farther than ζ: not in contact.
+        assert!(!in_contact(floor.height(above), true, 0.05));
         // 10 cm below, not planted: pushed up (−y), ten times harder than a planted foot.
+        let below = DVec3::new(0.0, 1.6, 4.0);
+        assert!(!in_contact(floor.height(below), false, 0.5));
         let mut g = DVec3::ZERO;
-        let (e, contact) = energy(DVec3::new(0.0, 1.6, 4.0), &floor, false, 0.5, 1.0, &mut g);
-        assert!(!contact && e > 0.8 && g.y > 0.0, "{e} {g}");
+        let e = energy(below, &floor, false, 1.0, &mut g);
+        assert!(e > 0.8 && g.y > 0.0, "{e} {g}");
     }
 }

@@ -9,90 +9,79 @@ pub mod joints;
 pub mod prior;
 pub mod range;
 pub mod scale;
+pub mod shape;
 pub mod silhouette;
 pub mod slip;
 pub mod speed;
 pub mod stature;
 pub mod temporal;
+mod term;
 
-/// The weights of the terms; `0` switches a term off.
-#[derive(Debug, Clone, Copy, PartialEq)]
+pub use term::{
+    Footing, FrameAt, FrameGradient, GlobalAt, GlobalGradient, GlobalTerm, PairAt, PairGradient, PairTerm,
+    PersonAt, PersonFrameTerm, PersonTerm, Scope, Stage, Term,
+};
+
+/// Every term of the fit, in the order of the energy log's columns; within each scope, the order
+/// in which they are evaluated and their gradients summed. Adding a term: its file, and a line here.
+pub static TERMS: &[&dyn Term] = &[
+    &joints::Joints,
+    &depth::Depth,
+    &silhouette::Silhouette,
+    &prior::SmplPrior,
+    &shape::ShapePrior,
+    &scale::Scale,
+    &speed::Speed,
+    &contact::Contact,
+    &slip::Slip,
+    &temporal::Temporal,
+    &range::Range,
+    &floor::Floor,
+    &stature::Stature,
+];
+
+/// The terms' names, as `--disable`, the weights and the energy log spell them.
+pub fn names() -> impl Iterator<Item = &'static str> {
+    TERMS.iter().map(|t| t.name())
+}
+
+/// The terms' names as a list for messages and help: "joints, depth, …".
+pub fn names_list() -> String {
+    names().collect::<Vec<_>>().join(", ")
+}
+
+/// The weight of every term of [`TERMS`]; `0` switches a term off.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Weights {
-    pub joints: f64,
-    pub depth: f64,
-    pub smpl: f64,
-    pub scale: f64,
-    pub speed: f64,
-    pub silhouette: f64,
-    pub contact: f64,
-    pub slip: f64,
-    pub temporal: f64,
-    pub range: f64,
-    /// Without depth: planted feet onto the floor found from the people, nobody below it.
-    pub floor: f64,
-    /// Without depth: the adults' mean height, the scene's gauge (per person-frame).
-    pub stature: f64,
+    /// In `TERMS` order.
+    values: Vec<f64>,
 }
 
 impl Default for Weights {
     fn default() -> Self {
-        Self {
-            joints: 1.0,
-            depth: 0.05,
-            smpl: 0.002,
-            scale: 1e-4,
-            speed: 0.05,
-            silhouette: 0.1,
-            contact: 0.001,
-            slip: 0.01,
-            temporal: 0.002,
-            range: 1.0,
-            floor: 0.01,
-            stature: 1.0,
-        }
+        Self { values: TERMS.iter().map(|t| t.default_weight()).collect() }
     }
 }
 
 impl Weights {
-    /// The terms' names, as `--disable` and the energy log spell them.
-    pub const NAMES: [&'static str; 12] = [
-        "joints",
-        "depth",
-        "silhouette",
-        "smpl",
-        "scale",
-        "speed",
-        "contact",
-        "slip",
-        "temporal",
-        "range",
-        "floor",
-        "stature",
-    ];
-
     /// The weight of the term called `name`.
     pub fn get(&self, name: &str) -> Option<f64> {
-        let mut copy = *self;
-        copy.get_mut(name).copied()
+        TERMS.iter().position(|t| t.name() == name).map(|k| self.values[k])
     }
 
     /// The weight of the term called `name`, to change it.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
-        Some(match name {
-            "joints" => &mut self.joints,
-            "depth" => &mut self.depth,
-            "silhouette" => &mut self.silhouette,
-            "smpl" => &mut self.smpl,
-            "scale" => &mut self.scale,
-            "speed" => &mut self.speed,
-            "contact" => &mut self.contact,
-            "slip" => &mut self.slip,
-            "temporal" => &mut self.temporal,
-            "range" => &mut self.range,
-            "floor" => &mut self.floor,
-            "stature" => &mut self.stature,
-            _ => return None,
-        })
+        TERMS.iter().position(|t| t.name() == name).map(|k| &mut self.values[k])
+    }
+
+    /// The weight of `TERMS[k]`.
+    pub fn at(&self, k: usize) -> f64 {
+        self.values[k]
+    }
+
+    /// (name, weight) in `TERMS` order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        names().zip(self.values.iter().copied())
     }
 }
 

@@ -1,6 +1,8 @@
 //! E_smpl = λ (Σ ‖θ − θ̂‖₁ + ‖β − β̂‖₁): stay near the regressor's pose (frames where a body was
 //! matched, not filled) and the person's average shape. An L1 penalty, as the reference.
 
+use super::{PersonAt, PersonTerm, Scope, Term};
+
 /// Value of λ·Σ|x − x̂|, and λ·sign(x − x̂) added into `grad`.
 pub fn l1(x: &[f64], target: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
     let mut value = 0.0;
@@ -17,6 +19,40 @@ pub fn l1(x: &[f64], target: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
             };
     }
     value
+}
+
+/// The term in the fit's registry: the pose prior on frames where a body was matched, and the
+/// shape prior when the regressor's β are in the body model's space (else [`super::shape`]).
+pub struct SmplPrior;
+
+impl Term for SmplPrior {
+    fn name(&self) -> &'static str {
+        "smpl"
+    }
+    fn default_weight(&self) -> f64 {
+        0.002
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Person(self)
+    }
+}
+
+impl PersonTerm for SmplPrior {
+    fn add(&self, at: &PersonAt<'_>, weight: f64, value: &mut f64, grad: &mut [f64]) {
+        let (layout, n) = (&at.problem.layout, at.person);
+        let p = &at.problem.people[n];
+        for i in 0..p.frames.len() {
+            if p.matched[i] {
+                let pose = layout.pose(n, i);
+                *value += l1(&at.x[pose.clone()], &p.pose_hat[i], weight, &mut grad[pose]);
+            }
+        }
+        if at.problem.use_betas {
+            let b = layout.betas(n);
+            // β is one per person: weighted by the person's frames, as the pose terms add up.
+            *value += l1(&at.x[b.clone()], &p.betas_hat, weight * p.frames.len() as f64, &mut grad[b]);
+        }
+    }
 }
 
 #[cfg(test)]

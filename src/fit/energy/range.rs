@@ -8,6 +8,8 @@
 //! bottom of the picture and the far wall — which is where the scene cloud, and the contact term
 //! with it, is built. Log-depths keep the term unitless. `--disable range` returns to the paper.
 
+use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
+
 /// Value; adds dE/dz_near,t and dE/dz_far,t into `grad`.
 pub fn energy(ranges: &[(f64, f64)], weight: f64, grad: &mut [(f64, f64)]) -> f64 {
     let mut value = 0.0;
@@ -21,6 +23,35 @@ pub fn energy(ranges: &[(f64, f64)], weight: f64, grad: &mut [(f64, f64)]) -> f6
         grad[t - 1].1 -= 2.0 * weight * df / f0;
     }
     value
+}
+
+/// The term in the fit's registry: only with depth (without it the ranges turn nothing into
+/// metres).
+pub struct Range;
+
+impl Term for Range {
+    fn name(&self) -> &'static str {
+        "range"
+    }
+    fn default_weight(&self) -> f64 {
+        1.0
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Global(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "E_range: an added smoothness prior on the per-frame depth ranges (log z_near, log z_far); --disable range removes it",
+        ]
+    }
+}
+
+impl GlobalTerm for Range {
+    fn add(&self, at: &GlobalAt<'_>, weight: f64, value: &mut f64, grad: &mut GlobalGradient<'_>) {
+        if at.problem.obs.depth.is_some() {
+            *value += energy(at.ranges, weight, grad.ranges);
+        }
+    }
 }
 
 #[cfg(test)]

@@ -8,6 +8,8 @@
 //! by 10–15 %. The median is the same constraint for one or two people and ignores the minority
 //! that the regressor got wrong for three or more.
 
+use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
+
 /// Value, and dE/dx_n added into `grad`.
 pub fn energy(x: &[f64], individual_weight: f64, grad: &mut [f64]) -> f64 {
     if x.is_empty() {
@@ -35,6 +37,39 @@ pub fn energy(x: &[f64], individual_weight: f64, grad: &mut [f64]) -> f64 {
         *g += ds * si * ln;
     }
     value
+}
+
+/// The term in the fit's registry, over every person's scale variable.
+pub struct Scale;
+
+impl Term for Scale {
+    fn name(&self) -> &'static str {
+        "scale"
+    }
+    fn default_weight(&self) -> f64 {
+        1e-4
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Global(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "E_scale pins the median person's scale, not the sum of deviations (a child does not inflate the adults)",
+        ]
+    }
+}
+
+impl GlobalTerm for Scale {
+    fn add(&self, at: &GlobalAt<'_>, weight: f64, value: &mut f64, grad: &mut GlobalGradient<'_>) {
+        let layout = &at.problem.layout;
+        let people = at.problem.people.len();
+        let scales: Vec<f64> = (0..people).map(|n| at.x[layout.scale(n)]).collect();
+        let mut d_scales = vec![0.0; people];
+        *value += energy(&scales, weight, &mut d_scales);
+        for (n, g) in d_scales.iter().enumerate() {
+            grad.x[layout.scale(n)] += g;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -50,6 +50,7 @@
 
 use glam::{DVec2, DVec3};
 
+use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Term};
 use crate::raster::NEAR_M;
 use crate::video::Intrinsics;
 
@@ -180,6 +181,61 @@ struct Rim {
 }
 
 /// A rim edge in a cell of the reference search's grid, with its box.
+/// The term in the fit's registry: every `silhouette_frame_stride`-th video frame, people whose
+/// mask covers enough of the working grid, the masks of nearer people excluded.
+pub struct Silhouette;
+
+impl Term for Silhouette {
+    fn name(&self) -> &'static str {
+        "silhouette"
+    }
+    fn default_weight(&self) -> f64 {
+        0.1
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::PersonFrame(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "the soft silhouette is a sigmoid of the distance to the outline of the union of triangles (not SoftRas' product over faces), edges about a pixel wide, drawn from a coarser mesh on every third frame with its weight tripled",
+        ]
+    }
+}
+
+impl PersonFrameTerm for Silhouette {
+    fn add(&self, at: &FrameAt<'_>, weight: f64, value: &mut f64, grad: &mut FrameGradient<'_>) {
+        let problem = at.problem;
+        let config = problem.config;
+        let (Some(kg), Some((gw, gh))) = (&problem.k_grid, problem.grid) else {
+            return;
+        };
+        let stride = config.silhouette_frame_stride.max(1);
+        let Some(target) = &problem.people[at.person].silhouettes[at.index] else {
+            return;
+        };
+        if !at.frame.is_multiple_of(stride)
+            || (target.count() as f64) < config.silhouette_min_area * (gw * gh) as f64
+        {
+            return;
+        }
+        let excluded = problem.nearer_masks(at.x, at.person, at.index, gw * gh);
+        let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
+        *value += energy(
+            &at.body.vertices,
+            &problem.subset.outline,
+            kg,
+            gw,
+            gh,
+            &target.to_bools(),
+            &excluded,
+            normaliser,
+            config.silhouette_sigma_px2,
+            weight * stride as f64,
+            grad.vertices,
+        );
+    }
+}
+
 #[cfg(test)]
 #[derive(Debug, Clone, Copy)]
 struct Slot {

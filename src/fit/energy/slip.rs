@@ -11,6 +11,7 @@
 use glam::DVec3;
 
 use super::contact::EPSILON_M;
+use super::{PairAt, PairGradient, PairTerm, Scope, Stage, Term};
 
 /// Value for one pair; adds dE/dV_t[i*] into `d_now` and dE/dV_{t−1}[i*] into `d_before`.
 pub fn energy(now: DVec3, before: DVec3, weight: f64, d_now: &mut DVec3, d_before: &mut DVec3) -> f64 {
@@ -20,6 +21,36 @@ pub fn energy(now: DVec3, before: DVec3, weight: f64, d_now: &mut DVec3, d_befor
     *d_now += g;
     *d_before -= g;
     weight * (root - EPSILON_M)
+}
+
+/// The term in the fit's registry: pairs whose later body stands on the ground.
+pub struct Slip;
+
+impl Term for Slip {
+    fn name(&self) -> &'static str {
+        "slip"
+    }
+    fn default_weight(&self) -> f64 {
+        0.01
+    }
+    fn stage(&self) -> Stage {
+        Stage::EnergyTwo
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Pair(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &["E_slip pairs consecutive video frames (the reference pairs neighbours of a shuffled batch)"]
+    }
+}
+
+impl PairTerm for Slip {
+    fn add(&self, at: &PairAt<'_>, weight: f64, value: &mut f64, grad: &mut PairGradient<'_>) {
+        let Some(footing) = at.footing_now.filter(|f| f.in_contact) else { return };
+        let v = footing.vertex;
+        *value +=
+            energy(at.now.vertices[v], at.before.vertices[v], weight, &mut grad.now[v], &mut grad.before[v]);
+    }
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! E_speed = λ Σ_t ‖Γ_t − Γ_{t−1}‖² over a person's consecutive frames: translations move smoothly.
 //! Metres².
 
+use super::{PersonAt, PersonTerm, Scope, Term};
 use glam::DVec3;
 
 /// `frames[i]` is the video frame of `transl[i]`; only consecutive video frames are paired.
@@ -16,6 +17,37 @@ pub fn energy(transl: &[DVec3], frames: &[usize], weight: f64, grad: &mut [DVec3
         grad[i - 1] -= d * (2.0 * weight);
     }
     value
+}
+
+/// The term in the fit's registry, over each person's translations.
+pub struct Speed;
+
+impl Term for Speed {
+    fn name(&self) -> &'static str {
+        "speed"
+    }
+    fn default_weight(&self) -> f64 {
+        0.05
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Person(self)
+    }
+}
+
+impl PersonTerm for Speed {
+    fn add(&self, at: &PersonAt<'_>, weight: f64, value: &mut f64, grad: &mut [f64]) {
+        let (layout, n) = (&at.problem.layout, at.person);
+        let frames = &at.problem.people[n].frames;
+        let transl: Vec<DVec3> = (0..frames.len()).map(|i| layout.translation(at.x, n, i)).collect();
+        let mut d = vec![DVec3::ZERO; transl.len()];
+        *value += energy(&transl, frames, weight, &mut d);
+        for (i, g) in d.iter().enumerate() {
+            let o = layout.frame(n, i) + 72;
+            for a in 0..3 {
+                grad[o + a] += g[a];
+            }
+        }
+    }
 }
 
 #[cfg(test)]

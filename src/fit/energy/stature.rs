@@ -6,7 +6,9 @@
 //! the others stays the floor's, and a child's height never comes from it. `h` in metres; the
 //! weight is per person-frame (it must outweigh metre-valued terms summed over every frame).
 
+use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
 use crate::fit::floor::{ADULT_STATURE_M, adults};
+use crate::fit::optimize::{chain_scale, scale};
 
 /// Value; adds dE/dh_n into `d_heights`.
 pub fn energy(heights_m: &[f64], weight: f64, d_heights: &mut [f64]) -> f64 {
@@ -24,6 +26,49 @@ pub fn energy(heights_m: &[f64], weight: f64, d_heights: &mut [f64]) -> f64 {
         }
     }
     weight * r * r
+}
+
+/// The term in the fit's registry: the gauge without depth (a scene with depth takes its size
+/// from the depth), unless the user gave the camera's height. Weighted per person-frame.
+pub struct Stature;
+
+impl Term for Stature {
+    fn name(&self) -> &'static str {
+        "stature"
+    }
+    fn default_weight(&self) -> f64 {
+        1.0
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Global(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &["without depth, E_stature sets the scene's metric scale from the adults' mean stature"]
+    }
+}
+
+impl GlobalTerm for Stature {
+    fn add(&self, at: &GlobalAt<'_>, weight: f64, value: &mut f64, grad: &mut GlobalGradient<'_>) {
+        let problem = at.problem;
+        if problem.obs.depth.is_some() || problem.config.camera_height_m.is_some() {
+            return;
+        }
+        let (layout, model) = (&problem.layout, problem.model);
+        let people = problem.people.len();
+        let shapes: Vec<(f64, Vec<f64>)> =
+            (0..people).map(|n| model.height_with_gradient(&at.x[layout.betas(n)])).collect();
+        let scales: Vec<f64> = (0..people).map(|n| scale(at.x[layout.scale(n)])).collect();
+        let heights: Vec<f64> = shapes.iter().zip(&scales).map(|((h, _), s)| h * s).collect();
+        let mut d_heights = vec![0.0; people];
+        *value += energy(&heights, weight * problem.person_frames() as f64, &mut d_heights);
+        for (n, ((_, d_shape), d)) in shapes.iter().zip(&d_heights).enumerate() {
+            // h = s·H(β), s = 1.1^x: dh/dx = h ln 1.1.
+            grad.x[layout.scale(n)] += chain_scale(*d, heights[n]);
+            for (g, dh) in grad.x[layout.betas(n)].iter_mut().zip(d_shape) {
+                *g += d * scales[n] * dh;
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 //! forward-backward filter, unlike the reference's growing step and causal pass — see
 //! `crate::filter`).
 
+use super::{PairAt, PairGradient, PairTerm, Scope, Stage, Term};
 use glam::DVec3;
 
 /// SMPL's vertex count, the reference for the term's weight.
@@ -37,6 +38,57 @@ pub fn energy(
         d_before[v] -= g;
     }
     w * value
+}
+
+/// The term in the fit's registry, over the problem's temporal subset of vertices. Its gradient
+/// moves only the pose: a person's size and shape are constant over time, so velocities say
+/// nothing about them, and with the targets held between refreshes the term would pin them
+/// (measured on the family scene: the child stayed 28 % too tall instead of 7 %); the
+/// translations' smoothness is E_speed's and E_slip's.
+pub struct Temporal;
+
+impl Term for Temporal {
+    fn name(&self) -> &'static str {
+        "temporal"
+    }
+    fn default_weight(&self) -> f64 {
+        0.002
+    }
+    fn stage(&self) -> Stage {
+        Stage::Temporal
+    }
+    fn scope(&self) -> Scope<'_> {
+        Scope::Pair(self)
+    }
+    fn deviations(&self) -> &'static [&'static str] {
+        &[
+            "1€ filters use a constant time step and run forward and backward (the reference's step grows)",
+            "E_temporal moves the pose (global orientation included), not shape, scale or translation; over every 8th vertex of the render mesh",
+        ]
+    }
+}
+
+impl PairTerm for Temporal {
+    fn add(&self, at: &PairAt<'_>, weight: f64, value: &mut f64, grad: &mut PairGradient<'_>) {
+        let Some(targets) = at.state.targets else { return };
+        let subset = &at.problem.subset.temporal;
+        let floats = subset.len() * 3;
+        let pick = |body: &crate::body::PosedBody| -> Vec<DVec3> {
+            subset.iter().map(|&v| body.vertices[v]).collect()
+        };
+        *value += energy(
+            &pick(at.now),
+            &pick(at.before),
+            &targets[at.person][at.index * floats..(at.index + 1) * floats],
+            weight,
+            grad.pose_only_now,
+            grad.pose_only_before,
+        );
+    }
+
+    fn pose_only(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

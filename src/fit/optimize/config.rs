@@ -1,0 +1,101 @@
+//! The optimiser's settings: the schedule, RMSprop's constants and each term's knobs.
+
+use super::super::energy::Weights;
+use crate::filter::OneEuroParams;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimizeConfig {
+    pub iterations: usize,
+    pub learning_rate: f64,
+    /// RMSprop's smoothing of squared gradients.
+    pub alpha: f64,
+    pub momentum: f64,
+    /// The learning rate is multiplied by this after every iteration.
+    pub decay: f64,
+    pub weights: Weights,
+    /// Keypoints below this confidence are left out of the baseline's start, of E_joints and of
+    /// the planted-foot detection (the reference: 0.5); a cache whose meta.json has a pose
+    /// calibration (README "Association") replaces it with that.
+    pub min_confidence: f32,
+    /// Erosion of the person masks before the depth term, mask pixels (the reference: 2).
+    pub mask_erode_px: i32,
+    /// Re-rasterise the bodies for the depth term every this many iterations; in between the
+    /// fragments (which pixels each body covers, by which triangle) are kept while the depths
+    /// follow the vertices. Bodies move little per iteration; rasterising is costly.
+    pub raster_every: usize,
+    /// Frames of one person evaluated together; the unit of parallel work and of memory.
+    pub chunk_frames: usize,
+    /// Energy II starts at this iteration: the scene cloud is built, contact and slip switch on.
+    pub scene_from: usize,
+    /// The scene cloud is rebuilt from the current depth ranges every this many iterations.
+    pub scene_every: usize,
+    /// The temporal term starts here, and its 1€-filtered targets are refreshed every
+    /// `temporal_every` iterations after (the reference: 50 and 25).
+    pub temporal_from: usize,
+    pub temporal_every: usize,
+    /// The 1€ filter of the temporal term's targets, on vertex positions in metres (the
+    /// reference's: 0.001 Hz, β 0.5, 1 Hz), run forward and backward with a constant step.
+    pub temporal_filter: OneEuroParams,
+    /// ζ: a body's lowest vertex is in contact when within this of the scene, metres.
+    pub contact_zeta_m: f64,
+    /// Scene points averaged for the contact target (the reference: 32).
+    pub contact_neighbours: usize,
+    /// Without depth: a planted foot is in contact with the floor found from the people when
+    /// within this of it, metres (wider than ζ: that floor is estimated, not observed).
+    pub floor_zeta_m: f64,
+    /// Without depth: the camera's height above the floor when the user knows it, metres; it
+    /// replaces the stature prior as the scene's gauge.
+    pub camera_height_m: Option<f64>,
+    /// Softness of the silhouette's edges, pixels² (see `energy::silhouette`).
+    pub silhouette_sigma_px2: f64,
+    /// Cell side of the coarser mesh the silhouette term draws, metres: its cost grows with the
+    /// triangles (about 0.26 µs each per call), and at the working resolution 8 cm still keeps an
+    /// IoU of 0.90 with the full body's outline (0.93 at 6 cm for twice the time).
+    pub silhouette_cell_m: f64,
+    /// The silhouette term reads every this-many-th video frame, with its weight multiplied to
+    /// match: it is the costliest term per frame, and what it fixes beyond the depth and joints
+    /// terms — size, shape, the limbs' outline — changes slowly over frames (1 = every frame).
+    pub silhouette_frame_stride: usize,
+    /// People whose mask covers less than this fraction of the grid sit the silhouette term out
+    /// (the reference: 0.5 %).
+    pub silhouette_min_area: f64,
+    /// Cell side of the decimated mesh the fit poses and renders, metres (see
+    /// `crate::body::decimate`); 0 poses and renders the model's full mesh.
+    pub mesh_cell_m: f64,
+    /// Every person starts at this scale, with the baseline's translations multiplied by it
+    /// (the same picture, a scene this much larger): a start whose metric scale is wrong, for
+    /// robustness experiments (`mocap bench fit --start-scale`). 1 = the baseline's.
+    pub start_scale: f64,
+}
+
+impl Default for OptimizeConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 250,
+            learning_rate: 0.01,
+            alpha: 0.5,
+            momentum: 0.9,
+            decay: 0.99,
+            weights: Weights::default(),
+            min_confidence: 0.5,
+            mask_erode_px: 2,
+            raster_every: 5,
+            chunk_frames: 16,
+            scene_from: 30,
+            scene_every: 10,
+            temporal_from: 50,
+            temporal_every: 25,
+            temporal_filter: OneEuroParams { min_cutoff_hz: 0.001, beta: 0.5, d_cutoff_hz: 1.0 },
+            contact_zeta_m: 0.2,
+            contact_neighbours: 32,
+            floor_zeta_m: 0.5,
+            camera_height_m: None,
+            silhouette_sigma_px2: 1.0,
+            silhouette_min_area: 0.005,
+            silhouette_cell_m: 0.08,
+            silhouette_frame_stride: 3,
+            mesh_cell_m: crate::body::decimate::DEFAULT_CELL_M,
+            start_scale: 1.0,
+        }
+    }
+}

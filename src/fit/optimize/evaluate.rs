@@ -1,0 +1,369 @@
+//! One evaluation of the whole energy and its gradient: chunks of one person's frames posed,
+//! scored by the person-frame and pair terms and differentiated on their own (in parallel), then
+//! the person and global terms over the state vector, everything summed in a fixed order.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::layout::chain_scale;
+use super::problem::{Chunk, IterationState, Problem};
+use crate::body::{BodyGradient, BodyParams, PosedBody, Vertices};
+use crate::fit::energy::{
+    self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
+    depth,
+};
+
+/// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartTimes {
+    /// LBS forward over the posed subset.
+    pub pose: f64,
+    /// Each term's own time, in `TERMS` order (the depth term's without its rasterising).
+    pub terms: Vec<f64>,
+    /// Rasterising the bodies into depth fragments (every `raster_every` iterations).
+    pub raster: f64,
+    /// The bodies' lowest vertices and their nearest scene points (`Footing`).
+    pub footing: f64,
+    /// LBS backward.
+    pub backward: f64,
+    /// Scene cloud rebuilds and temporal target refreshes (wall time).
+    pub scene: f64,
+    pub targets: f64,
+}
+
+impl Default for PartTimes {
+    fn default() -> Self {
+        Self {
+            pose: 0.0,
+            terms: vec![0.0; TERMS.len()],
+            raster: 0.0,
+            footing: 0.0,
+            backward: 0.0,
+            scene: 0.0,
+            targets: 0.0,
+        }
+    }
+}
+
+impl std::ops::AddAssign<&PartTimes> for PartTimes {
+    fn add_assign(&mut self, o: &PartTimes) {
+        self.pose += o.pose;
+        for (a, b) in self.terms.iter_mut().zip(&o.terms) {
+            *a += b;
+        }
+        self.raster += o.raster;
+        self.footing += o.footing;
+        self.backward += o.backward;
+        self.scene += o.scene;
+        self.targets += o.targets;
+    }
+}
+
+impl PartTimes {
+    /// (name, seconds) pairs, for result.json's timings.
+    pub fn named(&self) -> Vec<(String, f64)> {
+        let mut out = vec![("pose_cpu_s".to_string(), self.pose)];
+        out.extend(TERMS.iter().zip(&self.terms).map(|(t, s)| (format!("{}_cpu_s", t.name()), *s)));
+        out.extend([
+            ("raster_cpu_s".to_string(), self.raster),
+            ("footing_cpu_s".to_string(), self.footing),
+            ("backward_cpu_s".to_string(), self.backward),
+            ("scene_s".to_string(), self.scene),
+            ("targets_s".to_string(), self.targets),
+        ]);
+        out
+    }
+}
+
+/// The terms that run in one evaluation, with their weights and their index in `TERMS`.
+struct Active<'t> {
+    frame: Vec<(usize, f64, &'t dyn energy::PersonFrameTerm)>,
+    pair: Vec<(usize, f64, &'t dyn energy::PairTerm)>,
+    person: Vec<(usize, f64, &'t dyn energy::PersonTerm)>,
+    global: Vec<(usize, f64, &'t dyn energy::GlobalTerm)>,
+}
+
+impl Active<'static> {
+    /// The terms switched on (weight > 0) whose stage has begun in `state`.
+    fn new(problem: &Problem<'_>, state: &IterationState<'_>) -> Self {
+        let mut active = Self { frame: Vec::new(), pair: Vec::new(), person: Vec::new(), global: Vec::new() };
+        for (k, term) in TERMS.iter().enumerate() {
+            let weight = problem.config.weights.at(k);
+            if weight <= 0.0 || !state.has_begun(term.stage()) {
+                continue;
+            }
+            match term.scope() {
+                Scope::PersonFrame(t) => active.frame.push((k, weight, t)),
+                Scope::Pair(t) => active.pair.push((k, weight, t)),
+                Scope::Person(t) => active.person.push((k, weight, t)),
+                Scope::Global(t) => active.global.push((k, weight, t)),
+            }
+        }
+        active
+    }
+}
+
+/// One chunk's contribution: each term's value (in `TERMS` order), each posed body's gradient
+/// (by frame index, the frame before the chunk included when it was posed), the depth-range
+/// gradient per video frame, and freshly rasterised fragments (by person-frame index).
+struct ChunkResult {
+    values: Vec<f64>,
+    times: PartTimes,
+    bodies: Vec<(usize, BodyGradient)>,
+    range: Vec<(usize, depth::RangeGradient)>,
+    fragments: Vec<(usize, Vec<depth::Fragment>)>,
+}
+
+/// The lowest vertex of `body` and whether it stands on the ground of `state`.
+fn footing(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    body: &PosedBody,
+    planted: bool,
+    gravity: DVec3,
+) -> Option<energy::Footing> {
+    let config = problem.config;
+    let vertex = energy::contact::lowest(&body.vertices, gravity)?;
+    let foot = body.vertices[vertex];
+    match (state.scene, state.floor) {
+        (Some(scene), _) => {
+            let target = scene.nearest_mean(foot, config.contact_neighbours).map(|(t, _)| t);
+            let in_contact = target.is_some_and(|t| (foot - t).length() < config.contact_zeta_m);
+            Some(energy::Footing { vertex, scene_target: target, in_contact })
+        }
+        (None, Some(floor)) => Some(energy::Footing {
+            vertex,
+            scene_target: None,
+            in_contact: energy::floor::in_contact(floor.height(foot), planted, config.floor_zeta_m),
+        }),
+        (None, None) => None,
+    }
+}
+
+/// Poses, scores and differentiates one chunk of one person's frames.
+fn evaluate_chunk(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    active: &Active<'_>,
+    x: &[f64],
+    chunk: Chunk,
+    kept: &[Option<Vec<depth::Fragment>>],
+    refresh: bool,
+) -> ChunkResult {
+    let (model, subset) = (problem.model, &problem.subset);
+    let n = chunk.person;
+    let p = &problem.people[n];
+    // The frame before the chunk is posed again when a pair term needs it.
+    let first = if !active.pair.is_empty()
+        && chunk.start > 0
+        && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1
+    {
+        chunk.start - 1
+    } else {
+        chunk.start
+    };
+    let indices: Vec<usize> = (first..chunk.end).collect();
+    let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| problem.params(x, n, i)).collect();
+    let vertices = problem.vertices();
+    let mut times = PartTimes::default();
+    let mut clock = std::time::Instant::now();
+    // Adds the time since the last lap to `slot`.
+    let mut lap = |slot: &mut f64| {
+        let now = std::time::Instant::now();
+        *slot += (now - clock).as_secs_f64();
+        clock = now;
+    };
+    let posed: Vec<PosedBody> = params.iter().map(|q| model.forward(q, vertices)).collect();
+    lap(&mut times.pose);
+    let mut d_vertices: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.vertices.len()]).collect();
+    let mut d_joints: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.joints.len()]).collect();
+    let mut values = vec![0.0; TERMS.len()];
+    let mut range = Vec::new();
+    let mut fresh = Vec::new();
+    let gravity = state.gravity();
+    let grounded = state.scene.is_some() || state.floor.is_some();
+    let mut footings: Vec<Option<energy::Footing>> = vec![None; posed.len()];
+
+    for (b, &i) in indices.iter().enumerate() {
+        if i < chunk.start {
+            continue;
+        }
+        if grounded {
+            footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity);
+            lap(&mut times.footing);
+        }
+        let kept_fragments = if refresh { None } else { kept[i - chunk.start].as_deref() };
+        let at = FrameAt {
+            problem,
+            state,
+            x,
+            person: n,
+            index: i,
+            frame: p.frames[i],
+            body: &posed[b],
+            gravity,
+            footing: footings[b],
+            kept_fragments,
+        };
+        let mut d_range = None;
+        let mut fresh_fragments = None;
+        for &(k, weight, term) in &active.frame {
+            let mut raster_seconds = 0.0;
+            let mut grad = FrameGradient {
+                vertices: &mut d_vertices[b],
+                joints: &mut d_joints[b],
+                range: &mut d_range,
+                fresh_fragments: &mut fresh_fragments,
+                raster_seconds: &mut raster_seconds,
+            };
+            term.add(&at, weight, &mut values[k], &mut grad);
+            lap(&mut times.terms[k]);
+            times.raster += raster_seconds;
+            times.terms[k] -= raster_seconds;
+        }
+        if let Some(d) = d_range {
+            range.push((p.frames[i], d));
+        }
+        if let Some(f) = fresh_fragments {
+            fresh.push((problem.task_index(n, i), f));
+        }
+    }
+
+    // The pair terms, over consecutive video frames (b − 1, b). A pose-only term's gradient goes
+    // through a backward pass of its own over the temporal subset, of which only θ is kept.
+    let pose_only = active.pair.iter().any(|(_, _, t)| t.pose_only());
+    let mut d_pose_only: Vec<Vec<DVec3>> =
+        vec![vec![DVec3::ZERO; if pose_only { subset.temporal.len() } else { 0 }]; posed.len()];
+    for b in 1..posed.len() {
+        let (i, before) = (indices[b], indices[b - 1]);
+        if p.frames[i] != p.frames[before] + 1 {
+            continue;
+        }
+        let (head, tail) = d_vertices.split_at_mut(b);
+        let (head_pose, tail_pose) = d_pose_only.split_at_mut(b);
+        let at = PairAt {
+            problem,
+            state,
+            person: n,
+            index: i,
+            before: &posed[b - 1],
+            now: &posed[b],
+            footing_now: footings[b],
+        };
+        let mut grad = PairGradient {
+            before: &mut head[b - 1],
+            now: &mut tail[0],
+            pose_only_before: &mut head_pose[b - 1],
+            pose_only_now: &mut tail_pose[0],
+        };
+        for &(k, weight, term) in &active.pair {
+            term.add(&at, weight, &mut values[k], &mut grad);
+            lap(&mut times.terms[k]);
+        }
+    }
+
+    let temporal_vertices = Vertices::Subset(&subset.temporal_ids);
+    let bodies = indices
+        .iter()
+        .zip(&params)
+        .zip(d_vertices.iter().zip(&d_joints))
+        .zip(&d_pose_only)
+        .map(|(((&i, q), (dv, dj)), dp)| {
+            let mut g = model.backward(q, vertices, dv, dj);
+            if pose_only {
+                let pose = model.backward(q, temporal_vertices, dp, &[]);
+                for (a, d) in g.pose.iter_mut().zip(&pose.pose) {
+                    *a += d;
+                }
+            }
+            (i, g)
+        })
+        .collect();
+    lap(&mut times.backward);
+    ChunkResult { values, times, bodies, range, fragments: fresh }
+}
+
+/// The energy's terms at `x` (every term of `TERMS`, 0 where off) and its gradient. Fragments
+/// are re-rasterised when `refresh` (or on the first call) and kept in `fragment_cache`
+/// otherwise.
+pub fn evaluate(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    x: &[f64],
+    fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
+    refresh: bool,
+    times: &mut PartTimes,
+) -> (Vec<f64>, Vec<(&'static str, f64)>) {
+    let layout = &problem.layout;
+    let tasks = problem.person_frames();
+    let refresh = refresh || fragment_cache.len() != tasks;
+    if fragment_cache.len() != tasks {
+        *fragment_cache = vec![None; tasks];
+    }
+    let active = Active::new(problem, state);
+    let cache: &[Option<Vec<depth::Fragment>>] = fragment_cache;
+    let results: Vec<ChunkResult> = problem
+        .chunks
+        .par_iter()
+        .map(|&chunk| {
+            let from = problem.task_index(chunk.person, chunk.start);
+            let to = from + chunk.end - chunk.start;
+            evaluate_chunk(problem, state, &active, x, chunk, &cache[from..to], refresh)
+        })
+        .collect();
+
+    // Summed in chunk order, so the result does not depend on the thread count.
+    let mut grad = vec![0.0; layout.len];
+    let mut range_grad = vec![(0.0, 0.0); problem.obs.meta.num_frames];
+    let mut values = vec![0.0; TERMS.len()];
+    for (chunk, r) in problem.chunks.iter().zip(results) {
+        let n = chunk.person;
+        for (v, c) in values.iter_mut().zip(&r.values) {
+            *v += c;
+        }
+        *times += &r.times;
+        let s = super::layout::scale(x[layout.scale(n)]);
+        for (i, g) in &r.bodies {
+            let o = layout.frame(n, *i);
+            for (a, d) in grad[o..o + 72].iter_mut().zip(&g.pose) {
+                *a += d;
+            }
+            for a in 0..3 {
+                grad[o + 72 + a] += g.transl[a];
+            }
+            for (a, d) in grad[layout.betas(n)].iter_mut().zip(&g.betas) {
+                *a += d;
+            }
+            grad[layout.scale(n)] += chain_scale(g.scale, s);
+        }
+        for (t, d) in r.range {
+            range_grad[t].0 += d.z_near;
+            range_grad[t].1 += d.z_far;
+        }
+        for (task, f) in r.fragments {
+            fragment_cache[task] = Some(f);
+        }
+    }
+
+    let mut clock = std::time::Instant::now();
+    let mut lap = |slot: &mut f64| {
+        let now = std::time::Instant::now();
+        *slot += (now - clock).as_secs_f64();
+        clock = now;
+    };
+    for &(k, weight, term) in &active.person {
+        for n in 0..problem.people.len() {
+            term.add(&PersonAt { problem, x, person: n }, weight, &mut values[k], &mut grad);
+        }
+        lap(&mut times.terms[k]);
+    }
+    let ranges = problem.ranges(x);
+    for &(k, weight, term) in &active.global {
+        let mut out = GlobalGradient { x: &mut grad, ranges: &mut range_grad };
+        term.add(&GlobalAt { problem, x, ranges: &ranges }, weight, &mut values[k], &mut out);
+        lap(&mut times.terms[k]);
+    }
+    layout.add_range_gradient(x, &range_grad, &mut grad);
+    let terms = TERMS.iter().zip(values).map(|(t, v)| (t.name(), v)).collect();
+    (grad, terms)
+}

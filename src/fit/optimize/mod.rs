@@ -1,0 +1,237 @@
+//! The whole-video optimisation of the paper: energy I (joints, depth, silhouette, SMPL prior,
+//! scale, speed) from the first iteration, energy II (contact, slip, temporal) once the scene
+//! exists, minimised by RMSprop from the baseline's start. Every iteration evaluates every
+//! person-frame (the silhouette every third frame), sums the gradient over the sequence, and
+//! takes one step.
+//!
+//! Variables: per person β (the model's shape coefficients) and x with scale s = 1.1ˣ; per
+//! person-frame θ (72) and Γ (3); per frame a, b with z_near = softplus(a) and
+//! z_far = z_near + 1 + softplus(b). Unlike the reference, z_far's gradient reaches z_near too
+//! (the reference detaches it): the range moves as one when the far end needs it.
+//!
+//! No mesh of the whole video is ever held: the gradient is accumulated over chunks of
+//! consecutive frames of one person, each posed, scored and differentiated on its own (with the
+//! frame before it posed again for the terms that pair consecutive frames), so posed vertices
+//! and their gradients are bounded by the thread count. What grows with the video is small per
+//! person-frame: the state (75 values and two optimiser moments), the depth fragments kept
+//! between re-rasterisations, two masks, the temporal term's target velocities and each chunk's
+//! parameter gradient before it is summed.
+//!
+//! The parts, one per file: [`config`] (the settings), [`layout`] (the state vector and the
+//! variables' transforms), [`people`] and [`mask`] (what each person brings), [`subset`] (the
+//! vertices posed), [`problem`] (what every evaluation reads), [`evaluate`] (one evaluation of
+//! the registry's terms, `crate::fit::energy::TERMS`), [`rmsprop`] (the step).
+//!
+//! The bodies are posed over a decimated subset of the model's vertices (`crate::body::decimate`)
+//! and rendered with the matching coarse mesh: at the working resolution a person is a few dozen
+//! pixels tall, and posing every vertex of the model would be nearly all of the time.
+
+use glam::DVec3;
+
+mod config;
+mod evaluate;
+mod layout;
+mod mask;
+mod people;
+mod problem;
+mod rmsprop;
+mod subset;
+
+pub use config::OptimizeConfig;
+pub use evaluate::{PartTimes, evaluate};
+pub use layout::{Layout, chain_scale, scale};
+pub use people::PersonData;
+pub use problem::{IterationState, Problem};
+
+use self::layout::scale_variable;
+use self::rmsprop::RmsProp;
+use super::energy::depth;
+use super::floor::{Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
+use super::init::FittedPerson;
+use super::scene::{Plane, SceneCloud};
+use crate::associate::Tracks;
+use crate::body::BodyModel;
+use crate::observe::Observations;
+use crate::video::Intrinsics;
+
+/// The optimised values.
+pub struct Solution {
+    pub people: Vec<SolvedPerson>,
+    pub z_range: Vec<(f64, f64)>,
+    /// Final value of each term.
+    pub energy: Vec<(&'static str, f64)>,
+    /// Each term's value at every iteration (before its step), in the order of `energy`.
+    pub history: Vec<Vec<f64>>,
+    /// The scene at the end, when the cache has depth.
+    pub scene: Option<SceneCloud>,
+    /// Without depth: the floor found from the people's feet at the end, and the camera height
+    /// the stature prior implied at the start (to compare with a height the user gave).
+    pub people_floor: Option<Plane>,
+    pub stature_camera_height_m: Option<f64>,
+    pub times: PartTimes,
+    /// Wall time of the iterations.
+    pub seconds: f64,
+}
+
+pub struct SolvedPerson {
+    pub id: usize,
+    pub betas: Vec<f64>,
+    pub scale: f64,
+    pub frames: Vec<usize>,
+    pub pose: Vec<Vec<f64>>,
+    pub transl: Vec<DVec3>,
+}
+
+/// Called after every iteration with its index and each term's value.
+pub type Progress<'a> = &'a (dyn Fn(usize, &[(&'static str, f64)]) + Sync);
+
+/// Runs the optimisation from `start` (the baseline's people, in `tracks.people` order).
+#[allow(clippy::too_many_arguments)]
+pub fn optimize(
+    obs: &Observations,
+    tracks: &Tracks,
+    start: &[(usize, FittedPerson)],
+    model: &BodyModel,
+    k: &Intrinsics,
+    use_betas: bool,
+    config: &OptimizeConfig,
+    progress: Option<Progress<'_>>,
+) -> Result<Solution, crate::body::BodyError> {
+    let problem = Problem::new(obs, tracks, start, model, k, use_betas, config)?;
+    let layout = &problem.layout;
+    let mut x = problem.start(start);
+    let mut times = PartTimes::default();
+    let weight = |name: &str| config.weights.get(name).unwrap_or(0.0);
+    // Without depth the floor comes from the people (`fit::floor`): found with everyone's size
+    // at the start, then refitted as the bodies move.
+    let floor_wanted = obs.depth.is_none() && (weight("floor") > 0.0 || weight("stature") > 0.0);
+    let gauge = config.camera_height_m.map_or(Gauge::Stature, Gauge::CameraHeight);
+    let mut people_floor: Option<Plane> = None;
+    if floor_wanted {
+        let clock = std::time::Instant::now();
+        match size_from_floor(&problem.planted_feet(&x, DVec3::Y), gauge) {
+            Some(sizing) => {
+                for (n, k) in sizing.factors.iter().enumerate() {
+                    x[layout.scale(n)] += scale_variable(*k);
+                    for i in 0..problem.people[n].frames.len() {
+                        let o = layout.frame(n, i) + 72;
+                        for v in &mut x[o..o + 3] {
+                            *v *= k;
+                        }
+                    }
+                }
+                people_floor = Some(sizing.floor);
+            }
+            None => log::warn!(
+                "too few planted feet to find a floor (nobody walks, or the feet do not lie on one plane): \
+                 the fit runs without a floor, everyone at the body model's mean size"
+            ),
+        }
+        times.scene += clock.elapsed().as_secs_f64();
+    }
+    let mut rmsprop =
+        RmsProp::new(layout.len, config.learning_rate, config.alpha, config.momentum, config.decay);
+    let mut history = Vec::with_capacity(config.iterations);
+    let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
+    let mut scene: Option<SceneCloud> = None;
+    let mut targets: Option<Vec<Vec<f32>>> = None;
+    // The scene cloud is built when a term of energy II reads it.
+    let wants = |stage: super::energy::Stage| {
+        super::energy::TERMS.iter().any(|t| t.stage() == stage && weight(t.name()) > 0.0)
+    };
+    let (energy_two, temporal) =
+        (wants(super::energy::Stage::EnergyTwo), wants(super::energy::Stage::Temporal));
+    let started = std::time::Instant::now();
+    for iteration in 0..config.iterations {
+        let due =
+            |from: usize, every: usize| iteration >= from && (iteration - from).is_multiple_of(every.max(1));
+        if people_floor.is_some()
+            && iteration > config.scene_from
+            && due(config.scene_from, config.scene_every)
+        {
+            let clock = std::time::Instant::now();
+            people_floor = refit_floor(&problem, &x, people_floor, config.camera_height_m);
+            times.scene += clock.elapsed().as_secs_f64();
+        }
+        if energy_two && due(config.scene_from, config.scene_every) {
+            let clock = std::time::Instant::now();
+            scene = problem.scene(&x);
+            times.scene += clock.elapsed().as_secs_f64();
+        }
+        if temporal && due(config.temporal_from, config.temporal_every) {
+            let clock = std::time::Instant::now();
+            targets = Some(problem.temporal_targets(&x));
+            times.targets += clock.elapsed().as_secs_f64();
+        }
+        let refresh = iteration.is_multiple_of(config.raster_every.max(1));
+        let floor_now = people_floor.filter(|_| iteration >= config.scene_from);
+        let state =
+            IterationState { scene: scene.as_ref(), floor: floor_now.as_ref(), targets: targets.as_deref() };
+        let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times);
+        history.push(terms.iter().map(|t| t.1).collect());
+        if let Some(report) = progress {
+            report(iteration, &terms);
+        }
+        rmsprop.step(&mut x, &grad);
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let state =
+        IterationState { scene: scene.as_ref(), floor: people_floor.as_ref(), targets: targets.as_deref() };
+    let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
+    // The scene under the final depth ranges (built even when energy II is off: it is an output).
+    let scene = problem.scene(&x);
+
+    let solved: Vec<SolvedPerson> = problem
+        .people
+        .iter()
+        .enumerate()
+        .map(|(n, p)| SolvedPerson {
+            id: p.id,
+            betas: x[layout.betas(n)].to_vec(),
+            scale: scale(x[layout.scale(n)]),
+            frames: p.frames.clone(),
+            pose: (0..p.frames.len()).map(|i| x[layout.pose(n, i)].to_vec()).collect(),
+            transl: (0..p.frames.len()).map(|i| layout.translation(&x, n, i)).collect(),
+        })
+        .collect();
+    let z_range = problem.ranges(&x);
+    // The camera height adults of average stature would give, with the people as fitted.
+    let heights: Vec<f64> = solved.iter().map(|p| p.scale * model.height_m(&p.betas)).collect();
+    let stature_camera_height_m = people_floor
+        .zip(super::floor::adult_mean_height(&heights))
+        .map(|(floor, mean)| floor.offset * super::floor::ADULT_STATURE_M / mean);
+    Ok(Solution {
+        people: solved,
+        z_range,
+        energy: last,
+        history,
+        scene,
+        people_floor,
+        stature_camera_height_m,
+        times,
+        seconds,
+    })
+}
+
+/// The floor refitted to the planted feet of the bodies as they are now; the old one when the
+/// feet no longer determine a plane. With a known camera height the plane keeps that offset.
+fn refit_floor(
+    problem: &Problem<'_>,
+    x: &[f64],
+    old: Option<Plane>,
+    camera_height_m: Option<f64>,
+) -> Option<Plane> {
+    let gravity = old.map_or(DVec3::Y, |f| -f.normal);
+    let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
+    let all: Vec<DVec3> = people.iter().flatten().copied().collect();
+    let axes: Vec<DVec3> = problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
+    let refitted = normal_from_walkers(&people, &axes).and_then(|n| plane_with_normal(n, &all));
+    let mut plane = refitted.or(old)?;
+    if let Some(h) = camera_height_m {
+        plane.offset = h;
+    }
+    Some(plane)
+}
+
+#[cfg(test)]
+mod tests;
