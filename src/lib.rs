@@ -11,6 +11,8 @@
 //! * [`observe`]: the observation cache that perception writes and the fit reads;
 //! * [`associate`]: people tracked through the video, regressor bodies and masks matched to them;
 //! * [`body`]: body models (SMPL layout), skinning with analytic gradients, joint sets;
+//! * [`render`]: the rendering primitives the fit and the exports share (rasteriser, depth
+//!   fragments, mesh outline and its distance band);
 //! * [`synth`]: synthetic scenes with ground truth (tests, benchmarks, the demo);
 //! * [`export`]: the result files; [`eval`]: metrics against ground truth;
 //! * [`filter`]: signal filters shared by the stages (the 1€ filter);
@@ -27,6 +29,6 @@ pub mod limits;
 pub mod observe;
 pub mod perceive;
 pub mod pipeline;
-pub mod raster;
+pub mod render;
 pub mod synth;
 pub mod video;

@@ -15,7 +15,7 @@ use mocap::body::{
     BodyModel, BodyParams, DEFAULT_CELL_M, POSE_NAMES, RenderMesh, Vertices, decimate, decimate_to,
     named_pose,
 };
-use mocap::raster::{Mesh, NO_LABEL, Raster};
+use mocap::render::raster::{Mesh, NO_LABEL, Raster};
 use mocap::video::Intrinsics;
 
 fn open_body() -> BodyModel {

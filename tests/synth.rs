@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use mocap::body::{BodyModel, BodyParams, Vertices};
 use mocap::observe::{BodyCamera, read_cache};
-use mocap::raster::{Mesh, Raster};
+use mocap::render::raster::{Mesh, Raster};
 use mocap::synth::{SynthConfig, Truth, synthesize};
 
 fn model() -> BodyModel {

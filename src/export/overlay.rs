@@ -19,7 +19,7 @@ use image::{Rgb, RgbImage};
 use super::world::WorldFrame;
 use super::{CaptureResult, ExportError, palette};
 use crate::body::{BodyModel, BodyParams, Vertices};
-use crate::raster::{Mesh, NO_LABEL, Raster};
+use crate::render::raster::{Mesh, NO_LABEL, Raster};
 use crate::video::{DecodeOptions, Decoder, Encoder, FrameRange, Intrinsics, VideoError, probe};
 
 /// How much of a person's colour covers the video where their body is.
@@ -210,7 +210,7 @@ impl<'a> Painter<'a> {
         // Each person's id above their head.
         for (id, _, head) in &posed {
             let top = DVec3::from_array(*head) + self.up * 0.3;
-            if top.z <= crate::raster::NEAR_M {
+            if top.z <= crate::render::raster::NEAR_M {
                 continue;
             }
             let (u, v) = (k.fx * top.x / top.z + k.cx, k.fy * top.y / top.z + k.cy);
@@ -266,5 +266,9 @@ fn floor_grid(result: &CaptureResult, world: &WorldFrame) -> Vec<DVec3> {
         let z = line as f64 * GRID_STEP_M;
         points.extend(samples(x0, x1).map(|x| DVec3::new(x, 0.0, z)));
     }
-    points.into_iter().map(|p| to_camera * p + world.origin).filter(|p| p.z > crate::raster::NEAR_M).collect()
+    points
+        .into_iter()
+        .map(|p| to_camera * p + world.origin)
+        .filter(|p| p.z > crate::render::raster::NEAR_M)
+        .collect()
 }

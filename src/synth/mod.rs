@@ -29,7 +29,7 @@ use crate::observe::{
     CacheError, CacheSpec, CacheWriter, DepthEncoding, FrameDetections, FrameObservation, ModelRecord,
     ModelSet,
 };
-use crate::raster::{Mesh, Raster};
+use crate::render::raster::{Mesh, Raster};
 use crate::video::Intrinsics;
 
 pub use rng::Rng;

@@ -5,7 +5,7 @@
 //! disparity map's per-pixel errors and sensitive to what matters: how far the person is, which
 //! fixes their size (a body half as large at half the distance projects the same).
 //!
-//! The rendering is a hard z-buffer (`crate::raster`), rasterised once per evaluation into
+//! The rendering is a hard z-buffer (`crate::render::raster`), rasterised once per evaluation into
 //! fragments (pixel, triangle, barycentric weights). As in the reference (pytorch3d with
 //! perspective_correct = False) a fragment's depth is the barycentric blend of its vertices'
 //! depths; the gradient flows through those depths, not through coverage changes. Differences to
@@ -14,51 +14,11 @@
 
 use glam::DVec3;
 
-use crate::raster::{Mesh, Raster};
-use crate::video::Intrinsics;
-
 /// Fewer covered mask pixels than this and the term sits out the frame.
 pub const MIN_PIXELS: usize = 8;
 
-/// One covered pixel: which triangle covers it and the pixel centre's barycentric weights.
-/// A fit keeps every person-frame's fragments between rasterisations, so they are compact
-/// (20 bytes): f32 weights are exact to 1e-7, far below a pixel's share of a triangle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fragment {
-    pub pixel: u32,
-    pub triangle: u32,
-    pub weights: [f32; 3],
-}
-
-/// Rasterises one body (camera-frame `vertices`) at the grid of `k` (`width` × `height`) and keeps
-/// the covered pixels inside `mask` (row-major, the same grid).
-pub fn fragments(
-    vertices: &[DVec3],
-    faces: &[[u32; 3]],
-    k: &Intrinsics,
-    width: usize,
-    height: usize,
-    mask: &[bool],
-) -> Vec<Fragment> {
-    let mut raster = Raster::new(width, height);
-    raster.draw(k, &[Mesh { vertices, faces, label: 1 }]);
-    let project = |p: DVec3| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
-    let mut out = Vec::new();
-    for (pixel, &inside) in mask.iter().enumerate().take(width * height) {
-        if raster.label[pixel] == 0 || !inside {
-            continue;
-        }
-        let triangle = raster.triangle[pixel];
-        let [a, b, c] = faces[triangle as usize].map(|i| project(vertices[i as usize]));
-        let (x, y) = ((pixel % width) as f64 + 0.5, (pixel / width) as f64 + 0.5);
-        let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
-        let l0 = ((b.0 - x) * (c.1 - y) - (c.0 - x) * (b.1 - y)) / area;
-        let l1 = ((c.0 - x) * (a.1 - y) - (a.0 - x) * (c.1 - y)) / area;
-        let weights = [l0 as f32, l1 as f32, (1.0 - l0 - l1) as f32];
-        out.push(Fragment { pixel: pixel as u32, triangle, weights });
-    }
-    out
-}
+// moved to crate::render: re-exported until optimize.rs uses the new path
+pub use crate::render::fragments::{Fragment, fragments};
 
 /// The gradient of the term with respect to the depth range.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -121,6 +81,7 @@ pub fn energy(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::video::Intrinsics;
 
     /// A small tilted quad in front of the camera, and a disparity map.
     fn setup() -> (Vec<DVec3>, Vec<[u32; 3]>, Intrinsics, Vec<f32>) {

@@ -1,6 +1,6 @@
 //! Z-buffered rasterisation of triangle meshes through a pinhole camera: per pixel the nearest
 //! surface's depth, the label of the mesh it belongs to and the triangle. The synthetic scenes
-//! render their truth with it; the optimiser's depth and silhouette terms are meant to share it.
+//! render their truth with it, the overlay export its bodies and the depth term its fragments.
 //!
 //! Conventions: camera frame OpenCV (x right, y down, z forward), metres; pixel (i, j) has its
 //! centre at (i + 0.5, j + 0.5) and the intrinsics are for the raster's own size (scale them for a
