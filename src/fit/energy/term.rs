@@ -10,9 +10,10 @@
 
 use glam::DVec3;
 
-use super::depth::{Fragment, RangeGradient};
+use super::depth::RangeGradient;
 use crate::body::PosedBody;
 use crate::fit::optimize::{IterationState, Problem};
+use crate::render::fragments::Fragment;
 
 /// When a term starts contributing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -12,6 +12,7 @@ use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
 };
+use crate::render::fragments::Fragment;
 
 /// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,7 +112,7 @@ struct ChunkResult {
     times: PartTimes,
     bodies: Vec<(usize, BodyGradient)>,
     range: Vec<(usize, depth::RangeGradient)>,
-    fragments: Vec<(usize, Vec<depth::Fragment>)>,
+    fragments: Vec<(usize, Vec<Fragment>)>,
 }
 
 /// The lowest vertex of `body` and whether it stands on the ground of `state`.
@@ -147,7 +148,7 @@ fn evaluate_chunk(
     active: &Active<'_>,
     x: &[f64],
     chunk: Chunk,
-    kept: &[Option<Vec<depth::Fragment>>],
+    kept: &[Option<Vec<Fragment>>],
     refresh: bool,
 ) -> ChunkResult {
     let (model, subset) = (problem.model, &problem.subset);
@@ -290,7 +291,7 @@ pub fn evaluate(
     problem: &Problem<'_>,
     state: &IterationState<'_>,
     x: &[f64],
-    fragment_cache: &mut Vec<Option<Vec<depth::Fragment>>>,
+    fragment_cache: &mut Vec<Option<Vec<Fragment>>>,
     refresh: bool,
     times: &mut PartTimes,
 ) -> (Vec<f64>, Vec<(&'static str, f64)>) {
@@ -301,7 +302,7 @@ pub fn evaluate(
         *fragment_cache = vec![None; tasks];
     }
     let active = Active::new(problem, state);
-    let cache: &[Option<Vec<depth::Fragment>>] = fragment_cache;
+    let cache: &[Option<Vec<Fragment>>] = fragment_cache;
     let results: Vec<ChunkResult> = problem
         .chunks
         .par_iter()

@@ -45,13 +45,13 @@ pub use problem::{IterationState, Problem};
 
 use self::layout::scale_variable;
 use self::rmsprop::RmsProp;
-use super::energy::depth;
 use super::floor::{Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
 use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
 use crate::body::BodyModel;
 use crate::observe::Observations;
+use crate::render::fragments::Fragment;
 use crate::video::Intrinsics;
 
 /// The optimised values.
@@ -132,7 +132,7 @@ pub fn optimize(
     let mut rmsprop =
         RmsProp::new(layout.len, config.learning_rate, config.alpha, config.momentum, config.decay);
     let mut history = Vec::with_capacity(config.iterations);
-    let mut fragments: Vec<Option<Vec<depth::Fragment>>> = Vec::new();
+    let mut fragments: Vec<Option<Vec<Fragment>>> = Vec::new();
     let mut scene: Option<SceneCloud> = None;
     let mut targets: Option<Vec<Vec<f32>>> = None;
     // The scene cloud is built when a term of energy II reads it.

@@ -2,7 +2,7 @@
 //! the temporal term and the silhouette's coarser mesh need of the model's.
 
 use crate::body::{BodyModel, JointSet};
-use crate::fit::energy::silhouette::MeshEdges;
+use crate::render::edges::MeshEdges;
 
 /// The temporal term reads every this-many-th vertex of the render mesh (about 200 of 1 600):
 /// velocities of neighbouring vertices hardly differ, and the term's own backward pass costs
