@@ -1,0 +1,67 @@
+//! Jobs on synthetic scenes: `synth` (a scene with its truth), `demo` and `bench fit`.
+
+use std::path::Path;
+
+use anyhow::Result;
+
+use mocap::body::BodyModel;
+use mocap::pipeline::bench::BenchConfig;
+use mocap::synth::{SynthConfig, SynthSummary};
+
+use crate::cli::config::Verbosity;
+
+pub fn synth(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let summary = mocap::synth::synthesize(out, config, &model)?;
+    report_synthesized(&summary, config, verbosity);
+    Ok(())
+}
+
+fn report_synthesized(summary: &SynthSummary, config: &SynthConfig, verbosity: Verbosity) {
+    if verbosity == Verbosity::Quiet {
+        return;
+    }
+    let people: Vec<String> = summary.people.iter().map(|(p, h)| format!("{p} {h:.2} m")).collect();
+    eprintln!(
+        "mocap: wrote the {:?} scene to {}: {} frames, {} people ({}){} in {:.1} s",
+        config.scene,
+        summary.dir.display(),
+        summary.frames,
+        summary.people.len(),
+        people.join(", "),
+        if summary.video.is_some() { ", with video.mp4" } else { "" },
+        summary.seconds
+    );
+}
+
+/// The built-in default job: a synthetic family scene (no downloads), then every stage on it.
+pub fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let report =
+        mocap::pipeline::demo::run(out, config, &model, &mut |s| report_synthesized(s, config, verbosity))?;
+    println!("{report}");
+    Ok(())
+}
+
+/// `mocap bench fit`: every scene × seed × variant, a row printed as each finishes, the table at
+/// the end and every row's metrics in OUT/bench.json.
+pub fn bench_fit(out: &Path, config: &BenchConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let rows = mocap::pipeline::bench::run(config, &model, out, &mut |row| {
+        if verbosity != Verbosity::Quiet {
+            eprintln!(
+                "mocap: {} seed {} {}: MRPE {:.0} mm, root AP@25 {:.1} %, worst height {:+.1} % ({:.1} s)",
+                row.scene,
+                row.seed,
+                row.variant,
+                row.metrics.mrpe_mm,
+                100.0 * row.metrics.root_ap_25,
+                mocap::eval::bench::worst_height_error(&row.metrics),
+                row.seconds
+            );
+        }
+    })?;
+    mocap::pipeline::bench::write_rows(&out.join("bench.json"), &rows)?;
+    print!("{}", mocap::eval::bench::markdown(&rows));
+    Ok(())
+}

@@ -1,0 +1,189 @@
+//! `mocap bench fit`: the method's comparison tables on synthetic scenes, reproducibly. For each
+//! scene and seed a scene is synthesised (at the default noise), associated once, and fitted by
+//! every variant — the baseline, the full method, and ablations with one or more terms switched
+//! off — and each result is scored against the truth. Everything is seeded: the same command on
+//! the same machine and thread count gives the same table. The table itself is
+//! [`crate::eval::bench`]'s.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::PipelineError;
+use crate::associate::{AssociateConfig, associate};
+use crate::body::BodyModel;
+use crate::eval::bench::BenchRow;
+use crate::eval::evaluate;
+use crate::fit::{FitConfig, Method, RegressorBetas, fit};
+use crate::synth::{SynthConfig, Truth, synthesize};
+
+/// One fitted configuration: a name, the terms it switches off, and whether it sees the cache
+/// without its depth.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Variant {
+    pub name: String,
+    pub baseline: bool,
+    pub disabled: Vec<String>,
+    /// The full method on the cache without depth: what a user without a depth model has (the
+    /// floor and the sizes from the people, the scale from the stature prior), unlike `no-depth`,
+    /// which drops the depth term but keeps the scene the depth gives.
+    pub without_depth: bool,
+}
+
+/// The variant that fits the cache without its depth.
+pub const NO_DEPTH_MODEL: &str = "no-depth-model";
+
+impl Variant {
+    /// `baseline`, `full`, `no-depth-model` (the cache without depth), or `no-TERM[+TERM]` (the
+    /// full method without those terms).
+    pub fn parse(name: &str) -> Result<Self, String> {
+        let variant = |baseline, disabled: Vec<String>| Self {
+            name: name.to_owned(),
+            baseline,
+            disabled,
+            without_depth: name == NO_DEPTH_MODEL,
+        };
+        match name {
+            "baseline" => Ok(variant(true, Vec::new())),
+            "full" | NO_DEPTH_MODEL => Ok(variant(false, Vec::new())),
+            _ => {
+                let terms = name.strip_prefix("no-").ok_or_else(|| {
+                    format!(
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL} or no-TERM[+TERM] (e.g. no-depth)"
+                    )
+                })?;
+                let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
+                let mut weights = crate::fit::energy::Weights::default();
+                for term in &disabled {
+                    if weights.get_mut(term).is_none() {
+                        return Err(format!(
+                            "variant {name:?}: no term {term:?}; the terms are {}",
+                            crate::fit::energy::Weights::NAMES.join(", ")
+                        ));
+                    }
+                }
+                Ok(variant(false, disabled))
+            }
+        }
+    }
+
+    fn config(&self, bench: &BenchConfig) -> FitConfig {
+        let mut config = FitConfig {
+            method: if self.baseline { Method::Baseline } else { Method::Full },
+            regressor_betas: bench.regressor_betas,
+            ..Default::default()
+        };
+        config.optimize.iterations = bench.iterations;
+        config.optimize.start_scale = bench.start_scale;
+        for term in &self.disabled {
+            if let Some(w) = config.optimize.weights.get_mut(term) {
+                *w = 0.0;
+            }
+        }
+        config
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchConfig {
+    pub scenes: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub frames: usize,
+    pub iterations: usize,
+    pub variants: Vec<Variant>,
+    /// Whether the fits start from the regressor's shape (`Ignore`: as with a regressor in
+    /// another shape space, e.g. SMPL's with the open body model).
+    pub regressor_betas: RegressorBetas,
+    /// The full method's start scale (see `OptimizeConfig::start_scale`; the baseline rows are
+    /// the baseline's either way): how the variants recover from a start of the wrong size.
+    pub start_scale: f64,
+}
+
+/// Runs every scene × seed × variant, synthesising into `work` (one subdirectory per scene and
+/// seed); `report` sees each row as it is done.
+pub fn run(
+    config: &BenchConfig,
+    model: &BodyModel,
+    work: &Path,
+    report: &mut dyn FnMut(&BenchRow),
+) -> Result<Vec<BenchRow>, PipelineError> {
+    let mut rows = Vec::new();
+    for scene in &config.scenes {
+        for &seed in &config.seeds {
+            let dir = work.join(format!("{scene}-{seed}"));
+            let synth =
+                SynthConfig { scene: scene.clone(), frames: config.frames, seed, ..Default::default() };
+            synthesize(&dir, &synth, model)?;
+            let obs = crate::observe::read_cache(&dir.join("obs"))?;
+            let truth = Truth::read(&dir.join("gt.json"))?;
+            let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+            // The same scene as a user without a depth model has it, associated on its own.
+            let depthless = if config.variants.iter().any(|v| v.without_depth) {
+                let obs = crate::observe::Observations { depth: None, ..obs.clone() };
+                let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+                Some((obs, tracks))
+            } else {
+                None
+            };
+            for variant in &config.variants {
+                let (obs, tracks) = match &depthless {
+                    Some((obs, tracks)) if variant.without_depth => (obs, tracks),
+                    _ => (&obs, &tracks),
+                };
+                let started = Instant::now();
+                let result = fit(obs, tracks, model, &variant.config(config))?;
+                let row = BenchRow {
+                    scene: scene.clone(),
+                    seed,
+                    variant: variant.name.clone(),
+                    seconds: started.elapsed().as_secs_f64(),
+                    metrics: evaluate(&result.result, &truth, model),
+                };
+                report(&row);
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Writes every row's metrics to `path` (`OUT/bench.json`).
+pub fn write_rows(path: &Path, rows: &[BenchRow]) -> Result<PathBuf, PipelineError> {
+    let text = serde_json::to_string_pretty(rows).expect("metrics serialise: numbers and strings only");
+    crate::atomic::write(path, text.as_bytes())
+        .map_err(|source| PipelineError::Write { path: path.to_owned(), source })?;
+    Ok(path.to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_parse() {
+        assert!(Variant::parse("baseline").unwrap().baseline);
+        let v = Variant::parse("no-depth+scale").unwrap();
+        assert_eq!(v.disabled, ["depth", "scale"]);
+        let bench = BenchConfig {
+            scenes: vec!["family".into()],
+            seeds: vec![1],
+            frames: 10,
+            iterations: 10,
+            variants: vec![v.clone()],
+            regressor_betas: RegressorBetas::Ignore,
+            start_scale: 1.25,
+        };
+        let config = v.config(&bench);
+        assert_eq!((config.optimize.iterations, config.optimize.start_scale), (10, 1.25));
+        assert_eq!(config.regressor_betas, RegressorBetas::Ignore);
+        assert_eq!(config.optimize.weights.depth, 0.0);
+        assert_eq!(config.optimize.weights.scale, 0.0);
+        assert_eq!(config.optimize.weights.joints, 1.0);
+        assert!(Variant::parse("no-colour").unwrap_err().contains("no term"));
+        let depthless = Variant::parse(NO_DEPTH_MODEL).unwrap();
+        assert!(depthless.without_depth && depthless.disabled.is_empty() && !depthless.baseline);
+        assert!(!Variant::parse("no-depth").unwrap().without_depth);
+        assert!(Variant::parse("fast").is_err());
+    }
+}
