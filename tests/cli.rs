@@ -475,12 +475,48 @@ fn models_check_and_perceive_run_the_real_models() {
     assert!(cache.detections.iter().all(|f| !f.poses.is_empty()));
     assert!(cache.meta.models.pose2d.as_ref().unwrap().sha256.is_some());
 
-    // All stages: perception runs, then the fit says what it lacks (these models have no SMPL
-    // regressor) instead of failing obscurely.
+    // All stages: these models have no body regressor, so the capture says so before perceiving
+    // (it once ran all of perception first, then failed at the fit).
     let out = dir.path().join("capture");
     let run = mocap(&[clip.to_str().unwrap(), "--models", m, "--out", out.to_str().unwrap(), "-q"]);
-    assert_fails(&run, 1, "regressor");
-    assert!(out.join("obs/meta.json").is_file());
+    assert_fails(&run, 1, "names no [regressor] model");
+    assert!(!out.join("obs").exists());
+}
+
+/// A one-model manifest of the tiny synthetic graphs in models/test/.
+fn test_manifest(dir: &Path, text: &str) -> PathBuf {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/test");
+    let path = dir.join("models.toml");
+    std::fs::write(&path, text.replace('@', &models.display().to_string())).unwrap();
+    path
+}
+
+#[test]
+fn capture_runs_all_of_perception_before_finding_the_manifest_has_no_body_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = fixture("square-h264.mp4");
+    // No [pose2d] and no [regressor]: it once perceived every frame, then wrote an empty result
+    // ("the pose model saw no person") and exited 0.
+    let depth_only = "[depth]\nfamily = \"inverse-depth\"\nfile = \"@/depth_mean_nchw.onnx\"\n\
+                      [depth.input]\nsize = [32, 32]\nresize = \"letterbox\"\nscale = 1.0\n";
+    let manifest = test_manifest(dir.path(), depth_only);
+    let out = dir.path().join("capture");
+    let run = mocap(&[video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_fails(&run, 1, "names no [pose2d] model");
+    assert!(!out.join("obs").exists(), "perception ran");
+    assert!(!out.join("result.json").exists());
+
+    // 2D poses but no body regressor: it once perceived every frame, then failed at the fit.
+    let pose_only = "[pose2d]\nfamily = \"yolo-pose\"\nfile = \"@/yolo_pose.onnx\"\n\
+                     min_score = 0.25\niou = 0.5\n[pose2d.input]\nsize = [64, 64]\npad = 114\n";
+    let manifest = test_manifest(dir.path(), pose_only);
+    let run = mocap(&[video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_fails(&run, 1, "names no [regressor] model");
+    assert!(!out.join("obs").exists(), "perception ran");
+    // `mocap perceive` still runs such a manifest: the observations are useful on their own.
+    let obs = dir.path().join("obs");
+    let run = mocap(&["perceive", video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", obs.to_str().unwrap(), "-q"]);
+    assert!(run.status.success(), "{}", stderr(&run));
 }
 
 #[test]

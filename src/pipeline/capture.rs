@@ -23,6 +23,7 @@ use crate::associate::{AssociateConfig, AssociateError, Tracks, associate};
 use crate::body::BodyModel;
 use crate::fit::{FitConfig, Fitted, fit_with_progress, optimize::Progress};
 use crate::observe::{META_FILE, read_cache};
+use crate::perceive::manifest::Kind;
 use crate::perceive::{Manifest, PerceiveConfig, PerceiveSummary, perceive};
 
 /// The meta.json key holding the inputs' key.
@@ -72,6 +73,32 @@ impl fmt::Display for CaptureReport {
     }
 }
 
+/// Whether `manifest` can give what a capture needs: 2D poses to track people by, and a body
+/// source (a crop or slot regressor, or the BlazePose lifter) for the fit to start each person
+/// from. Without either, perception would run over the whole video only for the capture to find
+/// nobody (no poses) or to fail at the fit (no bodies), so a capture refuses before any frame is
+/// decoded. `mocap perceive` still runs such a manifest: its cache is useful on its own.
+pub fn check_capture_manifest(manifest: &Manifest) -> Result<(), PipelineError> {
+    let missing = |kind: Kind, why: &str| PipelineError::Manifest {
+        path: manifest.path.clone(),
+        reason: format!(
+            "names no [{kind}] model, and {why}; add one (models/default/manifest.toml has one), or \
+             run `mocap perceive` for the observations alone"
+        ),
+    };
+    if manifest.get(Kind::Pose2d).is_none() {
+        return Err(missing(Kind::Pose2d, "a capture tracks people by their 2D poses"));
+    }
+    if manifest.get(Kind::Regressor).is_none() {
+        return Err(missing(
+            Kind::Regressor,
+            "the fit starts every person from a regressor's body (a crop or slot regressor, or the \
+             blazepose lifter)",
+        ));
+    }
+    Ok(())
+}
+
 /// Runs the whole capture of `video` into `out`. `progress` sees the fit's iterations.
 pub fn capture(
     video: &Path,
@@ -81,6 +108,7 @@ pub fn capture(
     config: &CaptureConfig,
     progress: Option<Progress<'_>>,
 ) -> Result<CaptureReport, PipelineError> {
+    check_capture_manifest(manifest)?;
     let model = BodyModel::load(body_model)?;
     // An output that cannot be written fails now, not after perception and the fit.
     crate::fit::check_outputs(out, &config.fit)?;

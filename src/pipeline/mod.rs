@@ -17,7 +17,7 @@ pub mod outputs;
 
 use std::path::PathBuf;
 
-pub use capture::{CaptureConfig, CaptureReport, INPUTS_KEY, capture, inputs_key};
+pub use capture::{CaptureConfig, CaptureReport, INPUTS_KEY, capture, check_capture_manifest, inputs_key};
 pub use fit::{FitRun, fit_cache};
 pub use outputs::{display_paths, is_run_output, write_run};
 
@@ -47,6 +47,9 @@ pub enum PipelineError {
     Video(#[from] crate::video::VideoError),
     #[error("{}: {reason}", path.display())]
     Input { path: PathBuf, reason: String },
+    /// The manifest cannot give what the fit starts from; said before any frame is decoded.
+    #[error("{}: {reason}", path.display())]
+    Manifest { path: PathBuf, reason: String },
     #[error("{}: cannot write", path.display())]
     Write {
         path: PathBuf,
