@@ -67,7 +67,7 @@ pub fn run(
     let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
     let truth_path = out.join("gt.json");
     let truth = Truth::read(&truth_path)?;
-    let mut fit_with = |name: &'static str, method: Method| -> Result<DemoFit, PipelineError> {
+    let fit_with = |name: &'static str, method: Method| -> Result<DemoFit, PipelineError> {
         let started = Instant::now();
         let fitted = fit(&obs, &tracks, model, &FitConfig { method, ..Default::default() })?;
         // The full fit with every export, the overlay drawn on the demo's own video.
@@ -96,12 +96,21 @@ pub fn run(
 }
 
 /// One person of the truth under both methods: (preset, baseline's value, full method's value).
+/// People are matched by their truth id, not by their place in each list, so a metrics list in
+/// another order (or missing someone) cannot pair one person's baseline with another's full fit;
+/// someone missing from the full method's list reads NaN.
 pub fn compare_people(
     baseline: &[PersonMetrics],
     full: &[PersonMetrics],
     value: impl Fn(&PersonMetrics) -> f64,
 ) -> Vec<(String, f64, f64)> {
-    baseline.iter().enumerate().map(|(i, b)| (b.preset.clone(), value(b), value(&full[i]))).collect()
+    baseline
+        .iter()
+        .map(|b| {
+            let f = full.iter().find(|f| f.truth_id == b.truth_id).map_or(f64::NAN, &value);
+            (b.preset.clone(), value(b), f)
+        })
+        .collect()
 }
 
 impl fmt::Display for DemoReport {
