@@ -501,7 +501,13 @@ fn capture_runs_all_of_perception_before_finding_the_manifest_has_no_body_source
                       [depth.input]\nsize = [32, 32]\nresize = \"letterbox\"\nscale = 1.0\n";
     let manifest = test_manifest(dir.path(), depth_only);
     let out = dir.path().join("capture");
-    let run = mocap(&[video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = mocap(&[
+        video.to_str().unwrap(),
+        "--models",
+        manifest.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_fails(&run, 1, "names no [pose2d] model");
     assert!(!out.join("obs").exists(), "perception ran");
     assert!(!out.join("result.json").exists());
@@ -510,12 +516,26 @@ fn capture_runs_all_of_perception_before_finding_the_manifest_has_no_body_source
     let pose_only = "[pose2d]\nfamily = \"yolo-pose\"\nfile = \"@/yolo_pose.onnx\"\n\
                      min_score = 0.25\niou = 0.5\n[pose2d.input]\nsize = [64, 64]\npad = 114\n";
     let manifest = test_manifest(dir.path(), pose_only);
-    let run = mocap(&[video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = mocap(&[
+        video.to_str().unwrap(),
+        "--models",
+        manifest.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_fails(&run, 1, "names no [regressor] model");
     assert!(!out.join("obs").exists(), "perception ran");
     // `mocap perceive` still runs such a manifest: the observations are useful on their own.
     let obs = dir.path().join("obs");
-    let run = mocap(&["perceive", video.to_str().unwrap(), "--models", manifest.to_str().unwrap(), "--out", obs.to_str().unwrap(), "-q"]);
+    let run = mocap(&[
+        "perceive",
+        video.to_str().unwrap(),
+        "--models",
+        manifest.to_str().unwrap(),
+        "--out",
+        obs.to_str().unwrap(),
+        "-q",
+    ]);
     assert!(run.status.success(), "{}", stderr(&run));
 }
 

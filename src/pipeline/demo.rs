@@ -57,10 +57,10 @@ pub fn run(
     let config = SynthConfig { video: true, ..config.clone() };
     let synth = synthesize(out, &config, model)?;
     synthesized(&synth);
-    let video = synth
-        .video
-        .clone()
-        .ok_or_else(|| PipelineError::Input { path: out.to_owned(), reason: "the demo writes a video".into() })?;
+    let video = synth.video.clone().ok_or_else(|| PipelineError::Input {
+        path: out.to_owned(),
+        reason: "the demo writes a video".into(),
+    })?;
     let video_info = probe(&video)?;
     let observations = out.join("obs");
     let obs = read_cache(&observations)?;

@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 
-use mocap::video::{self, DecodeOptions, Decoder, FrameCountSource, Intrinsics, IntrinsicsSource, StreamKind, VideoInfo};
+use mocap::video::{
+    self, DecodeOptions, Decoder, FrameCountSource, Intrinsics, IntrinsicsSource, StreamKind, VideoInfo,
+};
 
 use crate::cli::config::{InfoJob, Verbosity};
 use crate::cli::progress::progress_bar;
