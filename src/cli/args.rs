@@ -249,7 +249,7 @@ pub enum RegressorBetasArg {
 }
 
 impl From<RegressorBetasArg> for mocap::fit::RegressorBetas {
-    pub fn from(arg: RegressorBetasArg) -> Self {
+    fn from(arg: RegressorBetasArg) -> Self {
         match arg {
             RegressorBetasArg::Auto => Self::Auto,
             RegressorBetasArg::Use => Self::Use,

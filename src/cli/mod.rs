@@ -81,5 +81,5 @@ fn init_logging(quiet: bool, verbose: u8) {
             writeln!(out, "mocap: {}: {}", record.level().as_str().to_lowercase(), record.args())
         })
         .init();
-    video::set_ffmpeg_log_verbose(verbose >= 3);
+    mocap::video::set_ffmpeg_log_verbose(verbose >= 3);
 }
