@@ -18,32 +18,16 @@ use std::time::{Instant, SystemTime};
 
 use sha2::{Digest, Sha256};
 
+use super::{PipelineError, write_run};
 use crate::associate::{AssociateConfig, AssociateError, Tracks, associate};
-use crate::body::{BodyError, BodyModel};
-use crate::fit::{FitConfig, FitError, Fitted, fit_with_progress, optimize::Progress};
-use crate::observe::{CacheError, META_FILE, read_cache};
-use crate::perceive::{Manifest, PerceiveConfig, PerceiveError, PerceiveSummary, perceive};
+use crate::body::BodyModel;
+use crate::fit::{FitConfig, Fitted, fit_with_progress, optimize::Progress};
+use crate::observe::{META_FILE, read_cache};
+use crate::perceive::manifest::Kind;
+use crate::perceive::{Manifest, PerceiveConfig, PerceiveSummary, perceive};
 
 /// The meta.json key holding the inputs' key.
 pub const INPUTS_KEY: &str = "capture_inputs";
-
-#[derive(Debug, thiserror::Error)]
-pub enum PipelineError {
-    #[error(transparent)]
-    Perceive(#[from] PerceiveError),
-    #[error(transparent)]
-    Cache(#[from] CacheError),
-    #[error(transparent)]
-    Associate(#[from] AssociateError),
-    #[error(transparent)]
-    Fit(#[from] FitError),
-    #[error(transparent)]
-    Body(#[from] BodyError),
-    #[error(transparent)]
-    Export(#[from] crate::export::ExportError),
-    #[error("{}: {reason}", path.display())]
-    Input { path: PathBuf, reason: String },
-}
 
 pub struct CaptureConfig {
     pub perceive: PerceiveConfig,
@@ -89,52 +73,30 @@ impl fmt::Display for CaptureReport {
     }
 }
 
-/// The files a run writes beside its result: `result.json`, `scene.ply` and every export.
-const RUN_OUTPUTS: [&str; 6] =
-    ["result.json", "scene.ply", "motion.glb", "capture.npz", "topview.png", "overlay.mp4"];
-
-/// Whether `name` in an output directory is something `mocap VIDEO` or `mocap fit` writes there
-/// (the observation cache, the result, the scene, the exports, the energy log).
-pub fn is_run_output(name: &str) -> bool {
-    RUN_OUTPUTS.contains(&name)
-        || name == "obs"
-        || name == "energies.csv"
-        || name
-            .strip_prefix("person_")
-            .and_then(|n| n.strip_suffix(".bvh"))
-            .is_some_and(|id| id.parse::<usize>().is_ok())
-}
-
-/// Writes a fit's result, scene and default exports (the overlay when `video` is the result's and
-/// someone is in it) into `out` as one set: all are written into a hidden directory first and
-/// moved into place together, so a failure leaves the previous run's files as they were. Files of
-/// an earlier run that this one does not make (a scene, an overlay, another person's BVH) are
-/// removed, so nothing stale sits beside the new result.
-pub fn write_run(
-    out: &Path,
-    fitted: &Fitted,
-    model: &BodyModel,
-    video: Option<&Path>,
-) -> Result<Vec<PathBuf>, PipelineError> {
-    use crate::export::{ExportSources, Format};
-    // Nobody to draw: no overlay (the result has no frames to lay over the video).
-    let video = video.filter(|_| !fitted.result.people.is_empty());
-    let scene = fitted.scene_cloud();
-    let sources = ExportSources { scene: scene.as_ref(), video };
-    let formats = Format::defaults(video.is_some());
-    crate::export::check_exports(&fitted.result, model, &formats, &sources)?;
-    let write = |source| crate::export::ResultError::Write { path: out.to_owned(), source };
-    let staging = crate::atomic::Staging::new(out).map_err(|e| FitError::from(write(e)))?;
-    let mut names = crate::fit::write_outputs_into(&staging, fitted)?;
-    names.extend(crate::export::write_exports_into(&staging, &fitted.result, model, &formats, &sources)?);
-    let written = staging
-        .publish(&names)
-        .map_err(|(path, source)| FitError::from(crate::export::ResultError::Write { path, source }))?;
-    for stale in RUN_OUTPUTS.iter().filter(|n| !names.iter().any(|m| m == *n)) {
-        let _ = std::fs::remove_file(out.join(stale));
+/// Whether `manifest` can give what a capture needs: 2D poses to track people by, and a body
+/// source (a crop or slot regressor, or the BlazePose lifter) for the fit to start each person
+/// from. Without either, perception would run over the whole video only for the capture to find
+/// nobody (no poses) or to fail at the fit (no bodies), so a capture refuses before any frame is
+/// decoded. `mocap perceive` still runs such a manifest: its cache is useful on its own.
+pub fn check_capture_manifest(manifest: &Manifest) -> Result<(), PipelineError> {
+    let missing = |kind: Kind, why: &str| PipelineError::Manifest {
+        path: manifest.path.clone(),
+        reason: format!(
+            "names no [{kind}] model, and {why}; add one (models/default/manifest.toml has one), or \
+             run `mocap perceive` for the observations alone"
+        ),
+    };
+    if manifest.get(Kind::Pose2d).is_none() {
+        return Err(missing(Kind::Pose2d, "a capture tracks people by their 2D poses"));
     }
-    crate::export::remove_other_bvh(out, &[Format::Bvh], &names);
-    Ok(written)
+    if manifest.get(Kind::Regressor).is_none() {
+        return Err(missing(
+            Kind::Regressor,
+            "the fit starts every person from a regressor's body (a crop or slot regressor, or the \
+             blazepose lifter)",
+        ));
+    }
+    Ok(())
 }
 
 /// Runs the whole capture of `video` into `out`. `progress` sees the fit's iterations.
@@ -146,6 +108,7 @@ pub fn capture(
     config: &CaptureConfig,
     progress: Option<Progress<'_>>,
 ) -> Result<CaptureReport, PipelineError> {
+    check_capture_manifest(manifest)?;
     let model = BodyModel::load(body_model)?;
     // An output that cannot be written fails now, not after perception and the fit.
     crate::fit::check_outputs(out, &config.fit)?;
