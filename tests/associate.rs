@@ -525,8 +525,8 @@ fn a_child_next_to_an_adult_gets_the_child_body() {
 fn an_upright_body_projects_head_up_with_every_camera() {
     let model = model();
     let config = AssociateConfig::default();
-    let projector = BodyProjector::new(model, &config).unwrap();
     let meta = Meta::new(1, W, H, FPS);
+    let projector = BodyProjector::new(model, &meta, &config).unwrap();
     let body = |orientation: f32, camera: BodyCamera| BodyEstimate {
         pose: [orientation].into_iter().chain(std::iter::repeat_n(0.0, 71)).collect(),
         betas: vec![0.0; 10],
@@ -588,10 +588,10 @@ fn an_upright_body_projects_head_up_with_every_camera() {
 #[test]
 fn pruned_keypoint_regressor_stays_within_millimetres_of_the_exact_one() {
     let model = model();
-    let exact =
-        BodyProjector::new(model, &AssociateConfig { projection_min_weight: 0.0, ..Default::default() })
-            .unwrap();
-    let pruned = BodyProjector::new(model, &AssociateConfig::default()).unwrap();
+    let meta = Meta::new(1, W, H, FPS);
+    let exact_config = AssociateConfig { projection_min_weight: 0.0, ..Default::default() };
+    let exact = BodyProjector::new(model, &meta, &exact_config).unwrap();
+    let pruned = BodyProjector::new(model, &meta, &AssociateConfig::default()).unwrap();
     println!("projection reads {} vertices (exact: {})", pruned.support_len(), exact.support_len());
     assert!(pruned.support_len() * 5 < exact.support_len());
     let mut worst: f64 = 0.0;

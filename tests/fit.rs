@@ -7,7 +7,7 @@ use std::path::Path;
 use mocap::associate::{AssociateConfig, associate};
 use mocap::body::BodyModel;
 use mocap::eval::{Metrics, evaluate};
-use mocap::fit::{FitConfig, FitError, Method, fit};
+use mocap::fit::{FitConfig, FitError, Method, RegressorBetas, fit};
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, Truth, synthesize};
 
@@ -96,6 +96,37 @@ fn the_full_method_beats_the_baseline_where_it_matters() {
     assert!(full.root_ap_25 > base.root_ap_25 + 0.2, "baseline:\n{base}full:\n{full}");
     // One optimisation over the sequence is far smoother than per-frame fits.
     assert!(full.e_smooth_mm < base.e_smooth_mm * 0.6, "baseline:\n{base}full:\n{full}");
+}
+
+/// Association used to read the body model's name ("smpl…" only) and the fit the cache's regressor
+/// id (containing the model's name), so on a synthetic cache matching posed the mean shape while
+/// the fit started from the regressor's β. Both now read the cache's `shape_space`.
+#[test]
+fn association_and_fit_agree_whether_a_synthetic_caches_betas_are_the_models() {
+    let s = scene(6, 1);
+    let config = FitConfig { method: Method::Baseline, ..FitConfig::default() };
+    let fitted = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+    let fit_used = fitted.result.provenance.get("regressor_betas_used").and_then(|v| v.as_bool());
+    assert_eq!(Some(s.tracks.regressor_betas_used), fit_used, "association vs fit");
+    // The scene's regressor reports the open body's own (noisy) β.
+    assert_eq!(fit_used, Some(true));
+}
+
+/// `--regressor-betas` reached the fit only: association went on deciding by itself.
+#[test]
+fn the_users_regressor_betas_choice_reaches_association_too() {
+    let s = scene(6, 1);
+    let space = s.obs.meta.models.regressor.as_ref().and_then(|r| r.shape_space.clone());
+    assert_eq!(space.as_deref(), Some(s.model.shape_space()), "synth records its β's shape space");
+    for (choice, used) in [(RegressorBetas::Ignore, false), (RegressorBetas::Use, true)] {
+        let tracks =
+            associate(&s.obs, &s.model, &AssociateConfig { regressor_betas: choice, ..Default::default() })
+                .unwrap();
+        assert_eq!(tracks.regressor_betas_used, used, "{choice:?}");
+        let config = FitConfig { method: Method::Baseline, regressor_betas: choice, ..FitConfig::default() };
+        let fitted = fit(&s.obs, &tracks, &s.model, &config).unwrap();
+        assert_eq!(fitted.result.provenance["regressor_betas_used"], serde_json::json!(used), "{choice:?}");
+    }
 }
 
 #[test]

@@ -21,7 +21,11 @@ const T: usize = 4;
 fn sample() -> Observations {
     let mut meta = Meta::new(T, 64, 48, 25.0);
     meta.intrinsics = Some(Intrinsics::default_for(64, 48));
-    meta.models.pose2d = Some(ModelRecord { id: "movenet-multipose".into(), sha256: Some("ab".repeat(32)) });
+    meta.models.pose2d = Some(ModelRecord {
+        id: "movenet-multipose".into(),
+        sha256: Some("ab".repeat(32)),
+        shape_space: None,
+    });
     meta.extra.insert("timings".into(), json!({"pose2d": {"infer_ms": 1.5}}));
     let detections = (0..T)
         .map(|t| {

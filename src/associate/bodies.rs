@@ -58,9 +58,10 @@ pub struct BodyProjector<'m> {
 }
 
 impl<'m> BodyProjector<'m> {
-    pub fn new(model: &'m BodyModel, config: &AssociateConfig) -> Result<Self, AssociateError> {
-        let betas_in_model_space =
-            config.regressor_betas_in_model_space.unwrap_or_else(|| has_smpl_shape_space(model));
+    /// The projector for `model` and the cache described by `meta` (whose regressor's shape
+    /// space says whether its β shape the bodies, unless the config overrides it).
+    pub fn new(model: &'m BodyModel, meta: &Meta, config: &AssociateConfig) -> Result<Self, AssociateError> {
+        let betas_in_model_space = meta.regressor_betas_usable(model.shape_space(), config.regressor_betas);
         let (support, rows) = match model.keypoint_regressor() {
             Some(regressor)
                 if config.projection_min_weight > 0.0 && regressor.num_rows() >= NUM_KEYPOINTS =>
@@ -188,13 +189,6 @@ impl<'m> BodyProjector<'m> {
             })
         })
     }
-}
-
-/// SMPL files (converted by scripts/smpl_to_npz.py keep their stem, e.g. SMPL_NEUTRAL) have
-/// SMPL's shape space; the open model and anything else do not.
-fn has_smpl_shape_space(model: &BodyModel) -> bool {
-    let name = model.name.to_ascii_lowercase();
-    name.starts_with("smpl") || name.starts_with("basicmodel")
 }
 
 /// A body given to a person in one frame.

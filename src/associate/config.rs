@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::filter::OneEuroParams;
+use crate::observe::RegressorBetas;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AssociateConfig {
@@ -64,10 +65,11 @@ pub struct AssociateConfig {
     /// Least number of keypoints valid in both the pose and the projected body for a distance
     /// to mean anything. Ours: 4.
     pub min_shared_joints: usize,
-    /// Whether the regressor's β are in the body model's shape space and so shape the body that
-    /// is projected; `None` decides from the model's name (SMPL files only). Otherwise the
+    /// Whether the regressor's β shape the body that is projected: `Auto` when the cache's
+    /// regressor speaks the body model's shape space ([`crate::observe::Meta::regressor_betas_usable`],
+    /// the decision the fit takes too), or as the user says (`--regressor-betas`). Otherwise the
     /// model's mean shape (β = 0) is posed: the regressor's β mean nothing to another model.
-    pub regressor_betas_in_model_space: Option<bool>,
+    pub regressor_betas: RegressorBetas,
     /// Keypoint-regressor weights below this (absolute) are left out when projecting bodies,
     /// and each row is rescaled to its original sum; 0 = the exact regressor. The open model's
     /// dense regressor reads 8089 vertices; above 1e-3 it reads about 700, moving keypoints by
@@ -119,7 +121,7 @@ impl Default for AssociateConfig {
             max_body_distance: 0.3,
             betas_max_distance: 0.15,
             min_shared_joints: 4,
-            regressor_betas_in_model_space: None,
+            regressor_betas: RegressorBetas::Auto,
             projection_min_weight: 1e-3,
             background_erode_px: 5,
             keypoint_filter: Some(OneEuroParams::KEYPOINTS_2D),

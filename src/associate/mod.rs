@@ -87,7 +87,7 @@ pub fn associate(
         .collect();
 
     // 2. Bodies.
-    let projector = BodyProjector::new(model, config)?;
+    let projector = BodyProjector::new(model, &obs.meta, config)?;
     let (body_matches, bodies_dropped) = bodies::match_bodies(obs, &projector, &observed, config)?;
 
     // 3. Masks.

@@ -42,7 +42,8 @@ pub struct Person {
     /// The pose model's tracker ids this person was seen with (none when it gave none).
     pub source_tracks: Vec<u64>,
     /// β̂, `[10]`: the geometric median of the regressor's β over the frames where a body matched
-    /// confidently (over all matched frames if none did), in the regressor's (SMPL) shape space;
+    /// confidently (over all matched frames if none did), in the regressor's shape space (meta.json's
+    /// `models.regressor.shape_space`: SMPL's for SMPL regressors);
     /// `None` when no body ever matched.
     pub betas: Option<Vec<f32>>,
     /// `[T]`: one record per frame.

@@ -106,6 +106,21 @@ impl BodyModel {
         self.num_betas
     }
 
+    /// The id of the shape space this model's β live in, as a cache's regressor records it
+    /// (`models.regressor.shape_space` in meta.json): [`SMPL_SHAPE_SPACE`] for SMPL files
+    /// (scripts/smpl_to_npz.py keeps their stem: `SMPL_NEUTRAL`, `basicModel_f_...`), else the
+    /// model's own name (`open-body`), since no other model shares its β.
+    ///
+    /// [`SMPL_SHAPE_SPACE`]: crate::observe::SMPL_SHAPE_SPACE
+    pub fn shape_space(&self) -> &str {
+        let name = self.name.to_ascii_lowercase();
+        if name.starts_with("smpl") || name.starts_with("basicmodel") {
+            crate::observe::SMPL_SHAPE_SPACE
+        } else {
+            &self.name
+        }
+    }
+
     pub fn has_pose_correctives(&self) -> bool {
         self.posedirs.is_some()
     }

@@ -136,11 +136,16 @@ pub fn run(
             synthesize(&dir, &synth, model)?;
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
             let truth = Truth::read(&dir.join("gt.json"))?;
-            let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+            // The fits' choice of β shapes the bodies association matches, too.
+            let associate_config = AssociateConfig {
+                regressor_betas: config.regressor_betas,
+                ..AssociateConfig::for_cache(&obs.meta)
+            };
+            let tracks = associate(&obs, model, &associate_config)?;
             // The same scene as a user without a depth model has it, associated on its own.
             let depthless = if config.variants.iter().any(|v| v.without_depth) {
                 let obs = crate::observe::Observations { depth: None, ..obs.clone() };
-                let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+                let tracks = associate(&obs, model, &associate_config)?;
                 Some((obs, tracks))
             } else {
                 None

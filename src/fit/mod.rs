@@ -72,17 +72,9 @@ pub enum Method {
     Baseline,
 }
 
-/// Whether the regressor's β can be used with this body model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum RegressorBetas {
-    /// Use them when the regressor speaks the model's shape space: the model is SMPL, or the
-    /// cache's regressor id names the model (as synthetic scenes do).
-    #[default]
-    Auto,
-    Use,
-    /// The shape spaces differ: start from the model's mean shape (β = 0).
-    Ignore,
-}
+/// Whether the regressor's β can be used with this body model: decided by the cache's facts
+/// ([`crate::observe::Meta::regressor_betas_usable`]), the same decision association takes.
+pub use crate::observe::RegressorBetas;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
@@ -157,14 +149,7 @@ pub fn fit_with_progress(
     };
     let k = camera(obs);
     let coco = JointSet::coco17(model)?;
-    let use_betas = match config.regressor_betas {
-        RegressorBetas::Use => true,
-        RegressorBetas::Ignore => false,
-        RegressorBetas::Auto => {
-            model.name.to_lowercase().starts_with("smpl")
-                || obs.meta.models.regressor.as_ref().is_some_and(|r| r.id.contains(&model.name))
-        }
-    };
+    let use_betas = obs.meta.regressor_betas_usable(model.shape_space(), config.regressor_betas);
     let start: Vec<(usize, init::FittedPerson)> = tracks
         .people
         .iter()

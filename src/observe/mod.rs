@@ -26,7 +26,7 @@ pub use reader::read_cache;
 pub use types::{
     BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS, Meta, ModelRecord,
     ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, POSE_CALIBRATION_KEY, Pose2d,
-    PoseCalibration, VERSION,
+    PoseCalibration, RegressorBetas, SMPL_SHAPE_SPACE, VERSION,
 };
 pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, write_cache};
 

@@ -88,6 +88,67 @@ pub struct ModelRecord {
     /// Hex SHA-256 of the ONNX file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sha256: Option<String>,
+    /// The regressor's record only: the shape space its bodies' β are in — [`SMPL_SHAPE_SPACE`]
+    /// for SMPL-parameter regressors, else a body model's [`shape space`] (a synthetic scene's
+    /// model, the model a lifter solves on). Read it through [`Meta::regressor_shape_space`],
+    /// which also knows what caches written before the field meant.
+    ///
+    /// [`shape space`]: crate::body::BodyModel::shape_space
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape_space: Option<String>,
+}
+
+/// The `shape_space` of SMPL's own β (ROMP, BEV, HMR2, CLIFF and every other SMPL regressor).
+pub const SMPL_SHAPE_SPACE: &str = "smpl";
+
+/// The regressor id prefix of synthetic scenes (`mocap synth`).
+const SYNTH_ID_PREFIX: &str = "mocap-synth/";
+
+/// Whether the regressor's β may shape the body model: the one decision association (which
+/// poses bodies to match them) and the fit (which starts from β̂) both take, through
+/// [`Meta::regressor_betas_usable`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegressorBetas {
+    /// Use them when they are in the body model's shape space: the cache's regressor
+    /// `shape_space` is the model's (see [`Meta::regressor_shape_space`]).
+    #[default]
+    Auto,
+    /// The user says they are: use them whatever the cache says.
+    Use,
+    /// The shape spaces differ: the body model's mean shape (β = 0) stands in for them.
+    Ignore,
+}
+
+impl Meta {
+    /// The shape space of the regressor's β: its record's `shape_space`, else (caches written
+    /// before the field, or by tools that do not say) what such caches meant: a synthetic
+    /// scene's regressor (`mocap-synth/regressor, NAME shape space ...`) spoke the body model
+    /// NAME's space (the open body's, in every such cache), and any other regressor SMPL's, as
+    /// DESIGN §3.1 specifies the bodies' β.
+    pub fn regressor_shape_space(&self) -> &str {
+        let Some(record) = &self.models.regressor else { return SMPL_SHAPE_SPACE };
+        if let Some(space) = &record.shape_space {
+            return space;
+        }
+        record
+            .id
+            .strip_prefix(SYNTH_ID_PREFIX)
+            .and_then(|rest| rest.strip_prefix("regressor, "))
+            .and_then(|rest| rest.split_once(" shape space"))
+            .map_or(SMPL_SHAPE_SPACE, |(name, _)| name)
+    }
+
+    /// Whether the regressor's β are used with a body model whose shape space is
+    /// `model_shape_space` ([`crate::body::BodyModel::shape_space`]): as `choice` says, and
+    /// for [`RegressorBetas::Auto`] when the two shape spaces are the same.
+    pub fn regressor_betas_usable(&self, model_shape_space: &str, choice: RegressorBetas) -> bool {
+        match choice {
+            RegressorBetas::Use => true,
+            RegressorBetas::Ignore => false,
+            RegressorBetas::Auto => self.regressor_shape_space() == model_shape_space,
+        }
+    }
 }
 
 /// One entry of `detections.json`'s `frames`.
@@ -190,6 +251,50 @@ impl Meta {
             keypoints: KEYPOINTS.to_owned(),
             models: ModelSet::default(),
             extra: serde_json::Map::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_regressor(id: &str, shape_space: Option<&str>) -> Meta {
+        let mut meta = Meta::new(1, 64, 48, 25.0);
+        meta.models.regressor =
+            Some(ModelRecord { id: id.into(), sha256: None, shape_space: shape_space.map(String::from) });
+        meta
+    }
+
+    #[test]
+    fn the_recorded_shape_space_decides() {
+        let meta = with_regressor("mocap-synth/regressor, open-body shape space (noise 1)", Some("kid-body"));
+        assert_eq!(meta.regressor_shape_space(), "kid-body");
+        assert!(meta.regressor_betas_usable("kid-body", RegressorBetas::Auto));
+        assert!(!meta.regressor_betas_usable("open-body", RegressorBetas::Auto));
+        assert!(meta.regressor_betas_usable("open-body", RegressorBetas::Use));
+        assert!(!meta.regressor_betas_usable("kid-body", RegressorBetas::Ignore));
+    }
+
+    #[test]
+    fn caches_without_a_shape_space_keep_what_they_meant() {
+        // Synthetic scenes before the field named their model in the id; the rest were SMPL.
+        let synth = with_regressor("mocap-synth/regressor, open-body shape space (noise 0.5)", None);
+        assert_eq!(synth.regressor_shape_space(), "open-body");
+        assert!(synth.regressor_betas_usable("open-body", RegressorBetas::Auto));
+        assert!(!synth.regressor_betas_usable(SMPL_SHAPE_SPACE, RegressorBetas::Auto));
+        let romp = with_regressor("romp-open-body-edition", None);
+        assert_eq!(romp.regressor_shape_space(), SMPL_SHAPE_SPACE);
+        assert!(!romp.regressor_betas_usable("open-body", RegressorBetas::Auto));
+        assert_eq!(Meta::new(1, 64, 48, 25.0).regressor_shape_space(), SMPL_SHAPE_SPACE);
+    }
+
+    #[test]
+    fn the_choice_reads_as_the_command_line_spells_it() {
+        for (text, choice) in
+            [("auto", RegressorBetas::Auto), ("use", RegressorBetas::Use), ("ignore", RegressorBetas::Ignore)]
+        {
+            assert_eq!(serde_json::from_value::<RegressorBetas>(serde_json::json!(text)).unwrap(), choice);
         }
     }
 }

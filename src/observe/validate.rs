@@ -80,6 +80,9 @@ fn model_record(record: &ModelRecord) -> Result<(), String> {
     {
         return Err(format!("sha256 {sha:?} is not 64 hex digits"));
     }
+    if record.shape_space.as_ref().is_some_and(|space| space.trim().is_empty()) {
+        return Err("the shape space is empty".into());
+    }
     Ok(())
 }
 

@@ -153,7 +153,11 @@ pub fn perceive(
         let sha256 = |spec: &crate::perceive::manifest::ModelSpec| {
             models.iter().find(|m| m.spec.file == spec.file).map(|m| m.sha256.clone())
         };
-        manifest.get(kind).map(|spec| ModelRecord { id: spec.id.clone(), sha256: sha256(spec) })
+        manifest.get(kind).map(|spec| ModelRecord {
+            id: spec.id.clone(),
+            sha256: sha256(spec),
+            shape_space: (kind == Kind::Regressor).then(|| regressor_shape_space(lifter.as_ref())),
+        })
     };
     let stride = config.decode.stride.max(1);
     let spec = CacheSpec {
@@ -335,6 +339,12 @@ fn shared_lift(manifest: &Manifest) -> Option<&crate::perceive::manifest::ModelS
         }
         _ => None,
     }
+}
+
+/// The shape space of the regressor's β: a lifter's are its body model's mean shape (β = 0 in
+/// that model's space); every other regressor family outputs SMPL's parameters.
+fn regressor_shape_space(lifter: Option<&Lifter>) -> String {
+    lifter.map_or(crate::observe::SMPL_SHAPE_SPACE, Lifter::shape_space).to_owned()
 }
 
 fn lifter_for(

@@ -256,13 +256,19 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
 
     std::fs::create_dir_all(dir).map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
     let mut models = ModelSet::default();
-    let synthetic = |what: &str| {
-        Some(ModelRecord { id: format!("mocap-synth/{what} (noise {})", config.noise), sha256: None })
+    let synthetic = |what: &str| ModelRecord {
+        id: format!("mocap-synth/{what} (noise {})", config.noise),
+        sha256: None,
+        shape_space: None,
     };
-    models.depth = if config.no_depth { None } else { synthetic("disparity") };
-    models.pose2d = synthetic("pose2d");
-    models.regressor = synthetic("regressor, open-body shape space");
-    models.segment = synthetic("segment");
+    models.depth = (!config.no_depth).then(|| synthetic("disparity"));
+    models.pose2d = Some(synthetic("pose2d"));
+    // The regressor's β are the scene model's own β (with noise).
+    models.regressor = Some(ModelRecord {
+        shape_space: Some(model.shape_space().to_owned()),
+        ..synthetic(&format!("regressor, {} shape space", model.shape_space()))
+    });
+    models.segment = Some(synthetic("segment"));
     let mut extra = serde_json::Map::new();
     extra.insert(
         "synthetic".into(),

@@ -53,6 +53,11 @@ impl Lifter {
 
     /// One body per person whose crop BlazePose saw someone in (`presence` ≥ `min_score`).
     /// Item i of the outputs is `people[i]`'s crop, mapped to video pixels by `crops[i]`.
+    /// The shape space of the β it writes (its body model's: the mean shape).
+    pub fn shape_space(&self) -> &str {
+        self.model.shape_space()
+    }
+
     pub fn decode(
         &self,
         outputs: &Outputs,
