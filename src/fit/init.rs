@@ -33,11 +33,14 @@ const ITERATIONS: usize = 20;
 const MIN_KEYPOINTS: usize = 3;
 
 /// Fits the translations of one tracked person; `None` when they never matched a regressor body.
+/// `image_size` is the video's (W, H) in pixels (the cache's meta): the regressor's cameras are
+/// relative to it, and the principal point need not be its centre.
 pub fn fit_person(
     person: &Person,
     model: &BodyModel,
     coco: &JointSet,
     k: &Intrinsics,
+    image_size: (u32, u32),
     use_betas: bool,
     min_confidence: f32,
 ) -> Option<FittedPerson> {
@@ -45,7 +48,7 @@ pub fn fit_person(
         (Some(b), true) => b.iter().take(model.num_betas()).map(|&v| f64::from(v)).collect(),
         _ => vec![0.0; model.num_betas()],
     };
-    let (width, height) = (2.0 * k.cx, 2.0 * k.cy);
+    let (width, height) = (f64::from(image_size.0), f64::from(image_size.1));
     let mut frames = Vec::new();
     let mut fitted = Vec::new();
     for (t, frame) in person.frames.iter().enumerate() {
@@ -183,5 +186,68 @@ fn interpolate_gaps(frames: &mut [FittedFrame], fitted: &[Option<DVec3>]) {
                 g0.lerp(g1, (i - i0) as f64 / (i1 - i0) as f64)
             }
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::associate::{PersonCounts, PersonFrame};
+    use crate::observe::BodyEstimate;
+
+    /// The start took the image size as 2·(cx, cy): with the principal point off the centre, the
+    /// regressor's weak-perspective camera (relative to the image's centre and longer side) put
+    /// the person at the wrong place and depth.
+    #[test]
+    fn the_start_reads_the_image_size_not_twice_the_principal_point() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz");
+        let model = BodyModel::load(&path).unwrap();
+        let coco = JointSet::coco17(&model).unwrap();
+        let (w, h) = (640u32, 360u32);
+        let k = Intrinsics { fx: 500.0, fy: 500.0, cx: 200.0, cy: 100.0 };
+        let (s, tx, ty) = (0.5f32, 0.1f32, 0.2f32);
+        let mut pose = vec![0.0f32; 72];
+        pose[0] = std::f32::consts::PI;
+        let body = BodyEstimate {
+            pose,
+            betas: vec![0.0; 10],
+            camera: BodyCamera::WeakPerspective { s, tx, ty, origin: CameraOrigin::Pelvis },
+            bbox: [0.0, 0.0, 10.0, 10.0],
+            score: 0.9,
+            pose_index: None,
+        };
+        // No confident keypoint: the start is the camera's alone.
+        let person = Person {
+            id: 0,
+            source_tracks: Vec::new(),
+            betas: None,
+            frames: vec![PersonFrame {
+                valid: false,
+                detection: None,
+                keypoints: [[0.0; 3]; 17],
+                bbox: [0.0; 4],
+                body: Some(body.clone()),
+                body_filled: false,
+                body_frame: Some(0),
+                body_distance_px: None,
+                instances: Vec::new(),
+            }],
+            counts: PersonCounts::default(),
+        };
+        let fitted = fit_person(&person, &model, &coco, &k, (w, h), false, 0.5).unwrap();
+        let pose: Vec<f64> = body.pose.iter().map(|&v| f64::from(v)).collect();
+        let params =
+            BodyParams { betas: &[0.0; 10], pose: &pose, scale: 1.0, transl: fitted.frames[0].transl };
+        let pelvis = model.forward(&params, Vertices::Subset(&coco.support)).joints[0];
+        let (u, v) = (k.fx * pelvis.x / pelvis.z + k.cx, k.fy * pelvis.y / pelvis.z + k.cy);
+        // u = M/2·tx + W/2, v = M/2·ty + H/2, M = max(W, H); depth 2f / (M·s).
+        let half = f64::from(w.max(h)) / 2.0;
+        let expected = (half * f64::from(tx) + f64::from(w) / 2.0, half * f64::from(ty) + f64::from(h) / 2.0);
+        assert!(
+            (u - expected.0).abs() < 1e-3 && (v - expected.1).abs() < 1e-3,
+            "pelvis at ({u}, {v}), expected {expected:?}"
+        );
+        let depth = 2.0 * k.fx / (2.0 * half * f64::from(s));
+        assert!((pelvis.z - depth).abs() < 1e-6, "depth {} m, expected {depth} m", pelvis.z);
     }
 }

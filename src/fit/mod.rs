@@ -155,7 +155,8 @@ pub fn fit_with_progress(
         .iter()
         .enumerate()
         .filter_map(|(n, person)| {
-            init::fit_person(person, model, &coco, &k, use_betas, config.min_confidence).map(|f| (n, f))
+            let size = (obs.meta.width, obs.meta.height);
+            init::fit_person(person, model, &coco, &k, size, use_betas, config.min_confidence).map(|f| (n, f))
         })
         .collect();
     if start.is_empty() {
