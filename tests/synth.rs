@@ -82,35 +82,61 @@ fn exact_observations_are_the_truth() {
     for t in 0..8 {
         let frame = &obs.detections[t];
         // Keypoints are the projected joints; bodies carry the true pose and shape.
+        // Detections come in no particular order: each pose, body and instance must be exactly one
+        // person's, and each person seen must have exactly one of each.
         let seen: Vec<usize> = (0..3).filter(|&n| truth.people[n].visible_keypoints[t] >= 4).collect();
         assert_eq!(frame.poses.len(), seen.len(), "frame {t}: no misses and no false detections at noise 0");
-        for (pose, &n) in frame.poses.iter().zip(&seen) {
-            for (k, kp) in pose.keypoints.iter().enumerate() {
-                let exact = truth.people[n].keypoints_px[t][k];
-                assert!(
-                    (f64::from(kp[0]) - exact[0]).abs() < 1e-3 && (f64::from(kp[1]) - exact[1]).abs() < 1e-3,
-                    "frame {t} person {n} kp {k}"
-                );
-            }
-        }
-        for (body, &n) in frame.bodies.iter().zip(&seen) {
-            let p = &truth.people[n];
-            assert!(body.pose.iter().zip(&p.pose[t]).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5));
-            assert!(body.betas.iter().zip(&p.betas).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5));
-        }
+        let pose_owners: Vec<usize> = frame
+            .poses
+            .iter()
+            .map(|pose| {
+                let exact = |n: usize| {
+                    pose.keypoints.iter().zip(&truth.people[n].keypoints_px[t]).all(|(kp, exact)| {
+                        (f64::from(kp[0]) - exact[0]).abs() < 1e-3
+                            && (f64::from(kp[1]) - exact[1]).abs() < 1e-3
+                    })
+                };
+                let owners: Vec<usize> = seen.iter().copied().filter(|&n| exact(n)).collect();
+                assert_eq!(owners.len(), 1, "frame {t}: a pose is the keypoints of {owners:?}");
+                owners[0]
+            })
+            .collect();
+        assert_eq!(sorted(pose_owners), seen, "frame {t}: one pose per person seen");
+        assert_eq!(frame.bodies.len(), seen.len(), "frame {t}");
+        let body_owners: Vec<usize> = frame
+            .bodies
+            .iter()
+            .map(|body| {
+                let exact = |n: usize| {
+                    let p = &truth.people[n];
+                    body.pose.iter().zip(&p.pose[t]).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5)
+                        && body.betas.iter().zip(&p.betas).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-5)
+                };
+                let owners: Vec<usize> = seen.iter().copied().filter(|&n| exact(n)).collect();
+                assert_eq!(owners.len(), 1, "frame {t}: a body is the pose and shape of {owners:?}");
+                owners[0]
+            })
+            .collect();
+        assert_eq!(sorted(body_owners), seen, "frame {t}: one body per person seen");
 
         // Masks are the rendered bodies (people are never behind the room's furniture here).
         let rendered = render_people(&model, &truth, t, cols, rows);
         let visible: Vec<u16> = (1..=3).filter(|l| rendered.label.contains(l)).collect();
         assert_eq!(frame.instances.len(), visible.len());
-        for (instance, &label) in visible.iter().enumerate() {
-            let mismatched = (0..rows * cols)
-                .filter(|&i| {
-                    (masks[[t, i / cols, i % cols]] == instance as u8 + 1) != (rendered.label[i] == label)
-                })
-                .count();
-            assert_eq!(mismatched, 0, "frame {t}: instance {} vs person {label}", instance + 1);
-        }
+        let instance_people: Vec<u16> = (1..=frame.instances.len())
+            .map(|instance| {
+                let matches = |label: u16| {
+                    (0..rows * cols).all(|i| {
+                        (usize::from(masks[[t, i / cols, i % cols]]) == instance)
+                            == (rendered.label[i] == label)
+                    })
+                };
+                let people: Vec<u16> = visible.iter().copied().filter(|&l| matches(l)).collect();
+                assert_eq!(people.len(), 1, "frame {t}: instance {instance} is the pixels of {people:?}");
+                people[0]
+            })
+            .collect();
+        assert_eq!(sorted(instance_people), visible, "frame {t}: one instance per person visible");
 
         // Disparity maps back to the true depth through eq. 3 with the frame's z range.
         let (zn, zf) = (truth.frames[t].z_near, truth.frames[t].z_far);
@@ -127,6 +153,42 @@ fn exact_observations_are_the_truth() {
             .fold((f32::MAX, f32::MIN), |(a, b), &d| (a.min(d), b.max(d)));
         assert!((metric(hi) - zn).abs() < 1e-6 * zn && (metric(lo) - zf).abs() < 1e-3 * zf);
     }
+}
+
+fn sorted<T: Ord>(mut v: Vec<T>) -> Vec<T> {
+    v.sort_unstable();
+    v
+}
+
+/// Synthetic detections came out in the scene's person order every frame, so code and tests
+/// could lean on it (a real network's order means nothing): poses, bodies and instances are
+/// now shuffled per frame, seeded.
+#[test]
+fn synthetic_detections_are_not_in_the_scenes_person_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = generate(dir.path(), &config(0.0, 12));
+    let obs = read_cache(&out.join("obs")).unwrap();
+    let truth = Truth::read(&out.join("gt.json")).unwrap();
+    // Which person a pose is: its nose is nearest theirs (noise 0: exactly theirs).
+    let owner = |t: usize, nose: [f32; 3]| {
+        (0..truth.people.len())
+            .min_by(|&a, &b| {
+                let d = |n: usize| {
+                    let p = truth.people[n].keypoints_px[t][0];
+                    (f64::from(nose[0]) - p[0]).hypot(f64::from(nose[1]) - p[1])
+                };
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap()
+    };
+    let out_of_order = (0..12)
+        .filter(|&t| {
+            let owners: Vec<usize> =
+                obs.detections[t].poses.iter().map(|p| owner(t, p.keypoints[0])).collect();
+            owners.windows(2).any(|w| w[0] > w[1])
+        })
+        .count();
+    assert!(out_of_order > 0, "all 12 frames list their poses in the scene's person order");
 }
 
 #[test]

@@ -32,7 +32,7 @@ use crate::observe::{
 use crate::raster::{Mesh, Raster};
 use crate::video::Intrinsics;
 
-pub use rng::Rng;
+pub use rng::{Purpose, Rng};
 pub use scene::{Rig, SCENE_NAMES};
 pub use truth::{FrameTruth, PersonTruth, Truth};
 
@@ -224,7 +224,7 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         .map(|(n, p)| {
             let betas = preset(p.preset)?.betas.clone();
             // Individual size within ±3 % (σ) of the preset's, so scale is not always exactly 1.
-            let mut rng = Rng::new(config.seed, &[0xA11, n as u64]);
+            let mut rng = Rng::stream(config.seed, Purpose::PersonSize, &[n as u64]);
             let scale = (1.0 + 0.03 * rng.normal()).clamp(0.9, 1.1);
             let height_m = scale * model.height_m(&betas);
             let mut person = Person {
@@ -341,6 +341,26 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         video,
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Puts a frame's poses, bodies and mask instances each in an order of its own (bodies carry no
+/// `pose_index`), relabelling the mask grid to the instances' new order.
+fn shuffle(detections: &mut FrameDetections, masks: &mut ndarray::Array2<u8>, rng: &mut Rng) {
+    fn reorder<T: Clone>(items: &mut Vec<T>, order: &[usize]) {
+        *items = order.iter().map(|&i| items[i].clone()).collect();
+    }
+    let order = rng.permutation(detections.poses.len());
+    reorder(&mut detections.poses, &order);
+    let order = rng.permutation(detections.bodies.len());
+    reorder(&mut detections.bodies, &order);
+    let order = rng.permutation(detections.instances.len());
+    reorder(&mut detections.instances, &order);
+    // Old label order[i] + 1 becomes label i + 1 (0 stays background).
+    let mut relabel = [0u8; 256];
+    for (i, &old) in order.iter().enumerate() {
+        relabel[old + 1] = (i + 1) as u8;
+    }
+    masks.mapv_inplace(|l| relabel[usize::from(l)]);
 }
 
 /// Plans where a person stands in every frame. Standing people stay put. Walkers follow their
@@ -460,12 +480,17 @@ impl FrameContext<'_> {
 
         let (z_near, z_far) =
             raster.depth.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &z| (lo.min(z), hi.max(z)));
-        let disparity =
-            noise::disparity(&raster.depth, ww, wh, level, &mut Rng::new(config.seed, &[1, t as u64]));
+        let disparity = noise::disparity(
+            &raster.depth,
+            ww,
+            wh,
+            level,
+            &mut Rng::stream(config.seed, Purpose::Disparity, &[t as u64]),
+        );
         let person_map: Vec<Option<usize>> = (0..ww * wh).map(person_at).collect();
         let to_original = f64::from(config.width) / ww as f64;
-        let (masks, instances) =
-            noise::masks(&person_map, ww, wh, to_original, level, &mut Rng::new(config.seed, &[2, t as u64]));
+        let mut mask_rng = Rng::stream(config.seed, Purpose::Masks, &[t as u64]);
+        let (mut masks, instances) = noise::masks(&person_map, ww, wh, to_original, level, &mut mask_rng);
 
         let mut detections = FrameDetections { instances, ..Default::default() };
         let mut people = Vec::with_capacity(posed.len());
@@ -477,7 +502,7 @@ impl FrameContext<'_> {
                 .zip(&projected)
                 .map(|(k, uv)| self.visibility(&raster, n, *k, *uv))
                 .collect();
-            let mut rng = Rng::new(config.seed, &[3, t as u64, n as u64]);
+            let mut rng = Rng::stream(config.seed, Purpose::Detection, &[t as u64, n as u64]);
             if let Some(pose) = noise::pose(&projected, &visibility, level, &mut rng) {
                 detections.poses.push(pose);
                 if let Some(body) = self.regressor_body(person, p, &projected, &visibility, &mut rng) {
@@ -492,10 +517,13 @@ impl FrameContext<'_> {
                 visible: visibility.iter().filter(|v| **v == noise::Visibility::Visible).count(),
             });
         }
-        let mut rng = Rng::new(config.seed, &[4, t as u64]);
+        let mut rng = Rng::stream(config.seed, Purpose::FalsePose, &[t as u64]);
         if rng.chance(0.03 * level) {
             detections.poses.push(noise::false_pose(config.width, config.height, &mut rng));
         }
+        // Networks list people in their own order, not the scene's: nothing downstream may
+        // lean on it.
+        shuffle(&mut detections, &mut masks, &mut Rng::stream(config.seed, Purpose::Order, &[t as u64]));
         let rgb = config.video.then(|| self.shade(&posed));
         FrameOutput {
             truth: FrameTruth { time_s: t_s, z_near, z_far },

@@ -1,7 +1,31 @@
 //! Counter-based random numbers: value n of stream s depends on (s, n) only, so every frame and
 //! person draws the same numbers whatever the thread schedule, and a seed reproduces a scene.
+//!
+//! A scene has one seed (`SynthConfig::seed`); every random number of it comes from a stream
+//! derived from that seed, a [`Purpose`] and the frame / person it is for ([`Rng::stream`]).
+//! The purposes are listed once, in [`Purpose`], so no two draw the same numbers; one stream per
+//! purpose (rather than one sequence for the scene) keeps each noise model's numbers its own:
+//! changing how many numbers the mask noise draws leaves the keypoint noise as it was.
 
 use crate::body::synthetic::uniform;
+
+/// What a stream of a scene is for (its value is the stream's first key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u64)]
+pub enum Purpose {
+    /// A person's individual size (keys: person).
+    PersonSize = 0xA11,
+    /// The disparity's affine, gamma and pixel noise (keys: frame).
+    Disparity = 1,
+    /// Mask boundary noise and splits (keys: frame).
+    Masks = 2,
+    /// A person's 2D pose and regressor body: misses, keypoint noise, swaps (keys: frame, person).
+    Detection = 3,
+    /// A false 2D detection (keys: frame).
+    FalsePose = 4,
+    /// The order of a frame's poses, bodies and mask instances (keys: frame).
+    Order = 5,
+}
 
 /// A stream of random numbers for one purpose (one person's keypoint noise in one frame, say).
 #[derive(Debug, Clone)]
@@ -18,6 +42,24 @@ impl Rng {
             stream = (stream ^ k.wrapping_add(0x9E37_79B9)).wrapping_mul(0x1000_0000_01B3).rotate_left(29);
         }
         Self { stream, counter: 0 }
+    }
+
+    /// The stream of one purpose of the scene seeded `seed`, for the frame / person in `keys`.
+    pub fn stream(seed: u64, purpose: Purpose, keys: &[u64]) -> Self {
+        let mut all = Vec::with_capacity(keys.len() + 1);
+        all.push(purpose as u64);
+        all.extend_from_slice(keys);
+        Self::new(seed, &all)
+    }
+
+    /// A random order of `n` items (Fisher–Yates): `order[i]` is the item that goes to place i.
+    pub fn permutation(&mut self, n: usize) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            let j = ((self.uniform() * (i + 1) as f64) as usize).min(i);
+            order.swap(i, j);
+        }
+        order
     }
 
     /// Uniform in [0, 1).
@@ -47,6 +89,21 @@ impl Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn permutations_are_reproducible_and_every_order_occurs() {
+        let mut seen = std::collections::BTreeSet::new();
+        for t in 0..200 {
+            let order = Rng::stream(1, Purpose::Order, &[t]).permutation(3);
+            assert_eq!(order, Rng::stream(1, Purpose::Order, &[t]).permutation(3));
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, [0, 1, 2]);
+            seen.insert(order);
+        }
+        assert_eq!(seen.len(), 6, "{seen:?}");
+        assert!(Rng::new(1, &[]).permutation(0).is_empty());
+    }
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
