@@ -67,10 +67,20 @@ mod tests {
         assert!((e - 1e-4 * 0.09).abs() < 1e-12, "{e}");
         assert_eq!(g[0], 0.0);
         // With the paper's sum the same family would cost 0.09 and push the adults up.
-        // Everyone twice as large: the group term pulls them back.
+        // Everyone twice as large: the group term pulls them back. (This once asserted "all
+        // d > 0 or three of three d > 0", one condition twice, which the individual terms meet
+        // with no group term at all.) Alone, the group term costs (2 − 1)² and shrinking
+        // everyone together (the sum of the gradient) lowers it at 2·(s̃ − 1)·s̃·ln 1.1.
         let two = 2f64.ln() / 1.1f64.ln();
         let mut g = [0.0; 3];
-        assert!(energy(&[two, two, two], 1e-4, &mut g) > 1.0);
-        assert!(g.iter().all(|&d| d > 0.0) || g.iter().filter(|&&d| d > 0.0).count() == 3);
+        let e = energy(&[two, two, two], 0.0, &mut g);
+        assert!((e - 1.0).abs() < 1e-9, "{e}");
+        let pull: f64 = g.iter().sum();
+        assert!((pull - 2.0 * 2.0 * 1.1f64.ln()).abs() < 1e-9, "{g:?}");
+        // With the individual terms every person is pulled down too.
+        let mut g = [0.0; 3];
+        let e = energy(&[two, two, two], 1e-4, &mut g);
+        assert!((e - (1.0 + 3e-4)).abs() < 1e-9, "{e}");
+        assert!(g.iter().all(|&d| d > 0.0), "{g:?}");
     }
 }
