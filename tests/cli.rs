@@ -1,5 +1,7 @@
 //! The real `mocap` binary on good and bad input: exit codes, one-line messages, never a panic.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -443,13 +445,12 @@ fn baseline_fit_and_eval_on_a_synthetic_scene() {
     );
 }
 
+/// The real models are in the repository (models/default/, which models/real-models.toml names);
+/// only the basketball frame comes from ../shared (see `common::shared_data`). This test once
+/// returned early, passing, whenever ../shared/models was absent.
 #[test]
 fn models_check_and_perceive_run_the_real_models() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    if !root.join("../shared/models/movenet-multipose.onnx").is_file() {
-        eprintln!("skipped: ../shared/models is absent");
-        return;
-    }
     let manifest = root.join("models/real-models.toml");
     let m = manifest.to_str().unwrap();
     let out = mocap(&["models", "check", m]);
@@ -457,11 +458,12 @@ fn models_check_and_perceive_run_the_real_models() {
     assert!(stdout(&out).contains("movenet-multipose ok"), "{}", stdout(&out));
     assert_fails(&mocap(&["models", "check", m, "--ort-lib", "/no/such/libonnxruntime.so"]), 1, "setup.sh");
 
+    let Some(frame) = common::shared_data("media/basketball1.png") else { return };
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip.mkv");
     let made = Command::new("ffmpeg")
         .args(["-v", "error", "-loop", "1", "-i"])
-        .arg(root.join("../shared/media/basketball1.png"))
+        .arg(frame)
         .args(["-t", "0.2", "-r", "10", "-c:v", "ffv1"])
         .arg(&clip)
         .status()

@@ -1,5 +1,10 @@
-//! Real-model tests with ../shared/models (MoveNet MultiPose, NanoDet, BlazePose). Skipped, with
-//! a message, when that folder is absent.
+//! Real-model tests (MoveNet MultiPose, NanoDet, BlazePose: the in-repo copies in models/default/,
+//! through models/real-models.toml) on data kept in ../shared: golden tensors
+//! (models/expected/) and the basketball frames (media/). Without that data a test is skipped
+//! with the reason printed, or fails where CI / MOCAP_REQUIRE_SHARED requires it
+//! (`common::shared_data`).
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -16,14 +21,11 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn shared() -> Option<PathBuf> {
-    let dir = repo().join("../shared");
-    if dir.join("models/movenet-multipose.onnx").is_file() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: {} has no real models", dir.display());
-        None
-    }
+/// The basketball frames `../shared/media/basketball{1,2}.png`: their folder.
+fn media() -> Option<PathBuf> {
+    common::shared_data("media/basketball1.png")?;
+    let second = common::shared_data("media/basketball2.png")?;
+    second.parent().map(Path::to_path_buf)
 }
 
 fn manifest() -> Manifest {
@@ -55,8 +57,7 @@ fn load(kind: Kind) -> Model {
 
 #[test]
 fn movenet_golden_tensor_decodes_to_the_recorded_people() {
-    let Some(shared) = shared() else { return };
-    let expected = shared.join("models/expected/movenet-multipose");
+    let Some(expected) = common::shared_data("models/expected/movenet-multipose") else { return };
     let mut model = load(Kind::Pose2d);
     let input = read_bin_i32(&expected.join("in_input.bin"));
     let outputs = model.run(0, TensorBatch::from_values(vec![1, 384, 512, 3], input)).unwrap();
@@ -97,8 +98,7 @@ fn movenet_golden_tensor_decodes_to_the_recorded_people() {
 
 #[test]
 fn nanodet_golden_tensor_decodes_to_the_recorded_people() {
-    let Some(shared) = shared() else { return };
-    let expected = shared.join("models/expected/nanodet");
+    let Some(expected) = common::shared_data("models/expected/nanodet") else { return };
     let mut model = load(Kind::Detector);
     let input = read_bin(&expected.join("in_input_1_0.bin"));
     let outputs = model.run(0, TensorBatch::from_values(vec![1, 3, 416, 416], input)).unwrap();
@@ -126,16 +126,16 @@ fn nanodet_golden_tensor_decodes_to_the_recorded_people() {
     }
 }
 
-fn basketball(n: u32) -> RgbImage {
-    image::open(repo().join(format!("../shared/media/basketball{n}.png"))).unwrap().to_rgb8()
+fn basketball(media: &Path, n: u32) -> RgbImage {
+    image::open(media.join(format!("basketball{n}.png"))).unwrap().to_rgb8()
 }
 
 #[test]
 fn blazepose_masks_give_one_instance_per_person() {
-    let Some(_) = shared() else { return };
+    let Some(media) = media() else { return };
     let mut pose2d = load(Kind::Pose2d);
     let mut segment = load(Kind::Segment);
-    let image = basketball(1);
+    let image = basketball(&media, 1);
     let grid = Grid::new((640, 480), 0.125);
     let frame = FrameInput { index: 0, image: &image, video: (640, 480), grid, max_people: 8, lifter: None };
     let mut state = FrameState::default();
@@ -171,12 +171,12 @@ fn blazepose_masks_give_one_instance_per_person() {
 
 #[test]
 fn perceive_writes_a_valid_cache_for_the_basketball_clip() {
-    let Some(shared) = shared() else { return };
+    let Some(media) = media() else { return };
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("basketball.mkv");
     let status = Command::new("ffmpeg")
         .args(["-loglevel", "error", "-y", "-framerate", "5", "-start_number", "1", "-i"])
-        .arg(shared.join("media/basketball%d.png"))
+        .arg(media.join("basketball%d.png"))
         .args(["-frames:v", "2", "-c:v", "ffv1", "-pix_fmt", "rgb24"])
         .arg(&clip)
         .status()
@@ -226,7 +226,7 @@ fn perceive_writes_a_valid_cache_for_the_basketball_clip() {
 #[test]
 #[ignore = "a timing run, not a check"]
 fn throughput() {
-    let Some(shared) = shared() else { return };
+    let Some(media) = media() else { return };
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("basketball-loop.mkv");
     // 40 frames: the two basketball frames alternating.
@@ -243,7 +243,7 @@ fn throughput() {
             "1",
             "-i",
         ])
-        .arg(shared.join("media/basketball%d.png"))
+        .arg(media.join("basketball%d.png"))
         .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"])
         .arg(&clip)
         .status()
@@ -260,11 +260,11 @@ fn throughput() {
 
 #[test]
 fn nanodet_boxes_and_blazepose_landmarks_give_top_down_poses() {
-    let Some(_) = shared() else { return };
+    let Some(media) = media() else { return };
     let manifest = Manifest::load(&repo().join("models/detector-topdown-pose.toml")).unwrap();
     let mut models: Vec<Model> =
         manifest.models.iter().map(|s| Model::load(s, &RuntimeOptions::default()).unwrap()).collect();
-    let image = basketball(1);
+    let image = basketball(&media, 1);
     let frame = FrameInput {
         index: 0,
         image: &image,

@@ -1,7 +1,7 @@
 #![allow(dead_code)] // each test binary uses its own part of these helpers
 //! What several integration tests build on: the open body model and a short fitted capture.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use mocap::associate::{AssociateConfig, associate};
 use mocap::body::BodyModel;
@@ -45,4 +45,25 @@ pub fn with_gap(mut result: CaptureResult, index: usize, gap: std::ops::Range<us
     p.joints = keep.iter().map(|&i| p.joints[i].clone()).collect();
     p.scores.clear();
     result
+}
+
+/// `../shared/<relative>`: real media and golden tensors kept outside the repository (the real
+/// models themselves are in models/default/). When it is absent the test is skipped with the
+/// reason printed, or fails where the environment requires the shared data: `CI` or
+/// `MOCAP_REQUIRE_SHARED` set (to anything but `0` / `false`), as .ci/run does.
+pub fn shared_data(relative: &str) -> Option<PathBuf> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared").join(relative);
+    if path.exists() {
+        return Some(path);
+    }
+    let set = |name: &str| {
+        std::env::var(name).is_ok_and(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
+    };
+    assert!(
+        !(set("MOCAP_REQUIRE_SHARED") || set("CI")),
+        "{} is absent, and CI / MOCAP_REQUIRE_SHARED requires it",
+        path.display()
+    );
+    eprintln!("skipped: {} is absent (set MOCAP_REQUIRE_SHARED=1 to make that a failure)", path.display());
+    None
 }
