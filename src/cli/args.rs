@@ -299,7 +299,7 @@ pub struct FitArgs {
     pub disable: Vec<String>,
     /// Start from the regressor's shape (use), from the body model's mean shape with a N(0, I)
     /// prior (ignore: for a regressor whose shape space is not the body model's), or decide by
-    /// the model and the cache's regressor id (auto).
+    /// the shape space the cache records for its regressor (auto). Association follows the choice.
     #[arg(long, value_enum, default_value = "auto")]
     pub regressor_betas: RegressorBetasArg,
     /// Without depth: the camera's height above the floor in metres, when you know it (it then

@@ -133,11 +133,12 @@ pub fn capture(
 
     let started = Instant::now();
     let obs = read_cache(&obs_dir)?;
-    let tracks = match associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)) {
-        Ok(tracks) => Some(tracks),
-        Err(AssociateError::NoPoses) => None,
-        Err(e) => return Err(e.into()),
-    };
+    let tracks =
+        match associate(&obs, &model, &AssociateConfig::for_fit(&obs.meta, config.fit.regressor_betas)) {
+            Ok(tracks) => Some(tracks),
+            Err(AssociateError::NoPoses) => None,
+            Err(e) => return Err(e.into()),
+        };
     stage_seconds.push(("associate", started.elapsed().as_secs_f64()));
 
     let started = Instant::now();

@@ -32,7 +32,7 @@ pub fn fit_cache(
     // An output that cannot be written fails now, not after the fit.
     check_outputs(out, config)?;
     let started = Instant::now();
-    let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+    let tracks = associate(&obs, model, &AssociateConfig::for_fit(&obs.meta, config.regressor_betas))?;
     let mut fitted = fit_with_progress(&obs, &tracks, model, config, progress)?;
     fitted.result.timings.insert("total_s".into(), serde_json::json!(started.elapsed().as_secs_f64()));
     let written = write_run(out, &fitted, model, None)?;

@@ -46,13 +46,16 @@ fn check_total_gradient(s: &Scene, floor: Option<Plane>) {
 
 fn check_gradient(s: &Scene, floor: Option<Plane>, only: Option<&str>) {
     let k = crate::fit::camera(&s.obs);
+    let size = (s.obs.meta.width, s.obs.meta.height);
     let coco = JointSet::coco17(&s.model).expect("COCO joints");
     let start: Vec<(usize, FittedPerson)> = s
         .tracks
         .people
         .iter()
         .enumerate()
-        .filter_map(|(n, p)| crate::fit::init::fit_person(p, &s.model, &coco, &k, true, 0.5).map(|f| (n, f)))
+        .filter_map(|(n, p)| {
+            crate::fit::init::fit_person(p, &s.model, &coco, &k, size, true, 0.5).map(|f| (n, f))
+        })
         .collect();
     assert!(start.len() >= 2, "two people at least");
     // Chunks of 3 frames: the pair terms cross chunk boundaries through the re-posed frame.
