@@ -1,9 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, as CI runs it: set-up with what the tests need besides the main job's
 # (Blender and the glTF validator; idempotent, seconds when done), formatting, lints, then every
-# test. Exits non-zero on the first failure. Tests that need ../shared (golden tensors, real media)
-# skip with a message when it is absent, unless CI or MOCAP_REQUIRE_SHARED=1 is set (.ci/run sets
-# it): then they fail.
+# test. Exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 

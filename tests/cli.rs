@@ -445,9 +445,9 @@ fn baseline_fit_and_eval_on_a_synthetic_scene() {
     );
 }
 
-/// The real models are in the repository (models/default/, which models/real-models.toml names);
-/// only the basketball frame comes from ../shared (see `common::shared_data`). This test once
-/// returned early, passing, whenever ../shared/models was absent.
+/// The real models and the basketball frame are in the repository (models/default/, which
+/// models/real-models.toml names; tests/fixtures/media/). This test once returned early, passing,
+/// whenever ../shared/models was absent.
 #[test]
 fn models_check_and_perceive_run_the_real_models() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -458,7 +458,7 @@ fn models_check_and_perceive_run_the_real_models() {
     assert!(stdout(&out).contains("movenet-multipose ok"), "{}", stdout(&out));
     assert_fails(&mocap(&["models", "check", m, "--ort-lib", "/no/such/libonnxruntime.so"]), 1, "setup.sh");
 
-    let Some(frame) = common::shared_data("media/basketball1.png") else { return };
+    let frame = common::fixture("media/basketball1.png");
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip.mkv");
     let made = Command::new("ffmpeg")

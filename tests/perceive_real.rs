@@ -1,8 +1,7 @@
 //! Real-model tests (MoveNet MultiPose, NanoDet, BlazePose: the in-repo copies in models/default/,
-//! through models/real-models.toml) on data kept in ../shared: golden tensors
-//! (models/expected/) and the basketball frames (media/). Without that data a test is skipped
-//! with the reason printed, or fails where CI / MOCAP_REQUIRE_SHARED requires it
-//! (`common::shared_data`).
+//! through models/real-models.toml) on real data in the repository: golden tensors
+//! (tests/fixtures/golden/) and the basketball frames (tests/fixtures/media/). Every test always
+//! runs: none can pass because its input is missing.
 
 mod common;
 
@@ -21,11 +20,11 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The basketball frames `../shared/media/basketball{1,2}.png`: their folder.
-fn media() -> Option<PathBuf> {
-    common::shared_data("media/basketball1.png")?;
-    let second = common::shared_data("media/basketball2.png")?;
-    second.parent().map(Path::to_path_buf)
+/// The folder of the basketball frames `basketball{1,2}.png`.
+fn media() -> PathBuf {
+    common::fixture("media/basketball1.png");
+    common::fixture("media/basketball2.png");
+    common::fixture("media")
 }
 
 fn manifest() -> Manifest {
@@ -57,7 +56,7 @@ fn load(kind: Kind) -> Model {
 
 #[test]
 fn movenet_golden_tensor_decodes_to_the_recorded_people() {
-    let Some(expected) = common::shared_data("models/expected/movenet-multipose") else { return };
+    let expected = common::fixture("golden/movenet-multipose");
     let mut model = load(Kind::Pose2d);
     let input = read_bin_i32(&expected.join("in_input.bin"));
     let outputs = model.run(0, TensorBatch::from_values(vec![1, 384, 512, 3], input)).unwrap();
@@ -98,7 +97,7 @@ fn movenet_golden_tensor_decodes_to_the_recorded_people() {
 
 #[test]
 fn nanodet_golden_tensor_decodes_to_the_recorded_people() {
-    let Some(expected) = common::shared_data("models/expected/nanodet") else { return };
+    let expected = common::fixture("golden/nanodet");
     let mut model = load(Kind::Detector);
     let input = read_bin(&expected.join("in_input_1_0.bin"));
     let outputs = model.run(0, TensorBatch::from_values(vec![1, 3, 416, 416], input)).unwrap();
@@ -132,7 +131,7 @@ fn basketball(media: &Path, n: u32) -> RgbImage {
 
 #[test]
 fn blazepose_masks_give_one_instance_per_person() {
-    let Some(media) = media() else { return };
+    let media = media();
     let mut pose2d = load(Kind::Pose2d);
     let mut segment = load(Kind::Segment);
     let image = basketball(&media, 1);
@@ -171,7 +170,7 @@ fn blazepose_masks_give_one_instance_per_person() {
 
 #[test]
 fn perceive_writes_a_valid_cache_for_the_basketball_clip() {
-    let Some(media) = media() else { return };
+    let media = media();
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("basketball.mkv");
     let status = Command::new("ffmpeg")
@@ -226,7 +225,7 @@ fn perceive_writes_a_valid_cache_for_the_basketball_clip() {
 #[test]
 #[ignore = "a timing run, not a check"]
 fn throughput() {
-    let Some(media) = media() else { return };
+    let media = media();
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("basketball-loop.mkv");
     // 40 frames: the two basketball frames alternating.
@@ -260,7 +259,7 @@ fn throughput() {
 
 #[test]
 fn nanodet_boxes_and_blazepose_landmarks_give_top_down_poses() {
-    let Some(media) = media() else { return };
+    let media = media();
     let manifest = Manifest::load(&repo().join("models/detector-topdown-pose.toml")).unwrap();
     let mut models: Vec<Model> =
         manifest.models.iter().map(|s| Model::load(s, &RuntimeOptions::default()).unwrap()).collect();

@@ -47,23 +47,10 @@ pub fn with_gap(mut result: CaptureResult, index: usize, gap: std::ops::Range<us
     result
 }
 
-/// `../shared/<relative>`: real media and golden tensors kept outside the repository (the real
-/// models themselves are in models/default/). When it is absent the test is skipped with the
-/// reason printed, or fails where the environment requires the shared data: `CI` or
-/// `MOCAP_REQUIRE_SHARED` set (to anything but `0` / `false`), as .ci/run does.
-pub fn shared_data(relative: &str) -> Option<PathBuf> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared").join(relative);
-    if path.exists() {
-        return Some(path);
-    }
-    let set = |name: &str| {
-        std::env::var(name).is_ok_and(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
-    };
-    assert!(
-        !(set("MOCAP_REQUIRE_SHARED") || set("CI")),
-        "{} is absent, and CI / MOCAP_REQUIRE_SHARED requires it",
-        path.display()
-    );
-    eprintln!("skipped: {} is absent (set MOCAP_REQUIRE_SHARED=1 to make that a failure)", path.display());
-    None
+/// `tests/fixtures/<relative>`: the real frames and golden tensors the real-model tests read
+/// (copied from ../shared into the repository, so the tests can never pass by their absence).
+pub fn fixture(relative: &str) -> PathBuf {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(relative);
+    assert!(path.exists(), "{} is missing from the repository", path.display());
+    path
 }
