@@ -1,7 +1,7 @@
 //! The `mocap` command line. Flags are parsed by clap ([`args`]), resolved into one validated
 //! [`config::Config`] before any work starts, and each job ([`jobs`]) maps its typed library
 //! errors to one message and an exit code: 0 success, 1 failure (bad input, I/O), 2 usage error
-//! or a stage that has not landed yet.
+//! (a flag, value or combination the command does not take).
 
 mod args;
 mod config;
