@@ -780,3 +780,16 @@ fn export_writes_every_format_from_a_fit_and_refuses_a_foreign_video_before_writ
         assert!(files.contains(&file.to_string()), "{file} in {files:?}");
     }
 }
+
+/// `--disable`'s help once listed ten terms by hand while the fit had twelve.
+#[test]
+fn fit_help_lists_every_term_of_the_registry() {
+    let out = mocap(&["fit", "--help"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let help = stdout(&out);
+    let disable = &help[help.find("--disable").expect("--disable in the help")..];
+    let disable = &disable[..disable.find("--regressor-betas").expect("the next flag")];
+    for name in mocap::fit::energy::names() {
+        assert!(disable.contains(name), "--disable's help lacks {name}: {disable}");
+    }
+}
