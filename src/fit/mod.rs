@@ -197,8 +197,10 @@ pub fn fit_with_progress(
             result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             if obs.depth.is_none() {
+                let silhouette =
+                    if obs.masks.is_some() { "the silhouette on the masks' grid" } else { "no silhouette" };
                 log::warn!(
-                    "the cache has no depth: the floor and everyone's size come from the people's planted feet, the scale from the adults' stature (no depth, silhouette or scene-contact term)"
+                    "the cache has no depth: the floor and everyone's size come from the people's planted feet, the scale from the adults' stature (no depth or scene-contact term; {silhouette})"
                 );
             } else if obs.masks.is_none() {
                 log::warn!(
