@@ -501,33 +501,28 @@ fn capture_runs_all_of_perception_before_finding_the_manifest_has_no_body_source
     // ("the pose model saw no person") and exited 0.
     let depth_only = "[depth]\nfamily = \"inverse-depth\"\nfile = \"@/depth_mean_nchw.onnx\"\n\
                       [depth.input]\nsize = [32, 32]\nresize = \"letterbox\"\nscale = 1.0\n";
-    let manifest = test_manifest(dir.path(), depth_only);
     let out = dir.path().join("capture");
-    let run = mocap(&[
-        video.to_str().unwrap(),
-        "--models",
-        manifest.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_fails(&run, 1, "names no [pose2d] model");
+    let capture = |manifest: &str| {
+        let manifest = test_manifest(dir.path(), manifest);
+        mocap(&[
+            video.to_str().unwrap(),
+            "--models",
+            manifest.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    assert_fails(&capture(depth_only), 1, "names no [pose2d] model");
     assert!(!out.join("obs").exists(), "perception ran");
     assert!(!out.join("result.json").exists());
 
     // 2D poses but no body regressor: it once perceived every frame, then failed at the fit.
     let pose_only = "[pose2d]\nfamily = \"yolo-pose\"\nfile = \"@/yolo_pose.onnx\"\n\
                      min_score = 0.25\niou = 0.5\n[pose2d.input]\nsize = [64, 64]\npad = 114\n";
-    let manifest = test_manifest(dir.path(), pose_only);
-    let run = mocap(&[
-        video.to_str().unwrap(),
-        "--models",
-        manifest.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_fails(&run, 1, "names no [regressor] model");
+    assert_fails(&capture(pose_only), 1, "names no [regressor] model");
     assert!(!out.join("obs").exists(), "perception ran");
     // `mocap perceive` still runs such a manifest: the observations are useful on their own.
+    let manifest = test_manifest(dir.path(), pose_only);
     let obs = dir.path().join("obs");
     let run = mocap(&[
         "perceive",

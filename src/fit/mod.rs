@@ -293,27 +293,41 @@ pub fn fit_with_progress(
 /// without depth). A frame without people takes its nearest neighbour's (the earlier one on a
 /// tie): an invented range would be read as a scene depth. Empty when nobody is anywhere.
 fn people_ranges(people: &[PersonResult], num_frames: usize) -> Vec<FrameRange> {
-    let spans: Vec<Option<FrameRange>> = (0..num_frames)
-        .map(|t| {
-            let depths: Vec<f64> = people
-                .iter()
-                .filter_map(|p| p.frames.iter().position(|&f| f == t).map(|i| p.transl[i][2]))
-                .collect();
-            let near = depths.iter().copied().fold(f64::INFINITY, f64::min);
-            let far = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    // (nearest, farthest) person depth per frame, in one pass over the person-frames.
+    let mut depths = vec![(f64::INFINITY, f64::NEG_INFINITY); num_frames];
+    for p in people {
+        for (&t, transl) in p.frames.iter().zip(&p.transl) {
+            if let Some((near, far)) = depths.get_mut(t) {
+                (*near, *far) = (near.min(transl[2]), far.max(transl[2]));
+            }
+        }
+    }
+    let spans: Vec<Option<FrameRange>> = depths
+        .iter()
+        .map(|&(near, far)| {
             near.is_finite().then(|| FrameRange { z_near: near.max(0.1), z_far: far.max(near) + 1.0 })
         })
         .collect();
-    let seen: Vec<usize> = (0..num_frames).filter(|&t| spans[t].is_some()).collect();
-    if seen.is_empty() {
-        return Vec::new();
+    // Each frame without people takes the nearest frame with people: the last one before it
+    // and the first one after it, the earlier on a tie.
+    let mut before = vec![None; num_frames];
+    let mut last = None;
+    for t in 0..num_frames {
+        last = spans[t].map(|_| t).or(last);
+        before[t] = last;
     }
-    (0..num_frames)
-        .map(|t| {
-            let nearest = *seen.iter().min_by_key(|&&s| (s.abs_diff(t), s)).expect("not empty");
-            spans[nearest].expect("a frame with people")
-        })
-        .collect()
+    let mut after = None;
+    let mut ranges = vec![None; num_frames];
+    for t in (0..num_frames).rev() {
+        after = spans[t].map(|_| t).or(after);
+        let nearest = match (before[t], after) {
+            (Some(b), Some(a)) => Some(if t - b <= a - t { b } else { a }),
+            (b, a) => b.or(a),
+        };
+        ranges[t] = nearest.and_then(|n| spans[n]);
+    }
+    // Nobody anywhere: no ranges at all.
+    ranges.into_iter().collect::<Option<Vec<_>>>().unwrap_or_default()
 }
 
 /// A person-frame's confidence for score-ranked metrics: the mean confidence of its observed

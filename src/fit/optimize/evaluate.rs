@@ -76,6 +76,22 @@ impl PartTimes {
     }
 }
 
+/// A stopwatch whose laps are added to the slots they are charged to.
+struct Laps(std::time::Instant);
+
+impl Laps {
+    fn start() -> Self {
+        Self(std::time::Instant::now())
+    }
+
+    /// Adds the time since the last lap to `slot`.
+    fn charge(&mut self, slot: &mut f64) {
+        let now = std::time::Instant::now();
+        *slot += (now - self.0).as_secs_f64();
+        self.0 = now;
+    }
+}
+
 /// The terms that run in one evaluation, with their weights and their index in `TERMS`.
 struct Active<'t> {
     frame: Vec<(usize, f64, &'t dyn energy::PersonFrameTerm)>,
@@ -167,15 +183,9 @@ fn evaluate_chunk(
     let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| problem.params(x, n, i)).collect();
     let vertices = problem.vertices();
     let mut times = PartTimes::default();
-    let mut clock = std::time::Instant::now();
-    // Adds the time since the last lap to `slot`.
-    let mut lap = |slot: &mut f64| {
-        let now = std::time::Instant::now();
-        *slot += (now - clock).as_secs_f64();
-        clock = now;
-    };
+    let mut lap = Laps::start();
     let posed: Vec<PosedBody> = params.iter().map(|q| model.forward(q, vertices)).collect();
-    lap(&mut times.pose);
+    lap.charge(&mut times.pose);
     let mut d_vertices: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.vertices.len()]).collect();
     let mut d_joints: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.joints.len()]).collect();
     let mut values = vec![0.0; TERMS.len()];
@@ -191,7 +201,7 @@ fn evaluate_chunk(
         }
         if grounded {
             footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity);
-            lap(&mut times.footing);
+            lap.charge(&mut times.footing);
         }
         let kept_fragments = if refresh { None } else { kept[i - chunk.start].as_deref() };
         let at = FrameAt {
@@ -218,7 +228,7 @@ fn evaluate_chunk(
                 raster_seconds: &mut raster_seconds,
             };
             term.add(&at, weight, &mut values[k], &mut grad);
-            lap(&mut times.terms[k]);
+            lap.charge(&mut times.terms[k]);
             times.raster += raster_seconds;
             times.terms[k] -= raster_seconds;
         }
@@ -259,7 +269,7 @@ fn evaluate_chunk(
         };
         for &(k, weight, term) in &active.pair {
             term.add(&at, weight, &mut values[k], &mut grad);
-            lap(&mut times.terms[k]);
+            lap.charge(&mut times.terms[k]);
         }
     }
 
@@ -280,7 +290,7 @@ fn evaluate_chunk(
             (i, g)
         })
         .collect();
-    lap(&mut times.backward);
+    lap.charge(&mut times.backward);
     ChunkResult { values, times, bodies, range, fragments: fresh }
 }
 
@@ -346,23 +356,18 @@ pub fn evaluate(
         }
     }
 
-    let mut clock = std::time::Instant::now();
-    let mut lap = |slot: &mut f64| {
-        let now = std::time::Instant::now();
-        *slot += (now - clock).as_secs_f64();
-        clock = now;
-    };
+    let mut lap = Laps::start();
     for &(k, weight, term) in &active.person {
         for n in 0..problem.people.len() {
             term.add(&PersonAt { problem, x, person: n }, weight, &mut values[k], &mut grad);
         }
-        lap(&mut times.terms[k]);
+        lap.charge(&mut times.terms[k]);
     }
     let ranges = problem.ranges(x);
     for &(k, weight, term) in &active.global {
         let mut out = GlobalGradient { x: &mut grad, ranges: &mut range_grad };
         term.add(&GlobalAt { problem, x, ranges: &ranges }, weight, &mut values[k], &mut out);
-        lap(&mut times.terms[k]);
+        lap.charge(&mut times.terms[k]);
     }
     layout.add_range_gradient(x, &range_grad, &mut grad);
     let terms = TERMS.iter().zip(values).map(|(t, v)| (t.name(), v)).collect();
