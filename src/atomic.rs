@@ -91,23 +91,51 @@ impl Staging {
         Ok(Self { out: out.to_owned(), dir })
     }
 
+    /// The staging directory itself (for a job that writes a tree of outputs into it).
+    pub fn root(&self) -> &Path {
+        &self.dir
+    }
+
     /// Where a file to publish as `name` is written.
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
     }
 
-    /// Moves the staged `names` into the output directory and returns their final paths.
+    /// The name a staged path will be published under (for messages: the user asked for
+    /// `out/result.json`, not for `out/.mocap-staging.PID/result.json`).
+    pub fn published_name(&self, staged: &Path) -> PathBuf {
+        staged.strip_prefix(&self.dir).map_or_else(|_| staged.to_owned(), |rest| self.out.join(rest))
+    }
+
+    /// Moves the staged `names` into the output directory and returns their final paths. A staged
+    /// directory replaces an earlier one of its name (moved aside to `.NAME.old-<pid>` first,
+    /// put back if the new one cannot take its place, then removed).
     pub fn publish(self, names: &[String]) -> Result<Vec<PathBuf>, (PathBuf, std::io::Error)> {
         names
             .iter()
             .map(|name| {
                 let target = self.out.join(name);
-                std::fs::rename(self.dir.join(name), &target)
-                    .map(|()| target.clone())
-                    .map_err(|e| (target, e))
+                publish_one(&self.dir.join(name), &target).map(|()| target.clone()).map_err(|e| (target, e))
             })
             .collect()
     }
+}
+
+fn publish_one(staged: &Path, target: &Path) -> std::io::Result<()> {
+    if !(staged.is_dir() && target.is_dir()) {
+        return std::fs::rename(staged, target);
+    }
+    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let old = target.with_file_name(format!(".{name}.old-{}", std::process::id()));
+    register_temporary(&old);
+    std::fs::rename(target, &old)?;
+    let result = std::fs::rename(staged, target);
+    if result.is_err() {
+        let _ = std::fs::rename(&old, target);
+    }
+    let _ = std::fs::remove_dir_all(&old);
+    unregister_temporary(&old);
+    result
 }
 
 impl Drop for Staging {
@@ -202,6 +230,22 @@ mod tests {
         drop(staging);
         assert_eq!(std::fs::read(dir.path().join("a.txt")).unwrap(), b"new");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn a_staged_directory_replaces_the_earlier_one_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("obs")).unwrap();
+        std::fs::write(dir.path().join("obs/old-only.txt"), b"old").unwrap();
+        std::fs::write(dir.path().join("obs/meta.json"), b"old").unwrap();
+        let staging = Staging::new(dir.path()).unwrap();
+        std::fs::create_dir(staging.path("obs")).unwrap();
+        std::fs::write(staging.path("obs/meta.json"), b"new").unwrap();
+        assert_eq!(staging.published_name(&staging.path("obs/meta.json")), dir.path().join("obs/meta.json"));
+        staging.publish(&["obs".into()]).unwrap();
+        assert_eq!(std::fs::read(dir.path().join("obs/meta.json")).unwrap(), b"new");
+        assert!(!dir.path().join("obs/old-only.txt").exists(), "nothing of the old directory is kept");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no staging or old directory left");
     }
 
     #[test]

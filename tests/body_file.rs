@@ -176,6 +176,13 @@ fn malformed_files_get_their_own_error() {
     assert!(matches!(e, BodyError::Shape { key: "shapedirs", .. }), "{e}");
     let e = load_error(|a| a.posedirs = Some(Array3::ones((V, 3, 200))));
     assert!(matches!(e, BodyError::Shape { key: "posedirs", .. }), "{e}");
+    // Fewer shape directions than result.json and the regressors carry (10) is refused, not
+    // used silently.
+    let e = load_error(|a| a.shapedirs = Array3::zeros((V, 3, 5)));
+    assert!(
+        matches!(&e, BodyError::BadArray { key: "shapedirs", reason, .. } if reason.contains("has 5 shape directions")),
+        "{e}"
+    );
     let e = load_error(|a| a.shapedirs[[3, 1, 2]] = f64::NAN);
     assert!(matches!(e, BodyError::NonFinite { key: "shapedirs", .. }), "{e}");
     let e = load_error(|a| a.weights[[5, 0]] += 0.5);

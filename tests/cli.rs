@@ -659,6 +659,38 @@ fn an_unwritable_output_fails_before_the_optimisation() {
     assert!(!dir.path().join("fit/result.json").exists());
 }
 
+/// Makes `dir` refuse new entries, even to root: immutable (chattr +i) where the file system
+/// allows it, else without write permission. Undone by [`make_writable`].
+fn make_read_only(dir: &Path) {
+    let immutable = Command::new("chattr").arg("+i").arg(dir).status().is_ok_and(|s| s.success());
+    if !immutable {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o555)).unwrap();
+    }
+}
+
+fn make_writable(dir: &Path) {
+    let _ = Command::new("chattr").arg("-i").arg(dir).status();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+}
+
+#[test]
+fn a_read_only_output_is_named_as_asked_not_by_its_temporary_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let locked = dir.path().join("locked");
+    std::fs::create_dir(&locked).unwrap();
+    make_read_only(&locked);
+    let video = fixture("square-h264.mp4");
+    let obs = locked.join("obs");
+    let run = mocap(&["-q", "perceive", video.to_str().unwrap(), "--out", obs.to_str().unwrap()]);
+    let scene = locked.join("scene");
+    let synth = mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "2"]);
+    make_writable(&locked);
+    assert_fails(&run, 1, &format!("{}: cannot write", obs.display()));
+    assert_fails(&synth, 1, &format!("{}: cannot write", scene.display()));
+}
+
 #[test]
 fn a_fit_replaces_an_earlier_runs_outputs_as_a_set_and_clears_what_killed_runs_left() {
     let dir = tempfile::tempdir().unwrap();

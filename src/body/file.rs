@@ -51,12 +51,23 @@ impl BodyModel {
         let v = num_vertices;
         let shapedirs = file.floats("shapedirs")?;
         let file_betas = shape_of(path, "shapedirs", &shapedirs, &[Some(v), Some(3), None], "(V, 3, B)")?[2];
+        // result.json, the regressors and the presets all carry SMPL's first 10 coefficients: a
+        // model with fewer could not hold a regressor's shape, and would drop it silently.
+        if file_betas < DEFAULT_NUM_BETAS {
+            return Err(BodyError::BadArray {
+                path: path.to_owned(),
+                key: "shapedirs",
+                reason: format!(
+                    "has {file_betas} shape directions; mocap needs at least {DEFAULT_NUM_BETAS} (SMPL's first {DEFAULT_NUM_BETAS})"
+                ),
+            });
+        }
         let num_betas = file_betas.min(max_betas);
         if num_betas == 0 {
             return Err(BodyError::BadArray {
                 path: path.to_owned(),
                 key: "shapedirs",
-                reason: "has no shape directions".into(),
+                reason: "no shape directions were asked for".into(),
             });
         }
         let shapedirs = shapedirs.into_dimensionality::<ndarray::Ix3>().expect("rank checked");

@@ -28,7 +28,7 @@ pub use types::{
     ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, POSE_CALIBRATION_KEY, Pose2d,
     PoseCalibration, RegressorBetas, SMPL_SHAPE_SPACE, VERSION,
 };
-pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, write_cache};
+pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, check_replaceable, write_cache};
 
 /// File names inside a cache directory.
 pub const META_FILE: &str = "meta.json";

@@ -69,18 +69,18 @@ impl CacheWriter {
         meta.models = spec.models;
         meta.extra = spec.extra;
         validate::meta(&dir.join(META_FILE), &meta)?;
-        refuse_to_clobber(dir)?;
+        check_replaceable(dir)?;
 
         let partial = sibling(dir, "partial")?;
         // What killed earlier runs left beside the cache (their processes are gone).
         if let Some(parent) = partial.parent() {
             crate::atomic::remove_stale_temporaries(parent);
         }
+        // Errors name the cache asked for, not the hidden directory it is written in.
         if partial.exists() {
-            fs::remove_dir_all(&partial)
-                .map_err(|source| CacheError::Write { path: partial.clone(), source })?;
+            fs::remove_dir_all(&partial).map_err(|source| CacheError::Write { path: dir.to_owned(), source })?;
         }
-        fs::create_dir_all(&partial).map_err(|source| CacheError::Write { path: partial.clone(), source })?;
+        fs::create_dir_all(&partial).map_err(|source| CacheError::Write { path: dir.to_owned(), source })?;
         // Removed on SIGINT/SIGTERM too (`atomic::remove_registered_temporaries`).
         crate::atomic::register_temporary(&partial);
         let mut writer = Self {
@@ -93,7 +93,17 @@ impl CacheWriter {
             published: false,
         };
         // From here on, Drop removes the partial directory if anything fails.
-        if let Some((rows, cols, encoding)) = spec.depth {
+        writer.create_files(spec.depth, spec.masks).map_err(|e| writer.as_published(e))?;
+        Ok(writer)
+    }
+
+    fn create_files(
+        &mut self,
+        depth: Option<(usize, usize, DepthEncoding)>,
+        masks: Option<(usize, usize)>,
+    ) -> Result<(), CacheError> {
+        let writer = self;
+        if let Some((rows, cols, encoding)) = depth {
             let path = writer.partial.join(DEPTH_FILE);
             let file = match encoding {
                 DepthEncoding::F32 => NpyFrameWriter::create::<f32>(&path, rows, cols)?,
@@ -101,10 +111,21 @@ impl CacheWriter {
             };
             writer.depth = Some((file, encoding));
         }
-        if let Some((rows, cols)) = spec.masks {
+        if let Some((rows, cols)) = masks {
             writer.masks = Some(NpyFrameWriter::create::<u8>(&writer.partial.join(MASKS_FILE), rows, cols)?);
         }
-        Ok(writer)
+        Ok(())
+    }
+
+    /// A write error inside the partial directory, named by the file it is to become.
+    fn as_published(&self, error: CacheError) -> CacheError {
+        match error {
+            CacheError::Write { path, source } => {
+                let path = path.strip_prefix(&self.partial).map_or(path.clone(), |rest| self.target.join(rest));
+                CacheError::Write { path, source }
+            }
+            other => other,
+        }
     }
 
     /// Frames written so far.
@@ -114,6 +135,10 @@ impl CacheWriter {
 
     /// Validates and appends the next frame.
     pub fn push(&mut self, frame: FrameObservation<'_>) -> Result<(), CacheError> {
+        self.append(frame).map_err(|e| self.as_published(e))
+    }
+
+    fn append(&mut self, frame: FrameObservation<'_>) -> Result<(), CacheError> {
         let t = self.detections.len();
         validate::frame_detections(&self.target.join(DETECTIONS_FILE), t, &frame.detections)?;
 
@@ -159,6 +184,13 @@ impl CacheWriter {
             });
         }
         self.meta.num_frames = self.detections.len();
+        self.complete_files().map_err(|e| self.as_published(e))?;
+        publish(&self.partial, &self.target)?;
+        self.published = true;
+        Ok(self.target.clone())
+    }
+
+    fn complete_files(&mut self) -> Result<(), CacheError> {
         if let Some((file, _)) = self.depth.take() {
             file.finish()?;
         }
@@ -168,10 +200,7 @@ impl CacheWriter {
         let frames = serde_json::json!({ "frames": &self.detections });
         write_json(&self.partial.join(DETECTIONS_FILE), &frames)?;
         // meta.json last: a directory with it is complete.
-        write_json(&self.partial.join(META_FILE), &self.meta)?;
-        publish(&self.partial, &self.target)?;
-        self.published = true;
-        Ok(self.target.clone())
+        write_json(&self.partial.join(META_FILE), &self.meta)
     }
 }
 
@@ -276,8 +305,9 @@ fn sibling(dir: &Path, what: &str) -> Result<PathBuf, CacheError> {
     Ok(parent.join(format!(".{}.{what}-{}", name.to_string_lossy(), std::process::id())))
 }
 
-/// Only an observation cache or an empty directory may be replaced.
-fn refuse_to_clobber(dir: &Path) -> Result<(), CacheError> {
+/// Only an observation cache or an empty directory may be replaced (checked by the writer, and
+/// by whoever writes a cache somewhere else first to publish it over `dir`).
+pub fn check_replaceable(dir: &Path) -> Result<(), CacheError> {
     if !dir.exists() {
         return Ok(());
     }

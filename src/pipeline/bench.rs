@@ -100,9 +100,28 @@ pub struct BenchConfig {
     pub start_scale: f64,
 }
 
-/// Runs every scene × seed × variant, synthesising into `work` (one subdirectory per scene and
-/// seed); `report` sees each row as it is done.
+/// Runs every scene × seed × variant, synthesising into `out` (one subdirectory per scene and
+/// seed) and writing every row's metrics to `out/bench.json`; `report` sees each row as it is
+/// done. The scenes and bench.json are published together when all rows are done, so an
+/// interrupted bench leaves the previous one whole.
 pub fn run(
+    config: &BenchConfig,
+    model: &BodyModel,
+    out: &Path,
+    report: &mut dyn FnMut(&BenchRow),
+) -> Result<Vec<BenchRow>, PipelineError> {
+    let write = |path: &Path, source| PipelineError::Write { path: path.to_owned(), source };
+    let staging = crate::atomic::Staging::new(out).map_err(|e| write(out, e))?;
+    let rows = run_in(config, model, staging.root(), report)?;
+    write_rows(&staging.path("bench.json"), &rows)?;
+    let mut names: Vec<String> =
+        config.scenes.iter().flat_map(|scene| config.seeds.iter().map(move |seed| format!("{scene}-{seed}"))).collect();
+    names.push("bench.json".into());
+    staging.publish(&names).map_err(|(path, source)| write(&path, source))?;
+    Ok(rows)
+}
+
+fn run_in(
     config: &BenchConfig,
     model: &BodyModel,
     work: &Path,
@@ -150,8 +169,8 @@ pub fn run(
     Ok(rows)
 }
 
-/// Writes every row's metrics to `path` (`OUT/bench.json`).
-pub fn write_rows(path: &Path, rows: &[BenchRow]) -> Result<PathBuf, PipelineError> {
+/// Writes every row's metrics to `path`.
+fn write_rows(path: &Path, rows: &[BenchRow]) -> Result<PathBuf, PipelineError> {
     let text = serde_json::to_string_pretty(rows).expect("metrics serialise: numbers and strings only");
     crate::atomic::write(path, text.as_bytes())
         .map_err(|source| PipelineError::Write { path: path.to_owned(), source })?;

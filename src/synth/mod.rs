@@ -254,7 +254,12 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         })
         .collect();
 
-    std::fs::create_dir_all(dir).map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
+    // obs/, gt.json and video.mp4 are one scene: written into a staging directory and published
+    // together, so an interrupted run leaves the previous scene whole (never one seed's
+    // observations beside another's truth).
+    crate::observe::check_replaceable(&dir.join("obs"))?;
+    let staging =
+        crate::atomic::Staging::new(dir).map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
     let mut models = ModelSet::default();
     let synthetic = |what: &str| ModelRecord {
         id: format!("mocap-synth/{what} (noise {})", config.noise),
@@ -274,73 +279,96 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         "synthetic".into(),
         serde_json::json!({"scene": spec.name, "seed": config.seed, "noise": config.noise}),
     );
-    let mut cache = CacheWriter::create(
-        &dir.join("obs"),
-        CacheSpec {
-            width: config.width,
-            height: config.height,
-            fps: config.fps,
-            intrinsics: Some(intrinsics),
-            models,
-            extra,
-            depth: (!config.no_depth).then_some((wh, ww, DepthEncoding::U16)),
-            masks: Some((wh, ww)),
-        },
-    )?;
-    let mut writer = if config.video {
-        Some(video::VideoWriter::start(&dir.join("video.mp4"), config.width, config.height, config.fps)?)
-    } else {
-        None
-    };
+    // Errors name the files the scene is to become, not the staging directory.
+    let names = (|| -> Result<Vec<String>, SynthError> {
+        let mut cache = CacheWriter::create(
+            &staging.path("obs"),
+            CacheSpec {
+                width: config.width,
+                height: config.height,
+                fps: config.fps,
+                intrinsics: Some(intrinsics),
+                models,
+                extra,
+                depth: (!config.no_depth).then_some((wh, ww, DepthEncoding::U16)),
+                masks: Some((wh, ww)),
+            },
+        )?;
+        let mut writer = if config.video {
+            Some(video::VideoWriter::start(&staging.path("video.mp4"), config.width, config.height, config.fps)?)
+        } else {
+            None
+        };
 
-    let context = FrameContext {
-        config,
-        model,
-        coco: &coco,
-        rig,
-        intrinsics,
-        working,
-        working_size: (ww, wh),
-        people: &people,
-        blocks: &blocks,
-        adult_mean: &adult_mean,
-    };
-    let mut truth = Truth::new(config, spec.name, &rig, &intrinsics);
-    for (n, p) in people.iter().enumerate() {
-        truth.people.push(PersonTruth::new(n, p.spec.preset, &p.betas, p.scale, p.height_m));
-    }
-    for chunk_start in (0..config.frames).step_by(FRAME_CHUNK) {
-        let chunk_end = (chunk_start + FRAME_CHUNK).min(config.frames);
-        let outputs: Vec<FrameOutput> =
-            (chunk_start..chunk_end).into_par_iter().map(|t| context.frame(t)).collect();
-        for out in outputs {
-            cache.push(FrameObservation {
-                detections: out.detections,
-                depth: (!config.no_depth).then(|| out.disparity.view()),
-                masks: Some(out.masks.view()),
-            })?;
-            if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {
-                w.push(rgb)?;
-            }
-            truth.frames.push(out.truth);
-            for (person, frame) in truth.people.iter_mut().zip(out.people) {
-                person.push(frame);
+        let context = FrameContext {
+            config,
+            model,
+            coco: &coco,
+            rig,
+            intrinsics,
+            working,
+            working_size: (ww, wh),
+            people: &people,
+            blocks: &blocks,
+            adult_mean: &adult_mean,
+        };
+        let mut truth = Truth::new(config, spec.name, &rig, &intrinsics);
+        for (n, p) in people.iter().enumerate() {
+            truth.people.push(PersonTruth::new(n, p.spec.preset, &p.betas, p.scale, p.height_m));
+        }
+        for chunk_start in (0..config.frames).step_by(FRAME_CHUNK) {
+            let chunk_end = (chunk_start + FRAME_CHUNK).min(config.frames);
+            let outputs: Vec<FrameOutput> =
+                (chunk_start..chunk_end).into_par_iter().map(|t| context.frame(t)).collect();
+            for out in outputs {
+                cache.push(FrameObservation {
+                    detections: out.detections,
+                    depth: (!config.no_depth).then(|| out.disparity.view()),
+                    masks: Some(out.masks.view()),
+                })?;
+                if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {
+                    w.push(rgb)?;
+                }
+                truth.frames.push(out.truth);
+                for (person, frame) in truth.people.iter_mut().zip(out.people) {
+                    person.push(frame);
+                }
             }
         }
+        cache.finish()?;
+        truth.write(&staging.path("gt.json"))?;
+        let mut names = vec!["obs".to_owned(), "gt.json".to_owned()];
+        if let Some(w) = writer {
+            w.finish()?;
+            names.push("video.mp4".into());
+        }
+        Ok(names)
+    })()
+    .map_err(|e| named_as_published(e, &staging))?;
+    staging.publish(&names).map_err(|(path, source)| SynthError::Write { path, source })?;
+    // An earlier scene's video does not belong to this one.
+    let video = dir.join("video.mp4");
+    if !config.video {
+        let _ = std::fs::remove_file(&video);
     }
-    cache.finish()?;
-    truth.write(&dir.join("gt.json"))?;
-    let video = match writer {
-        Some(w) => Some(w.finish()?),
-        None => None,
-    };
     Ok(SynthSummary {
         dir: dir.to_owned(),
         frames: config.frames,
         people: people.iter().map(|p| (p.spec.preset.to_owned(), p.height_m)).collect(),
-        video,
+        video: config.video.then_some(video),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// A write error inside `staging`, named by the path it was to be published as.
+fn named_as_published(error: SynthError, staging: &crate::atomic::Staging) -> SynthError {
+    match error {
+        SynthError::Write { path, source } => SynthError::Write { path: staging.published_name(&path), source },
+        SynthError::Cache(CacheError::Write { path, source }) => {
+            SynthError::Cache(CacheError::Write { path: staging.published_name(&path), source })
+        }
+        other => other,
+    }
 }
 
 /// Puts a frame's poses, bodies and mask instances each in an order of its own (bodies carry no

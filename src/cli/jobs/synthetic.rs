@@ -61,7 +61,6 @@ pub fn bench_fit(out: &Path, config: &BenchConfig, body_model: &Path, verbosity:
             );
         }
     })?;
-    mocap::pipeline::bench::write_rows(&out.join("bench.json"), &rows)?;
     print!("{}", mocap::eval::bench::markdown(&rows));
     Ok(())
 }
