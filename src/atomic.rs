@@ -111,6 +111,21 @@ impl Staging {
     /// directory replaces an earlier one of its name (moved aside to `.NAME.old-<pid>` first,
     /// put back if the new one cannot take its place, then removed).
     pub fn publish(self, names: &[String]) -> Result<Vec<PathBuf>, (PathBuf, std::io::Error)> {
+        // A file cannot replace a directory nor a directory a file: found before anything moves,
+        // so such a set is refused whole instead of published half.
+        for name in names {
+            let target = self.out.join(name);
+            let Ok(existing) = std::fs::symlink_metadata(&target) else { continue };
+            let staged_is_dir = self.dir.join(name).is_dir();
+            if existing.is_dir() != staged_is_dir {
+                let kind = if existing.is_dir() {
+                    std::io::ErrorKind::IsADirectory
+                } else {
+                    std::io::ErrorKind::NotADirectory
+                };
+                return Err((target, kind.into()));
+            }
+        }
         names
             .iter()
             .map(|name| {
@@ -246,6 +261,17 @@ mod tests {
         assert_eq!(std::fs::read(dir.path().join("obs/meta.json")).unwrap(), b"new");
         assert!(!dir.path().join("obs/old-only.txt").exists(), "nothing of the old directory is kept");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no staging or old directory left");
+
+        // A file where a directory is to go (or the reverse) refuses the whole set, before any
+        // of it moves.
+        std::fs::create_dir(dir.path().join("gt.json")).unwrap();
+        let staging = Staging::new(dir.path()).unwrap();
+        std::fs::create_dir(staging.path("obs")).unwrap();
+        std::fs::write(staging.path("obs/meta.json"), b"newer").unwrap();
+        std::fs::write(staging.path("gt.json"), b"{}").unwrap();
+        let (path, error) = staging.publish(&["obs".into(), "gt.json".into()]).unwrap_err();
+        assert_eq!((path, error.kind()), (dir.path().join("gt.json"), std::io::ErrorKind::IsADirectory));
+        assert_eq!(std::fs::read(dir.path().join("obs/meta.json")).unwrap(), b"new", "obs/ did not move");
     }
 
     #[test]

@@ -150,7 +150,29 @@ fn bad_flags_are_usage_errors() {
     let o = out.to_str().unwrap();
     assert_fails(&mocap(&["synth", "--out", o, "--frames", "99999999999"]), 2, "would need about");
     assert_fails(&mocap(&["synth", "--out", o, "--size", "63x35", "--video"]), 2, "must be even");
+    // Once accepted: scenes at 1e308 and 1e-300 frames a second.
+    assert_fails(&mocap(&["synth", "--out", o, "--fps", "1e308"]), 2, "1e308 is not a frame rate");
+    assert_fails(&mocap(&["synth", "--out", o, "--fps", "1e-300"]), 2, "is not a frame rate");
     assert!(!out.exists(), "nothing created for a refused synth");
+    // Once an abort allocating the energy history for 10¹¹ iterations.
+    assert_fails(&mocap(&["fit", o, "--out", o, "--iterations", "99999999999"]), 2, "more than 100000");
+    assert_fails(&mocap(&["bench", "fit", "--out", o, "--iterations", "100001"]), 2, "more than 100000");
+    // Once a 300-digit number in the message.
+    assert_fails(
+        &mocap(&["fit", o, "--out", o, "--camera-height", "1e308"]),
+        2,
+        "--camera-height 1e308 is not",
+    );
+    // Once an OBJ of vertices 10³⁰⁰ m away.
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz");
+    let obj = dir.path().join("x.obj");
+    let body = |betas: &str| {
+        let betas = format!("--betas={betas}");
+        mocap(&["body", "obj", model.to_str().unwrap(), "--out", obj.to_str().unwrap(), &betas])
+    };
+    assert_fails(&body("1e308,0"), 2, "within ±10");
+    assert!(!obj.exists());
+    assert!(body("-10,10").status.success(), "the limit itself is a body");
     assert_fails(&mocap(&["--quiet", "-v", "info", video]), 2, "contradict");
 }
 
@@ -317,11 +339,7 @@ fn body_obj_writes_a_posed_mesh() {
     let o = obj.to_str().unwrap();
     assert_fails(&mocap(&["body", "obj", m, "--out", o, "--pose", "dance"]), 2, "unknown pose");
     assert_fails(&mocap(&["body", "obj", m, "--out", o, "--preset", "adult"]), 2, "no preset");
-    assert_fails(
-        &mocap(&["body", "obj", m, "--out", o, "--betas", "1,2,3,4,5,6,7,8,9,10,11"]),
-        2,
-        "11 betas",
-    );
+    assert_fails(&mocap(&["body", "obj", m, "--out", o, "--betas", "1,2,3,4,5,6,7,8,9,10,1"]), 2, "11 betas");
     assert_fails(&mocap(&["body", "obj", m, "--out", "/no/such/dir/x.obj"]), 1, "cannot write");
 }
 
@@ -345,6 +363,24 @@ fn synth_writes_a_scene_and_rejects_bad_options() {
         1,
         "missing.npz: no such file",
     );
+}
+
+#[test]
+fn a_synth_that_cannot_write_its_truth_leaves_the_previous_scene_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let s = scene.to_str().unwrap();
+    let synth =
+        |seed: &str| mocap(&["synth", "-q", "--out", s, "--seed", seed, "--frames", "2", "--size", "64x48"]);
+    assert!(synth("1").status.success());
+    // gt.json cannot be replaced (a directory stands there): once obs/ of seed 2 was already
+    // published beside the old truth when this was found.
+    std::fs::remove_file(scene.join("gt.json")).unwrap();
+    std::fs::create_dir(scene.join("gt.json")).unwrap();
+    assert_fails(&synth("2"), 1, "gt.json: cannot write");
+    let meta: Value = serde_json::from_slice(&std::fs::read(scene.join("obs/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["synthetic"]["seed"], 1, "obs/ is still the first scene's");
+    assert_eq!(file_names(&scene), ["gt.json", "obs"], "no staging left");
 }
 
 #[test]

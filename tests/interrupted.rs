@@ -66,11 +66,13 @@ fn a_killed_synth_leaves_the_previous_scene_whole() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
     let s = scene.to_str().unwrap();
-    let synth = |seed: &str, frames: &str| ["synth", "-q", "--out", s, "--seed", seed, "--frames", frames];
-    succeeds(&synth("1", "4"));
+    fn synth<'a>(s: &'a str, seed: &'a str, frames: &'a str) -> [&'a str; 8] {
+        ["synth", "-q", "--out", s, "--seed", seed, "--frames", frames]
+    }
+    succeeds(&synth(s, "1", "4"));
     let before = names(&scene);
     // Killed while it writes: its staging directory exists, its obs/ holds some frames' masks.
-    let child = spawn(&synth("2", "400"));
+    let child = spawn(&synth(s, "2", "400"));
     kill_when(child, "the scene's first frames", |pid| {
         let masks = scene.join(format!(".mocap-staging.{pid}/.obs.partial-{pid}/masks.npy"));
         std::fs::metadata(masks).is_ok_and(|m| m.len() > 4096)
@@ -78,7 +80,7 @@ fn a_killed_synth_leaves_the_previous_scene_whole() {
     assert_eq!(seeds(&scene), (1, 1), "obs/ and gt.json are the first scene's, together");
     // The killed run's staging is still there; the next run removes it.
     assert_eq!(names(&scene).len(), before.len() + 1);
-    succeeds(&synth("3", "4"));
+    succeeds(&synth(s, "3", "4"));
     assert_eq!(seeds(&scene), (3, 3));
     assert_eq!(names(&scene), before, "nothing of the killed run is left");
 }
@@ -94,7 +96,9 @@ fn a_killed_fit_run_again_gives_the_uninterrupted_result() {
             .map(String::from)
             .to_vec()
     };
-    let args = |v: &[String]| v.iter().map(String::as_str).collect::<Vec<_>>();
+    fn args(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
 
     let whole = dir.path().join("whole");
     let started = Instant::now();

@@ -287,6 +287,9 @@ fn unsupported_version() {
 fn invalid_meta_fields() {
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["fps"] = json!(-1.0)));
     assert!(matches!(error, CacheError::InvalidMeta { field: "fps", .. }), "{error}");
+    // Once accepted, with the fit's time steps at 1e-308 s.
+    let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["fps"] = json!(1e308)));
+    assert!(matches!(error, CacheError::InvalidMeta { field: "fps", .. }), "{error}");
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["keypoints"] = json!("body25")));
     assert!(matches!(error, CacheError::InvalidMeta { field: "keypoints", .. }), "{error}");
     let error = damaged(|p| edit_json(&p.join("meta.json"), |m| m["intrinsics"]["fx"] = json!(0.0)));

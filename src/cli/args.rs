@@ -55,8 +55,8 @@ pub enum Command {
     Associate(AssociateArgs),
     /// Score a result against a synthetic scene's ground truth (gt.json).
     Eval(EvalArgs),
-    /// Export a result as files other tools open (capture.npz for Python; glTF, BVH, the overlay
-    /// video and the top view are still to come).
+    /// Export a result as files other tools open: motion.glb (Blender, game engines), one BVH per
+    /// person, capture.npz (Python), the top view and the overlay video.
     Export(ExportArgs),
     /// Inspect a body model file, or export a posed body.
     Body {

@@ -222,7 +222,7 @@ impl Config {
                 if args.baseline {
                     config.method = mocap::fit::Method::Baseline;
                 }
-                config.optimize.iterations = args.iterations;
+                config.optimize.iterations = check_iterations(args.iterations)?;
                 config.energy_log = args.log;
                 config.regressor_betas = args.regressor_betas.into();
                 config.optimize.camera_height_m = check_camera_height(args.camera_height)?;
@@ -300,7 +300,7 @@ impl Config {
                     scenes: args.scenes,
                     seeds: args.seeds,
                     frames: args.frames,
-                    iterations: args.iterations,
+                    iterations: check_iterations(args.iterations)?,
                     variants,
                     regressor_betas: args.regressor_betas.into(),
                     start_scale: args.start_scale,
@@ -366,8 +366,11 @@ impl Config {
                         body::POSE_NAMES.join(", ")
                     )));
                 };
-                if betas.as_ref().is_some_and(|b| b.iter().any(|x| !x.is_finite())) {
-                    bail!(UsageError("--betas must be finite numbers".into()));
+                let limit = mocap::limits::MAX_ABS_BETA;
+                if betas.as_ref().is_some_and(|b| b.iter().any(|x| !(x.is_finite() && x.abs() <= limit))) {
+                    bail!(UsageError(format!(
+                        "--betas must be numbers within ±{limit} (standard deviations)"
+                    )));
                 }
                 let shape = match (preset, betas) {
                     (Some(name), _) => ShapeChoice::Preset(name),
@@ -393,11 +396,20 @@ fn require_file(path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `--iterations`: up to `limits::MAX_ITERATIONS`.
+fn check_iterations(iterations: usize) -> Result<usize> {
+    let max = mocap::limits::MAX_ITERATIONS;
+    if iterations > max {
+        bail!(UsageError(format!("--iterations {iterations} is more than {max}")));
+    }
+    Ok(iterations)
+}
+
 /// `--camera-height`: metres, within what a camera above a floor can be.
 fn check_camera_height(height: Option<f64>) -> Result<Option<f64>> {
     match height {
         Some(h) if !(h.is_finite() && (0.1..=1000.0).contains(&h)) => {
-            bail!(UsageError(format!("--camera-height {h} is not a camera height in metres (0.1 to 1000)")))
+            bail!(UsageError(format!("--camera-height {h:?} is not a camera height in metres (0.1 to 1000)")))
         }
         other => Ok(other),
     }

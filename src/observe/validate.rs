@@ -44,9 +44,7 @@ pub fn meta(path: &Path, meta: &Meta) -> Result<(), CacheError> {
             format!("the video size {}x{} is larger than {max} px a side", meta.width, meta.height),
         ));
     }
-    if !(meta.fps.is_finite() && meta.fps > 0.0) {
-        return Err(invalid("fps", format!("must be a positive number, got {}", meta.fps)));
-    }
+    crate::limits::check_fps(meta.fps).map_err(|reason| invalid("fps", reason))?;
     if let Some(k) = &meta.intrinsics {
         k.validate().map_err(|reason| invalid("intrinsics", reason))?;
     }

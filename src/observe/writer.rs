@@ -78,7 +78,8 @@ impl CacheWriter {
         }
         // Errors name the cache asked for, not the hidden directory it is written in.
         if partial.exists() {
-            fs::remove_dir_all(&partial).map_err(|source| CacheError::Write { path: dir.to_owned(), source })?;
+            fs::remove_dir_all(&partial)
+                .map_err(|source| CacheError::Write { path: dir.to_owned(), source })?;
         }
         fs::create_dir_all(&partial).map_err(|source| CacheError::Write { path: dir.to_owned(), source })?;
         // Removed on SIGINT/SIGTERM too (`atomic::remove_registered_temporaries`).
@@ -121,7 +122,8 @@ impl CacheWriter {
     fn as_published(&self, error: CacheError) -> CacheError {
         match error {
             CacheError::Write { path, source } => {
-                let path = path.strip_prefix(&self.partial).map_or(path.clone(), |rest| self.target.join(rest));
+                let path =
+                    path.strip_prefix(&self.partial).map_or(path.clone(), |rest| self.target.join(rest));
                 CacheError::Write { path, source }
             }
             other => other,

@@ -114,8 +114,11 @@ pub fn run(
     let staging = crate::atomic::Staging::new(out).map_err(|e| write(out, e))?;
     let rows = run_in(config, model, staging.root(), report)?;
     write_rows(&staging.path("bench.json"), &rows)?;
-    let mut names: Vec<String> =
-        config.scenes.iter().flat_map(|scene| config.seeds.iter().map(move |seed| format!("{scene}-{seed}"))).collect();
+    let mut names: Vec<String> = config
+        .scenes
+        .iter()
+        .flat_map(|scene| config.seeds.iter().map(move |seed| format!("{scene}-{seed}")))
+        .collect();
     names.push("bench.json".into());
     staging.publish(&names).map_err(|(path, source)| write(&path, source))?;
     Ok(rows)

@@ -117,11 +117,10 @@ impl SynthConfig {
         if self.frames == 0 {
             return bad("at least one frame".into());
         }
-        if !(self.fps.is_finite() && self.fps > 0.0) {
-            return bad(format!("fps must be positive, got {}", self.fps));
-        }
+        crate::limits::check_fps(self.fps)
+            .map_err(|reason| SynthError::InvalidOption(format!("fps: {reason}")))?;
         if !(self.noise.is_finite() && (0.0..=5.0).contains(&self.noise)) {
-            return bad(format!("noise must be in [0, 5], got {}", self.noise));
+            return bad(format!("noise must be in [0, 5], got {:?}", self.noise));
         }
         if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
             return bad(format!(
@@ -130,7 +129,7 @@ impl SynthConfig {
             ));
         }
         if !(self.working_scale > 0.0 && self.working_scale <= 1.0) {
-            return bad(format!("working scale must be in (0, 1], got {}", self.working_scale));
+            return bad(format!("working scale must be in (0, 1], got {:?}", self.working_scale));
         }
         if self.video && (self.width % 2 == 1 || self.height % 2 == 1) {
             return bad(format!(
@@ -258,8 +257,8 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     // together, so an interrupted run leaves the previous scene whole (never one seed's
     // observations beside another's truth).
     crate::observe::check_replaceable(&dir.join("obs"))?;
-    let staging =
-        crate::atomic::Staging::new(dir).map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
+    let staging = crate::atomic::Staging::new(dir)
+        .map_err(|source| SynthError::Write { path: dir.to_owned(), source })?;
     let mut models = ModelSet::default();
     let synthetic = |what: &str| ModelRecord {
         id: format!("mocap-synth/{what} (noise {})", config.noise),
@@ -279,72 +278,34 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         "synthetic".into(),
         serde_json::json!({"scene": spec.name, "seed": config.seed, "noise": config.noise}),
     );
+    let cache = CacheSpec {
+        width: config.width,
+        height: config.height,
+        fps: config.fps,
+        intrinsics: Some(intrinsics),
+        models,
+        extra,
+        depth: (!config.no_depth).then_some((wh, ww, DepthEncoding::U16)),
+        masks: Some((wh, ww)),
+    };
+    let context = FrameContext {
+        config,
+        model,
+        coco: &coco,
+        rig,
+        intrinsics,
+        working,
+        working_size: (ww, wh),
+        people: &people,
+        blocks: &blocks,
+        adult_mean: &adult_mean,
+    };
+    let mut truth = Truth::new(config, spec.name, &rig, &intrinsics);
+    for (n, p) in people.iter().enumerate() {
+        truth.people.push(PersonTruth::new(n, p.spec.preset, &p.betas, p.scale, p.height_m));
+    }
     // Errors name the files the scene is to become, not the staging directory.
-    let names = (|| -> Result<Vec<String>, SynthError> {
-        let mut cache = CacheWriter::create(
-            &staging.path("obs"),
-            CacheSpec {
-                width: config.width,
-                height: config.height,
-                fps: config.fps,
-                intrinsics: Some(intrinsics),
-                models,
-                extra,
-                depth: (!config.no_depth).then_some((wh, ww, DepthEncoding::U16)),
-                masks: Some((wh, ww)),
-            },
-        )?;
-        let mut writer = if config.video {
-            Some(video::VideoWriter::start(&staging.path("video.mp4"), config.width, config.height, config.fps)?)
-        } else {
-            None
-        };
-
-        let context = FrameContext {
-            config,
-            model,
-            coco: &coco,
-            rig,
-            intrinsics,
-            working,
-            working_size: (ww, wh),
-            people: &people,
-            blocks: &blocks,
-            adult_mean: &adult_mean,
-        };
-        let mut truth = Truth::new(config, spec.name, &rig, &intrinsics);
-        for (n, p) in people.iter().enumerate() {
-            truth.people.push(PersonTruth::new(n, p.spec.preset, &p.betas, p.scale, p.height_m));
-        }
-        for chunk_start in (0..config.frames).step_by(FRAME_CHUNK) {
-            let chunk_end = (chunk_start + FRAME_CHUNK).min(config.frames);
-            let outputs: Vec<FrameOutput> =
-                (chunk_start..chunk_end).into_par_iter().map(|t| context.frame(t)).collect();
-            for out in outputs {
-                cache.push(FrameObservation {
-                    detections: out.detections,
-                    depth: (!config.no_depth).then(|| out.disparity.view()),
-                    masks: Some(out.masks.view()),
-                })?;
-                if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {
-                    w.push(rgb)?;
-                }
-                truth.frames.push(out.truth);
-                for (person, frame) in truth.people.iter_mut().zip(out.people) {
-                    person.push(frame);
-                }
-            }
-        }
-        cache.finish()?;
-        truth.write(&staging.path("gt.json"))?;
-        let mut names = vec!["obs".to_owned(), "gt.json".to_owned()];
-        if let Some(w) = writer {
-            w.finish()?;
-            names.push("video.mp4".into());
-        }
-        Ok(names)
-    })()
-    .map_err(|e| named_as_published(e, &staging))?;
+    let names = write_scene(&staging, &context, cache, truth).map_err(|e| named_as_published(e, &staging))?;
     staging.publish(&names).map_err(|(path, source)| SynthError::Write { path, source })?;
     // An earlier scene's video does not belong to this one.
     let video = dir.join("video.mp4");
@@ -360,10 +321,56 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     })
 }
 
+/// Renders every frame into `staging`: the observation cache obs/, gt.json and, when asked,
+/// video.mp4. Returns the names to publish.
+fn write_scene(
+    staging: &crate::atomic::Staging,
+    context: &FrameContext<'_>,
+    cache: CacheSpec,
+    mut truth: Truth,
+) -> Result<Vec<String>, SynthError> {
+    let config = context.config;
+    let mut cache = CacheWriter::create(&staging.path("obs"), cache)?;
+    let mut writer = if config.video {
+        Some(video::VideoWriter::start(&staging.path("video.mp4"), config.width, config.height, config.fps)?)
+    } else {
+        None
+    };
+    for chunk_start in (0..config.frames).step_by(FRAME_CHUNK) {
+        let chunk_end = (chunk_start + FRAME_CHUNK).min(config.frames);
+        let outputs: Vec<FrameOutput> =
+            (chunk_start..chunk_end).into_par_iter().map(|t| context.frame(t)).collect();
+        for out in outputs {
+            cache.push(FrameObservation {
+                detections: out.detections,
+                depth: (!config.no_depth).then(|| out.disparity.view()),
+                masks: Some(out.masks.view()),
+            })?;
+            if let (Some(w), Some(rgb)) = (writer.as_mut(), out.rgb.as_ref()) {
+                w.push(rgb)?;
+            }
+            truth.frames.push(out.truth);
+            for (person, frame) in truth.people.iter_mut().zip(out.people) {
+                person.push(frame);
+            }
+        }
+    }
+    cache.finish()?;
+    truth.write(&staging.path("gt.json"))?;
+    let mut names = vec!["obs".to_owned(), "gt.json".to_owned()];
+    if let Some(w) = writer {
+        w.finish()?;
+        names.push("video.mp4".into());
+    }
+    Ok(names)
+}
+
 /// A write error inside `staging`, named by the path it was to be published as.
 fn named_as_published(error: SynthError, staging: &crate::atomic::Staging) -> SynthError {
     match error {
-        SynthError::Write { path, source } => SynthError::Write { path: staging.published_name(&path), source },
+        SynthError::Write { path, source } => {
+            SynthError::Write { path: staging.published_name(&path), source }
+        }
         SynthError::Cache(CacheError::Write { path, source }) => {
             SynthError::Cache(CacheError::Write { path: staging.published_name(&path), source })
         }

@@ -74,7 +74,10 @@ impl Intrinsics {
 
 impl fmt::Display for Intrinsics {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "fx={:.2} fy={:.2} cx={:.2} cy={:.2}", self.fx, self.fy, self.cx, self.cy)
+        // Two decimals for a camera's values; an absurd one (in a refusal) in exponent form, not
+        // as three hundred digits.
+        let px = |v: f64| if v.abs() < 1e9 { format!("{v:.2}") } else { format!("{v:.3e}") };
+        write!(f, "fx={} fy={} cx={} cy={}", px(self.fx), px(self.fy), px(self.cx), px(self.cy))
     }
 }
 

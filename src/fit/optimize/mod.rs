@@ -131,7 +131,7 @@ pub fn optimize(
     }
     let mut rmsprop =
         RmsProp::new(layout.len, config.learning_rate, config.alpha, config.momentum, config.decay);
-    let mut history = Vec::with_capacity(config.iterations);
+    let mut history = Vec::with_capacity(config.iterations.min(crate::limits::MAX_ITERATIONS));
     let mut fragments: Vec<Option<Vec<Fragment>>> = Vec::new();
     let mut scene: Option<SceneCloud> = None;
     let mut targets: Option<Vec<Vec<f32>>> = None;
