@@ -850,3 +850,17 @@ fn time_per_1000_frames() {
     println!("{}", tracks.summary());
     assert_eq!(identity_report(&scene, &tracks), clean());
 }
+
+#[test]
+fn a_body_with_absurd_shape_coefficients_is_named_not_matched_to_nobody() {
+    // Once accepted: posed with β = 10³⁰, the body matched nobody, and the fit said the cache
+    // "needs SMPL-regressor bodies".
+    let mut scene = missed_frames_scene(10, 2, 0.0, true, 3);
+    scene.obs.detections[4].bodies[1].betas[3] = 1e30;
+    let error = associate(&scene.obs, model(), &AssociateConfig::default()).unwrap_err();
+    let text = error.to_string();
+    assert!(text.contains("frame 4") && text.contains("body 1"), "{text}");
+    assert!(text.contains("beyond ±10 standard deviations"), "{text}");
+    scene.obs.detections[4].bodies[1].betas[3] = -9.5;
+    assert!(associate(&scene.obs, model(), &AssociateConfig::default()).is_ok(), "within the limit");
+}

@@ -140,7 +140,11 @@ fn fitting_without_bodies_is_refused() {
         frame.bodies.clear();
     }
     let tracks = associate(&obs, &model, &AssociateConfig::default()).unwrap();
-    assert!(matches!(fit(&obs, &tracks, &model, &FitConfig::default()), Err(FitError::NoBodies)));
+    let Err(error) = fit(&obs, &tracks, &model, &FitConfig::default()) else {
+        panic!("a fit without bodies")
+    };
+    assert!(matches!(error, FitError::NoBodies { bodies: 0, people: 3 }), "{error}");
+    assert!(error.to_string().contains("the cache has no SMPL-regressor bodies"), "{error}");
 }
 
 #[test]

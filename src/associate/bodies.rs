@@ -331,6 +331,11 @@ fn check_body(body: &BodyEstimate) -> Result<(), String> {
     if body.pose.iter().chain(&body.betas).any(|v| !v.is_finite()) {
         return Err("pose or betas are not finite".into());
     }
+    // Finite but no body: posed, such β put keypoints light-years away and match nobody.
+    let limit = crate::limits::MAX_ABS_BETA;
+    if let Some(b) = body.betas.iter().find(|b| f64::from(b.abs()) > limit) {
+        return Err(format!("a shape coefficient of {b:?} is beyond ±{limit} standard deviations"));
+    }
     let camera_ok = match &body.camera {
         BodyCamera::WeakPerspective { s, tx, ty, .. } => {
             [*s, *tx, *ty].iter().all(|v| v.is_finite()) && *s > 0.0

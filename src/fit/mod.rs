@@ -24,10 +24,24 @@ use crate::export::{CaptureResult, FrameRange, PersonResult};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
+fn no_bodies_reason(bodies: usize, people: usize) -> String {
+    match (bodies, people) {
+        (0, _) => "the cache has no SMPL-regressor bodies (the manifest needs a [regressor])".into(),
+        (_, 0) => format!("nobody was tracked, so none of the cache's {bodies} regressor bodies was used"),
+        _ => format!(
+            "none of the cache's {bodies} regressor bodies matched the 2D poses of the {people} people tracked"
+        ),
+    }
+}
+
 #[derive(Debug, Error)]
 pub enum FitError {
-    #[error("no person has a regressor body to start from: the cache needs SMPL-regressor bodies")]
-    NoBodies,
+    #[error("no person has a regressor body to start from: {}", no_bodies_reason(*.bodies, *.people))]
+    NoBodies {
+        /// Regressor bodies in the cache, and people tracked.
+        bodies: usize,
+        people: usize,
+    },
     #[error(transparent)]
     Body(#[from] BodyError),
     #[error(transparent)]
@@ -154,7 +168,7 @@ pub fn fit_with_progress(
         })
         .collect();
     if start.is_empty() {
-        return Err(FitError::NoBodies);
+        return Err(FitError::NoBodies { bodies: tracks.counts.bodies, people: tracks.people.len() });
     }
     let mut result = CaptureResult::new(obs.meta.fps, k, &model.name, &model.sha256);
     result.image_size = Some([obs.meta.width, obs.meta.height]);

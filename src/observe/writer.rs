@@ -56,8 +56,48 @@ pub struct CacheWriter {
     meta: Meta,
     depth: Option<(NpyFrameWriter, DepthEncoding)>,
     masks: Option<NpyFrameWriter>,
-    detections: Vec<FrameDetections>,
+    detections: Option<DetectionsWriter>,
+    num_frames: usize,
     published: bool,
+}
+
+/// detections.json written a frame at a time (`{"frames":[F0,F1,…]}`), so the writer holds no
+/// frame once it is pushed: perceiving or synthesising a long video takes the memory of one.
+struct DetectionsWriter {
+    path: PathBuf,
+    out: BufWriter<fs::File>,
+    frames: usize,
+}
+
+impl DetectionsWriter {
+    fn create(path: PathBuf) -> Result<Self, CacheError> {
+        let file =
+            fs::File::create(&path).map_err(|source| CacheError::Write { path: path.clone(), source })?;
+        let mut writer = Self { path, out: BufWriter::new(file), frames: 0 };
+        writer.write(b"{\"frames\":[")?;
+        Ok(writer)
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<(), CacheError> {
+        self.out.write_all(bytes).map_err(|source| CacheError::Write { path: self.path.clone(), source })
+    }
+
+    fn push(&mut self, frame: &FrameDetections) -> Result<(), CacheError> {
+        if self.frames > 0 {
+            self.write(b",")?;
+        }
+        serde_json::to_writer(&mut self.out, frame)
+            .map_err(|e| CacheError::Write { path: self.path.clone(), source: e.into() })?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<(), CacheError> {
+        self.write(b"]}\n")?;
+        let write_error = |source| CacheError::Write { path: self.path.clone(), source };
+        let file = self.out.into_inner().map_err(|e| write_error(e.into_error()))?;
+        file.sync_all().map_err(write_error)
+    }
 }
 
 impl CacheWriter {
@@ -90,7 +130,8 @@ impl CacheWriter {
             meta,
             depth: None,
             masks: None,
-            detections: Vec::new(),
+            detections: None,
+            num_frames: 0,
             published: false,
         };
         // From here on, Drop removes the partial directory if anything fails.
@@ -104,6 +145,7 @@ impl CacheWriter {
         masks: Option<(usize, usize)>,
     ) -> Result<(), CacheError> {
         let writer = self;
+        writer.detections = Some(DetectionsWriter::create(writer.partial.join(DETECTIONS_FILE))?);
         if let Some((rows, cols, encoding)) = depth {
             let path = writer.partial.join(DEPTH_FILE);
             let file = match encoding {
@@ -132,7 +174,7 @@ impl CacheWriter {
 
     /// Frames written so far.
     pub fn num_frames(&self) -> usize {
-        self.detections.len()
+        self.num_frames
     }
 
     /// Validates and appends the next frame.
@@ -141,7 +183,7 @@ impl CacheWriter {
     }
 
     fn append(&mut self, frame: FrameObservation<'_>) -> Result<(), CacheError> {
-        let t = self.detections.len();
+        let t = self.num_frames;
         validate::frame_detections(&self.target.join(DETECTIONS_FILE), t, &frame.detections)?;
 
         match (&mut self.depth, frame.depth) {
@@ -173,19 +215,20 @@ impl CacheWriter {
                 return Err(presence_mismatch(&self.target.join(MASKS_FILE), t, spec.is_some()));
             }
         }
-        self.detections.push(frame.detections);
+        self.detections.as_mut().expect("created with the writer").push(&frame.detections)?;
+        self.num_frames += 1;
         Ok(())
     }
 
     /// Completes the files and publishes the directory; returns its path.
     pub fn finish(mut self) -> Result<PathBuf, CacheError> {
-        if self.detections.is_empty() {
+        if self.num_frames == 0 {
             return Err(CacheError::Refused {
                 path: self.target.clone(),
                 reason: "no frames were written; an observation cache needs at least one".into(),
             });
         }
-        self.meta.num_frames = self.detections.len();
+        self.meta.num_frames = self.num_frames;
         self.complete_files().map_err(|e| self.as_published(e))?;
         publish(&self.partial, &self.target)?;
         self.published = true;
@@ -199,8 +242,9 @@ impl CacheWriter {
         if let Some(file) = self.masks.take() {
             file.finish()?;
         }
-        let frames = serde_json::json!({ "frames": &self.detections });
-        write_json(&self.partial.join(DETECTIONS_FILE), &frames)?;
+        if let Some(detections) = self.detections.take() {
+            detections.finish()?;
+        }
         // meta.json last: a directory with it is complete.
         write_json(&self.partial.join(META_FILE), &self.meta)
     }
