@@ -42,7 +42,7 @@ apt_packages=(
   unzip python3 python3-venv
 )
 if $for_tests; then
-  apt_packages+=(blender python3-numpy)
+  apt_packages+=(blender python3-numpy valgrind)
   command -v node >/dev/null 2>&1 || apt_packages+=(nodejs)
   command -v npm >/dev/null 2>&1 || apt_packages+=(npm)
 fi

@@ -325,3 +325,23 @@ fn absurd_working_sizes_are_refused_before_decoding() {
     let largest = DecodeOptions { size: WorkingSize::Exact(8192, 16), ..DecodeOptions::new() };
     assert!(Decoder::open(&fixture("square-h264.mp4"), largest).is_ok());
 }
+
+/// Decoding and packet counting release every packet: once each packet read leaked its buffer
+/// (`av_read_frame` into one reused packet), so memory grew with the video's length. Valgrind
+/// (installed by `scripts/setup.sh --tests`) runs the real binary and counts what is lost.
+#[test]
+fn decoding_frees_every_packet() {
+    // An MP4 (decoded) and a Matroska file (its packets counted first: it stores no frame count).
+    for name in ["square-h264.mp4", "square-ffv1.mkv"] {
+        let run = Command::new("valgrind")
+            .args(["--leak-check=full", "--errors-for-leak-kinds=definite", "--error-exitcode=99", "-q"])
+            .arg(env!("CARGO_BIN_EXE_mocap"))
+            .args(["-q", "info", "--verify"])
+            .arg(fixture(name))
+            .output()
+            .expect("valgrind runs (scripts/setup.sh --tests installs it)");
+        let report = String::from_utf8_lossy(&run.stderr);
+        assert!(!report.contains("definitely lost"), "{name}: {report}");
+        assert_eq!(run.status.code(), Some(0), "{name}: {report}");
+    }
+}

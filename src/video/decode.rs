@@ -7,7 +7,7 @@ use ffmpeg_next as ff;
 use image::RgbImage;
 
 use super::VideoError;
-use super::probe::{display_rotation_deg, frame_rate, open_input};
+use super::probe::{display_rotation_deg, frame_rate, open_input, read_packet};
 
 /// Which frames to deliver and at what size.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -163,7 +163,6 @@ pub struct Decoder {
     decoded: usize,
     frame: ff::frame::Video,
     rgb: ff::frame::Video,
-    packet: ff::Packet,
     state: State,
     /// An error met while reading packets, reported once the frames before it are out.
     pending: Option<VideoError>,
@@ -238,7 +237,6 @@ impl Decoder {
             decoded: 0,
             frame: ff::frame::Video::empty(),
             rgb: ff::frame::Video::empty(),
-            packet: ff::Packet::empty(),
             state: State::Reading,
             pending: None,
         })
@@ -265,10 +263,10 @@ impl Decoder {
     /// Feeds the decoder one packet of our stream, or the end-of-stream signal.
     fn feed(&mut self) -> Result<(), VideoError> {
         loop {
-            match self.packet.read(&mut self.input) {
-                Ok(()) if self.packet.stream() != self.stream_index => continue,
-                Ok(()) => {
-                    return match self.decoder.send_packet(&self.packet) {
+            match read_packet(&mut self.input) {
+                Ok(packet) if packet.stream() != self.stream_index => continue,
+                Ok(packet) => {
+                    return match self.decoder.send_packet(&packet) {
                         // A damaged packet the decoder refuses: that frame is lost, the stream is
                         // not.
                         Ok(()) | Err(ff::Error::InvalidData) => Ok(()),

@@ -190,13 +190,20 @@ pub(super) fn display_rotation_deg(stream: &ff::format::stream::Stream) -> u32 {
     (quarter_turns as i64).rem_euclid(4) as u32 * 90
 }
 
+/// The next packet of any stream. A new packet every time: `av_read_frame` does not release what
+/// the packet it is given still holds, so reading into one packet over and over leaks each
+/// packet's buffer (found by the video fuzz target's leak checker; `tests/video.rs` runs valgrind).
+pub(super) fn read_packet(input: &mut ff::format::context::Input) -> Result<ff::Packet, ff::Error> {
+    let mut packet = ff::Packet::empty();
+    packet.read(input).map(|()| packet)
+}
+
 fn count_packets(path: &Path, video_stream: usize) -> Result<u64, VideoError> {
     let mut input = open_input(path)?;
     let mut count = 0u64;
-    let mut packet = ff::Packet::empty();
     loop {
-        match packet.read(&mut input) {
-            Ok(()) => count += u64::from(packet.stream() == video_stream),
+        match read_packet(&mut input) {
+            Ok(packet) => count += u64::from(packet.stream() == video_stream),
             Err(ff::Error::Eof) => return Ok(count),
             // A damaged packet is skipped by the demuxer on the next read; keep counting.
             Err(ff::Error::InvalidData) => continue,
