@@ -19,24 +19,12 @@ bin=${MOCAP:-target/release/mocap}
 [ -n "${MOCAP:-}" ] || cargo build --release --quiet
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+# measure CMD..: sets wall, hwm and anon.
+source scripts/lib/peak-memory.sh
 printf '| frames | fit wall s | peak RSS MB | peak anonymous MB | anonymous KB per frame |\n|---|---|---|---|---|\n'
 for frames in "${lengths[@]}"; do
     "$bin" -q synth --out "$work/s$frames" --frames "$frames" >/dev/null
-    start=$(date +%s.%N)
-    "$bin" -q fit "$work/s$frames/obs" --out "$work/f$frames" --iterations "$iterations" &
-    pid=$!
-    anon=0 hwm=0
-    while kill -0 "$pid" 2>/dev/null; do
-        if status=$(cat "/proc/$pid/status" 2>/dev/null); then
-            a=$(awk '/^RssAnon:/ {print $2}' <<<"$status")
-            h=$(awk '/^VmHWM:/ {print $2}' <<<"$status")
-            [ -n "$a" ] && [ "$a" -gt "$anon" ] && anon=$a
-            [ -n "$h" ] && [ "$h" -gt "$hwm" ] && hwm=$h
-        fi
-        sleep 0.05
-    done
-    wait "$pid"
-    wall=$(echo "$(date +%s.%N) - $start" | bc)
+    measure "$bin" -q fit "$work/s$frames/obs" --out "$work/f$frames" --iterations "$iterations"
     printf '| %d | %.1f | %.0f | %.0f | %.0f |\n' "$frames" "$wall" "$(echo "$hwm/1024" | bc -l)" \
         "$(echo "$anon/1024" | bc -l)" "$(echo "$anon/$frames" | bc -l)"
 done

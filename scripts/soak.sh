@@ -24,25 +24,8 @@ bin=${MOCAP:-target/release/mocap}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
-# Runs a command, sampling its memory; sets wall (s), hwm and anon (KB).
-measure() {
-    local start pid status a h
-    start=$(date +%s.%N)
-    "$@" &
-    pid=$!
-    anon=0 hwm=0
-    while kill -0 "$pid" 2>/dev/null; do
-        if status=$(cat "/proc/$pid/status" 2>/dev/null); then
-            a=$(awk '/^RssAnon:/ {print $2}' <<<"$status")
-            h=$(awk '/^VmHWM:/ {print $2}' <<<"$status")
-            [ -n "$a" ] && [ "$a" -gt "$anon" ] && anon=$a
-            [ -n "$h" ] && [ "$h" -gt "$hwm" ] && hwm=$h
-        fi
-        sleep 0.05
-    done
-    wait "$pid"
-    wall=$(echo "$(date +%s.%N) - $start" | bc)
-}
+# measure CMD..: sets wall, hwm and anon.
+source scripts/lib/peak-memory.sh
 
 declare -A first_per_frame
 failed=0
@@ -52,7 +35,7 @@ for frames in "${lengths[@]}"; do
     for stage in synth associate fit; do
         case $stage in
             synth) measure "$bin" -q synth --out "$scene" --frames "$frames" --size 320x180 ;;
-            associate) measure "$bin" -q associate "$scene/obs" ;;
+            associate) measure "$bin" -q associate "$scene/obs" >/dev/null ;;
             fit) measure "$bin" -q fit "$scene/obs" --out "$work/f$frames" --iterations "$iterations" ;;
         esac
         per_frame=$(echo "$anon/$frames" | bc -l)

@@ -5,6 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use common::file_names;
 use serde_json::Value;
 
 fn fixture(name: &str) -> PathBuf {
@@ -658,16 +659,6 @@ fn fit_takes_its_shape_start_from_the_command_line() {
 fn small_scene(dir: &Path) {
     let run = mocap(&["synth", "-q", "--out", dir.to_str().unwrap(), "--frames", "8", "--size", "320x180"]);
     assert!(run.status.success(), "{}", stderr(&run));
-}
-
-/// The names in `dir`, sorted.
-fn file_names(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
 }
 
 #[test]

@@ -2,10 +2,13 @@
 //! killer steps in): the previous outputs stay whole, nothing of the killed run is taken for a
 //! result, and running again gives what an uninterrupted run gives.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use common::file_names;
 use serde_json::Value;
 
 fn mocap(args: &[&str]) -> Output {
@@ -45,15 +48,6 @@ fn result_without_timings(dir: &Path) -> Value {
     result
 }
 
-fn names(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
-}
-
 /// The seed a scene's observations and truth were made with.
 fn seeds(scene: &Path) -> (u64, u64) {
     let meta = json(&scene.join("obs/meta.json"));
@@ -70,7 +64,7 @@ fn a_killed_synth_leaves_the_previous_scene_whole() {
         ["synth", "-q", "--out", s, "--seed", seed, "--frames", frames]
     }
     succeeds(&synth(s, "1", "4"));
-    let before = names(&scene);
+    let before = file_names(&scene);
     // Killed while it writes: its staging directory exists, its obs/ holds some frames' masks.
     let child = spawn(&synth(s, "2", "400"));
     kill_when(child, "the scene's first frames", |pid| {
@@ -79,10 +73,10 @@ fn a_killed_synth_leaves_the_previous_scene_whole() {
     });
     assert_eq!(seeds(&scene), (1, 1), "obs/ and gt.json are the first scene's, together");
     // The killed run's staging is still there; the next run removes it.
-    assert_eq!(names(&scene).len(), before.len() + 1);
+    assert_eq!(file_names(&scene).len(), before.len() + 1);
     succeeds(&synth(s, "3", "4"));
     assert_eq!(seeds(&scene), (3, 3));
-    assert_eq!(names(&scene), before, "nothing of the killed run is left");
+    assert_eq!(file_names(&scene), before, "nothing of the killed run is left");
 }
 
 #[test]
@@ -113,7 +107,7 @@ fn a_killed_fit_run_again_gives_the_uninterrupted_result() {
     assert!(!out.join("result.json").exists(), "a killed fit publishes nothing");
     succeeds(&args(&fit(&out)));
     assert_eq!(result_without_timings(&out), expected, "the rerun gives the uninterrupted result");
-    let outputs = names(&out);
+    let outputs = file_names(&out);
 
     // Killed while it writes its outputs (its staging directory exists): the previous run's set
     // stays whole, and the next run gives the same result again and clears the staging.
@@ -126,5 +120,5 @@ fn a_killed_fit_run_again_gives_the_uninterrupted_result() {
     }
     succeeds(&args(&fit(&out)));
     assert_eq!(result_without_timings(&out), expected);
-    assert_eq!(names(&out), outputs, "nothing of the killed runs is left");
+    assert_eq!(file_names(&out), outputs, "nothing of the killed runs is left");
 }

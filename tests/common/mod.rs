@@ -54,3 +54,13 @@ pub fn fixture(relative: &str) -> PathBuf {
     assert!(path.exists(), "{} is missing from the repository", path.display());
     path
 }
+
+/// The names in `dir`, sorted.
+pub fn file_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
