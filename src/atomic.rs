@@ -137,18 +137,31 @@ impl Staging {
 }
 
 fn publish_one(staged: &Path, target: &Path) -> std::io::Result<()> {
-    if !(staged.is_dir() && target.is_dir()) {
+    if staged.is_dir() && target.is_dir() {
+        replace_dir(staged, target)
+    } else {
+        std::fs::rename(staged, target)
+    }
+}
+
+/// Renames the directory `staged` over the directory `target`: the old one is moved aside to
+/// `.NAME.old-<pid>` first, put back if the new one cannot take its place, and removed once it
+/// has (never while it may be the only copy left).
+pub fn replace_dir(staged: &Path, target: &Path) -> std::io::Result<()> {
+    if !target.exists() {
         return std::fs::rename(staged, target);
     }
     let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let old = target.with_file_name(format!(".{name}.old-{}", std::process::id()));
     register_temporary(&old);
-    std::fs::rename(target, &old)?;
-    let result = std::fs::rename(staged, target);
-    if result.is_err() {
-        let _ = std::fs::rename(&old, target);
+    let result = std::fs::rename(target, &old).and_then(|()| {
+        std::fs::rename(staged, target).inspect_err(|_| {
+            let _ = std::fs::rename(&old, target);
+        })
+    });
+    if result.is_ok() {
+        let _ = std::fs::remove_dir_all(&old);
     }
-    let _ = std::fs::remove_dir_all(&old);
     unregister_temporary(&old);
     result
 }

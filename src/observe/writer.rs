@@ -377,19 +377,6 @@ pub fn check_replaceable(dir: &Path) -> Result<(), CacheError> {
 }
 
 fn publish(partial: &Path, target: &Path) -> Result<(), CacheError> {
-    let write_error = |source| CacheError::Write { path: target.to_owned(), source };
-    if !target.exists() {
-        return fs::rename(partial, target).map_err(write_error);
-    }
-    let old = sibling(target, "old")?;
-    fs::rename(target, &old).map_err(write_error)?;
-    if let Err(source) = fs::rename(partial, target) {
-        // Put the previous cache back rather than leave nothing.
-        let _ = fs::rename(&old, target);
-        return Err(write_error(source));
-    }
-    if let Err(e) = fs::remove_dir_all(&old) {
-        log::warn!("could not remove the replaced cache {}: {e}", old.display());
-    }
-    Ok(())
+    crate::atomic::replace_dir(partial, target)
+        .map_err(|source| CacheError::Write { path: target.to_owned(), source })
 }
