@@ -126,9 +126,9 @@ impl BodyModel {
         Kinematics { rest_joints, local, global_r, global_t, skin_t, pose_feature }
     }
 
-    /// Steps 1 and 3 for vertex v: the posed-rest position v_p.
-    fn blended_vertex(&self, v: usize, betas: &[f64], pose_feature: Option<&[f64]>) -> DVec3 {
-        let mut p = self.shaped_vertex(v, betas);
+    /// Step 3 for vertex v of shaped rest position `shaped` (step 1): the posed-rest position v_p.
+    fn corrected_vertex(&self, v: usize, shaped: DVec3, pose_feature: Option<&[f64]>) -> DVec3 {
+        let mut p = shaped;
         if let (Some(posedirs), Some(f)) = (&self.posedirs, pose_feature) {
             let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
             let (x, rest) = row.split_at(NUM_POSE_FEATURES);
@@ -154,6 +154,15 @@ impl BodyModel {
         let mut out = [PosedBody::default()];
         self.forward_chunk(std::slice::from_ref(params), vertices, &mut out);
         let [out] = out;
+        out
+    }
+
+    /// Poses a few bodies in one pass on this thread, e.g. one person's consecutive frames: the
+    /// shape blend is done once per distinct β ([`ChunkShapes`]). Each body comes out exactly as
+    /// [`Self::forward`] poses it alone.
+    pub fn forward_together(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Vec<PosedBody> {
+        let mut out = vec![PosedBody::default(); params.len()];
+        self.forward_chunk(params, vertices, &mut out);
         out
     }
 
@@ -185,10 +194,11 @@ impl BodyModel {
             o.vertices.clear();
             o.vertices.reserve(count);
         }
+        let shapes = ChunkShapes::new(self, params, vertices);
         for i in 0..count {
             let v = vertices.id(i);
-            for ((p, kin), o) in params.iter().zip(&kins).zip(out.iter_mut()) {
-                let x = self.blended_vertex(v, p.betas, kin.pose_feature.as_deref());
+            for (n, ((p, kin), o)) in params.iter().zip(&kins).zip(out.iter_mut()).enumerate() {
+                let x = self.corrected_vertex(v, shapes.vertex(n, i), kin.pose_feature.as_deref());
                 let (r, t) = self.skin_transform(v, kin);
                 o.vertices.push((r * x + t) * p.scale + p.transl);
             }
@@ -207,6 +217,21 @@ impl BodyModel {
         let mut grads =
             self.backward_chunk(std::slice::from_ref(params), vertices, &[d_vertices], &[d_joints]);
         grads.pop().expect("one body in, one gradient out")
+    }
+
+    /// Backward for a few bodies in one pass on this thread (the twin of
+    /// [`Self::forward_together`]); `d_vertices[n]` and `d_joints[n]` belong to body n, and each
+    /// gradient is exactly what [`Self::backward`] gives for that body alone.
+    pub fn backward_together(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        d_vertices: &[&[DVec3]],
+        d_joints: &[&[DVec3]],
+    ) -> Vec<BodyGradient> {
+        assert_eq!(params.len(), d_vertices.len());
+        assert_eq!(params.len(), d_joints.len());
+        self.backward_chunk(params, vertices, d_vertices, d_joints)
     }
 
     /// Backward for many bodies in parallel; `d_vertices[n]` and `d_joints[n]` belong to body n.
@@ -252,6 +277,7 @@ impl BodyModel {
         let mut acc: Vec<Accumulators> =
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
+        let shapes = ChunkShapes::new(self, params, vertices);
         // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
         #[allow(clippy::needless_range_loop)]
         for i in 0..count {
@@ -262,7 +288,7 @@ impl BodyModel {
                     continue;
                 }
                 let a = &mut acc[n];
-                let x = self.blended_vertex(v, p.betas, kin.pose_feature.as_deref());
+                let x = self.corrected_vertex(v, shapes.vertex(n, i), kin.pose_feature.as_deref());
                 let (r, t) = self.skin_transform(v, kin);
                 a.scale += dv.dot(r * x + t);
                 a.transl += dv;
@@ -368,6 +394,41 @@ impl BodyModel {
             }
         }
         BodyGradient { betas, pose: d_pose, scale, transl }
+    }
+}
+
+/// The shaped rest vertices T + S·β (step 1) of a chunk's bodies, computed once per distinct β:
+/// the fit batches a person's frames together, and they share one β, so the shape blend (the
+/// costliest part of posing a vertex without correctives) is done per person, not per frame.
+struct ChunkShapes {
+    /// Per body, its row of `rest`.
+    shape_of: Vec<usize>,
+    /// Per distinct β, the shaped vertices in the order of the `Vertices` asked for.
+    rest: Vec<Vec<DVec3>>,
+}
+
+impl ChunkShapes {
+    fn new(model: &BodyModel, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Self {
+        let mut distinct: Vec<&[f64]> = Vec::new();
+        let shape_of = params
+            .iter()
+            .map(|p| {
+                distinct.iter().position(|&b| b == p.betas).unwrap_or_else(|| {
+                    distinct.push(p.betas);
+                    distinct.len() - 1
+                })
+            })
+            .collect();
+        let count = vertices.count(model);
+        let rest = distinct
+            .iter()
+            .map(|betas| (0..count).map(|i| model.shaped_vertex(vertices.id(i), betas)).collect())
+            .collect();
+        Self { shape_of, rest }
+    }
+
+    fn vertex(&self, body: usize, i: usize) -> DVec3 {
+        self.rest[self.shape_of[body]][i]
     }
 }
 

@@ -157,6 +157,10 @@ fn footing(
     }
 }
 
+fn slices(per_body: &[Vec<DVec3>]) -> Vec<&[DVec3]> {
+    per_body.iter().map(Vec::as_slice).collect()
+}
+
 /// Poses, scores and differentiates one chunk of one person's frames.
 fn evaluate_chunk(
     problem: &Problem<'_>,
@@ -184,7 +188,8 @@ fn evaluate_chunk(
     let vertices = problem.vertices();
     let mut times = PartTimes::default();
     let mut lap = Laps::start();
-    let posed: Vec<PosedBody> = params.iter().map(|q| model.forward(q, vertices)).collect();
+    // One person's frames: posed together, so their shared β is blended once.
+    let posed: Vec<PosedBody> = model.forward_together(&params, vertices);
     lap.charge(&mut times.pose);
     let mut d_vertices: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.vertices.len()]).collect();
     let mut d_joints: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.joints.len()]).collect();
@@ -274,22 +279,17 @@ fn evaluate_chunk(
     }
 
     let temporal_vertices = Vertices::Subset(&subset.temporal_ids);
-    let bodies = indices
-        .iter()
-        .zip(&params)
-        .zip(d_vertices.iter().zip(&d_joints))
-        .zip(&d_pose_only)
-        .map(|(((&i, q), (dv, dj)), dp)| {
-            let mut g = model.backward(q, vertices, dv, dj);
-            if pose_only {
-                let pose = model.backward(q, temporal_vertices, dp, &[]);
-                for (a, d) in g.pose.iter_mut().zip(&pose.pose) {
-                    *a += d;
-                }
+    let mut gradients = model.backward_together(&params, vertices, &slices(&d_vertices), &slices(&d_joints));
+    if pose_only {
+        let no_joints: Vec<&[DVec3]> = vec![&[]; params.len()];
+        let pose = model.backward_together(&params, temporal_vertices, &slices(&d_pose_only), &no_joints);
+        for (g, p) in gradients.iter_mut().zip(&pose) {
+            for (a, d) in g.pose.iter_mut().zip(&p.pose) {
+                *a += d;
             }
-            (i, g)
-        })
-        .collect();
+        }
+    }
+    let bodies = indices.iter().copied().zip(gradients).collect();
     lap.charge(&mut times.backward);
     ChunkResult { values, times, bodies, range, fragments: fresh }
 }
