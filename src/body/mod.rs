@@ -22,7 +22,7 @@ pub use error::BodyError;
 pub use file::{DEFAULT_NUM_BETAS, NpzPrecision};
 pub use ik::{IkError, IkSolution, IkSolver, Landmarks};
 pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, SMPL_JOINT_NAMES, foot_vertices};
-pub use lbs::{BodyGradient, BodyParams, PosedBody, Vertices};
+pub use lbs::{BodyGradient, BodyParams, CHUNK, PosedBody, Vertices};
 pub use model::{BodyModel, NUM_JOINTS, NUM_POSE_FEATURES, NUM_POSE_PARAMS, Preset, SparseRows};
 pub use obj::write_obj;
 pub use poses::{POSE_NAMES, named_pose};

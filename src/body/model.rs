@@ -152,10 +152,12 @@ impl BodyModel {
 
     pub(crate) fn shaped_vertex(&self, v: usize, betas: &[f64]) -> DVec3 {
         let b = self.num_betas;
-        let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+        let (x, rest) = self.shapedirs[v * 3 * b..(v + 1) * 3 * b].split_at(b);
+        let (y, z) = rest.split_at(b);
         let mut p = self.v_template[v];
-        for (k, &beta) in betas.iter().enumerate().take(b) {
-            p += DVec3::new(dirs[k], dirs[b + k], dirs[2 * b + k]) * beta;
+        // Term by term in β's order, as `p += dir_k · β_k` (the same sums, without bounds checks).
+        for (((&beta, dx), dy), dz) in betas.iter().zip(x).zip(y).zip(z) {
+            p += DVec3::new(*dx, *dy, *dz) * beta;
         }
         p
     }

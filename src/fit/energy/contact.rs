@@ -37,7 +37,16 @@ pub fn energy(
 
 /// The index of the lowest of `vertices` along `gravity` (the largest projection on it).
 pub fn lowest(vertices: &[DVec3], gravity: DVec3) -> Option<usize> {
-    vertices.iter().enumerate().max_by(|a, b| gravity.dot(*a.1).total_cmp(&gravity.dot(*b.1))).map(|(i, _)| i)
+    // Each vertex's height once (a `max_by` comparing heights computes every one twice); the last
+    // of equal heights wins, as `max_by` has it.
+    let mut best: Option<(usize, f64)> = None;
+    for (i, v) in vertices.iter().enumerate() {
+        let d = gravity.dot(*v);
+        if best.is_none_or(|(_, b)| d.total_cmp(&b).is_ge()) {
+            best = Some((i, d));
+        }
+    }
+    best.map(|(i, _)| i)
 }
 
 /// The term in the fit's registry: the body's footing against the scene cloud.

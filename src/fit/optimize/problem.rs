@@ -203,10 +203,16 @@ impl<'a> Problem<'a> {
             .par_iter()
             .enumerate()
             .map(|(n, p)| {
-                let feet = (0..p.frames.len())
-                    .filter(|&i| p.planted[i])
-                    .filter_map(|i| {
-                        let body = self.model.forward(&self.params(x, n, i), self.vertices());
+                let planted: Vec<usize> = (0..p.frames.len()).filter(|&i| p.planted[i]).collect();
+                // A few frames at a time, posed together (their β is blended once).
+                let feet = planted
+                    .chunks(crate::body::CHUNK)
+                    .flat_map(|frames| {
+                        let params: Vec<BodyParams<'_>> =
+                            frames.iter().map(|&i| self.params(x, n, i)).collect();
+                        self.model.forward_together(&params, self.vertices())
+                    })
+                    .filter_map(|body| {
                         energy::contact::lowest(&body.vertices, gravity).map(|low| body.vertices[low])
                     })
                     .collect();
