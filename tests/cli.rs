@@ -259,6 +259,37 @@ fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "1e300"]), 2, "not a positive number up to 10");
     assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "0.01"]), 2, "not a camera height");
+    assert_fails(&mocap(&["bench", "speed", "--scene", "moon"]), 2, "the scenes are");
+    assert_fails(&mocap(&["bench", "speed", "--people", "0"]), 2, "at least 2 frames and 1 person");
+    assert_fails(&mocap(&["bench", "speed", "--iterations", "100001"]), 2, "more than 100000");
+}
+
+#[test]
+fn bench_speed_times_every_part_of_the_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("speed");
+    let o = out.to_str().unwrap();
+    // Enough iterations for energy II (from 30) and the temporal term (from 50) to be timed too.
+    let run = mocap(&["bench", "speed", "--out", o, "--frames", "8", "--people", "2", "--iterations", "60"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = stdout(&run);
+    assert!(
+        table.starts_with("family seed 1: 8 frames × 2 people (16 person-frames), 60 iterations, with depth"),
+        "{table}"
+    );
+    for part in ["pose", "backward", "joints", "silhouette", "depth", "contact", "temporal"] {
+        assert!(table.contains(&format!("| {part} | ")), "{part} missing:\n{table}");
+    }
+    assert!(table.contains("s for the iterations"), "{table}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("speed.json")).unwrap()).unwrap();
+    assert_eq!(report["person_frames"], 16);
+    let parts = report["parts"].as_array().unwrap();
+    assert!(parts.iter().all(|p| p["ms_per_iteration"].as_f64().unwrap() > 0.0));
+    assert!(report["iterations_s"].as_f64().unwrap() > 0.0);
+    // More people than the scene has: said, not fitted.
+    let run = mocap(&["bench", "speed", "--out", o, "--frames", "8", "--people", "4", "--iterations", "2"]);
+    assert_fails(&run, 1, "tracks 3 people at seed 1; --people 4 asks for more");
 }
 
 #[test]

@@ -376,6 +376,31 @@ pub struct BenchArgs {
 pub enum BenchCommand {
     /// Fit synthetic scenes with several methods and seeds; print the metrics as a Markdown table.
     Fit(BenchFitArgs),
+    /// Time the fit on a synthetic scene: CPU milliseconds per iteration for each part (posing,
+    /// each term, rasterising, the backward pass) and the wall time, as a Markdown table.
+    Speed(BenchSpeedArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchSpeedArgs {
+    /// Where the synthetic scene and speed.json (the table's numbers) are written.
+    #[arg(long, short, default_value = "mocap-bench-speed")]
+    pub out: PathBuf,
+    /// The synthetic scene (family, crowd, static).
+    #[arg(long, default_value = "family")]
+    pub scene: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+    /// The first this many people tracked in the scene are fitted.
+    #[arg(long, default_value_t = 3)]
+    pub people: usize,
+    #[arg(long, default_value_t = 250)]
+    pub iterations: usize,
+    /// The scene without depth (the floor from the people, as without a depth model).
+    #[arg(long)]
+    pub no_depth: bool,
 }
 
 #[derive(Debug, Args)]

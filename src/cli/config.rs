@@ -95,6 +95,11 @@ pub enum Job {
         config: mocap::pipeline::bench::BenchConfig,
         body_model: PathBuf,
     },
+    BenchSpeed {
+        out: PathBuf,
+        config: mocap::pipeline::speed::SpeedConfig,
+        body_model: PathBuf,
+    },
     BodyObj {
         file: PathBuf,
         out: PathBuf,
@@ -315,6 +320,32 @@ impl Config {
                 };
                 own_output(&args.out, &bench_output)?;
                 Job::BenchFit { out: args.out, config, body_model }
+            }
+            Some(Command::Bench(BenchArgs { command: BenchCommand::Speed(args) })) => {
+                if !mocap::synth::SCENE_NAMES.contains(&args.scene.as_str()) {
+                    bail!(UsageError(format!(
+                        "--scene {:?}: the scenes are {}",
+                        args.scene,
+                        mocap::synth::SCENE_NAMES.join(", ")
+                    )));
+                }
+                if args.frames < 2 || args.people == 0 {
+                    bail!(UsageError("mocap bench speed needs at least 2 frames and 1 person".into()));
+                }
+                let config = mocap::pipeline::speed::SpeedConfig {
+                    scene: args.scene,
+                    seed: args.seed,
+                    frames: args.frames,
+                    people: args.people,
+                    iterations: check_iterations(args.iterations)?,
+                    no_depth: args.no_depth,
+                };
+                SynthConfig { scene: config.scene.clone(), frames: config.frames, ..SynthConfig::default() }
+                    .validate()
+                    .map_err(|e| UsageError(e.to_string()))?;
+                let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                own_output(&args.out, &|name| synth_output(name) || name == "speed.json")?;
+                Job::BenchSpeed { out: args.out, config, body_model }
             }
             Some(Command::Associate(args)) => Job::Associate {
                 body_model: resolve_body_model(&args.body)?,

@@ -7,13 +7,15 @@
 //! * [`fit`]: `mocap fit`, an observation cache → associate → fit → the run's files;
 //! * [`outputs`]: a run's files written and published together;
 //! * [`demo`]: the built-in synthetic scene fitted by the baseline and the full method;
-//! * [`bench`]: `mocap bench fit`, synthetic scenes × seeds × variants scored against the truth.
+//! * [`bench`]: `mocap bench fit`, synthetic scenes × seeds × variants scored against the truth;
+//! * [`speed`]: `mocap bench speed`, the fit's time per part of an iteration on a scene of a chosen size.
 
 pub mod bench;
 pub mod capture;
 pub mod demo;
 pub mod fit;
 pub mod outputs;
+pub mod speed;
 
 use std::path::PathBuf;
 
@@ -50,6 +52,9 @@ pub enum PipelineError {
     /// The manifest cannot give what the fit starts from; said before any frame is decoded.
     #[error("{}: {reason}", path.display())]
     Manifest { path: PathBuf, reason: String },
+    /// `mocap bench speed` asked for more people than its scene tracks.
+    #[error("the {scene:?} scene tracks {tracked} people at seed {seed}; --people {asked} asks for more")]
+    TooFewPeople { scene: String, seed: u64, tracked: usize, asked: usize },
     #[error("{}: cannot write", path.display())]
     Write {
         path: PathBuf,

@@ -44,6 +44,7 @@ pub fn run(config: Config) -> Result<ExitCode> {
         Job::BenchFit { out, config, body_model } => {
             synthetic::bench_fit(&out, &config, &body_model, verbosity)
         }
+        Job::BenchSpeed { out, config, body_model } => synthetic::bench_speed(&out, &config, &body_model),
     }
     .map(|()| ExitCode::SUCCESS)
 }

@@ -1,4 +1,5 @@
-//! Jobs on synthetic scenes: `synth` (a scene with its truth), `demo` and `bench fit`.
+//! Jobs on synthetic scenes: `synth` (a scene with its truth), `demo`, `bench fit` and
+//! `bench speed`.
 
 use std::path::Path;
 
@@ -62,5 +63,22 @@ pub fn bench_fit(out: &Path, config: &BenchConfig, body_model: &Path, verbosity:
         }
     })?;
     print!("{}", mocap::eval::bench::markdown(&rows));
+    Ok(())
+}
+
+/// `mocap bench speed`: the scene synthesised into OUT, fitted, the table printed and its numbers
+/// written to OUT/speed.json.
+pub fn bench_speed(
+    out: &Path,
+    config: &mocap::pipeline::speed::SpeedConfig,
+    body_model: &Path,
+) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let report = mocap::pipeline::speed::run(config, &model, out)?;
+    let path = out.join("speed.json");
+    let text = serde_json::to_string_pretty(&report).expect("numbers and strings only");
+    mocap::atomic::write(&path, text.as_bytes())
+        .map_err(|source| mocap::pipeline::PipelineError::Write { path: path.clone(), source })?;
+    print!("{}", mocap::pipeline::speed::markdown(&report));
     Ok(())
 }
