@@ -195,6 +195,42 @@ fn subsets_and_batches_agree_with_single_full_forward() {
     }
 }
 
+/// One person's frames share a β: posed and differentiated together (their β blended once),
+/// each body comes out exactly as alone.
+#[test]
+fn bodies_sharing_a_shape_are_posed_and_differentiated_together_exactly_as_alone() {
+    let model = synthetic_smpl();
+    let mut rng = Rng::new(21);
+    let betas: Vec<f64> = (0..10).map(|_| rng.next()).collect();
+    let other: Vec<f64> = (0..10).map(|_| rng.next()).collect();
+    let poses: Vec<Vec<f64>> = (0..6).map(|_| pose(&mut rng, Angles::Random)).collect();
+    // Five frames of one person, and one of another in the middle.
+    let params: Vec<BodyParams> = poses
+        .iter()
+        .enumerate()
+        .map(|(n, t)| BodyParams {
+            betas: if n == 3 { &other } else { &betas },
+            pose: t,
+            scale: 0.9 + 0.05 * n as f64,
+            transl: DVec3::new(0.1 * n as f64, 0.0, 3.0),
+        })
+        .collect();
+    let ids: Vec<u32> = (0..6890).step_by(7).collect();
+    let vertices = Vertices::Subset(&ids);
+    let together = model.forward_together(&params, vertices);
+    for (p, body) in params.iter().zip(&together) {
+        assert_eq!(*body, model.forward(p, vertices));
+    }
+    let dv: Vec<Vec<DVec3>> = (0..6).map(|_| ids.iter().map(|_| rng.vec3()).collect()).collect();
+    let dj: Vec<Vec<DVec3>> = (0..6).map(|_| (0..24).map(|_| rng.vec3()).collect()).collect();
+    let dv_slices: Vec<&[DVec3]> = dv.iter().map(Vec::as_slice).collect();
+    let dj_slices: Vec<&[DVec3]> = dj.iter().map(Vec::as_slice).collect();
+    let grads = model.backward_together(&params, vertices, &dv_slices, &dj_slices);
+    for n in 0..6 {
+        assert_eq!(grads[n], model.backward(&params[n], vertices, &dv[n], &dj[n]), "body {n}");
+    }
+}
+
 #[test]
 fn rotating_one_joint_moves_only_its_subtree() {
     let model = synthetic_smpl();
