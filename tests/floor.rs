@@ -72,6 +72,11 @@ fn check_held_out(seed: u64) {
         assert!((found.tilt_deg - expected.tilt_deg).abs() < 2.0, "seed {seed}: {found:?} vs {expected:?}");
         assert!((found.roll_deg - expected.roll_deg).abs() < 2.0, "seed {seed}: {found:?} vs {expected:?}");
         assert_eq!(fitted.result.provenance["floor_from"], "the people's planted feet");
+        // The fitted feet stand on the fitted floor (the figure `mocap VIDEO` prints on real
+        // footage, where there is no truth).
+        let feet = fitted.feet_above_floor().expect("feet on a floor");
+        assert!(feet.median_m.abs() < 0.02 && feet.p90_abs_m < 0.05, "seed {seed}: {feet:?}");
+        assert_eq!(feet.person_frames, fitted.result.people.iter().map(|p| p.frames.len()).sum::<usize>());
     }
 }
 

@@ -13,6 +13,7 @@ pub mod floor;
 pub mod init;
 pub mod optimize;
 pub mod scene;
+pub mod soles;
 
 use std::path::Path;
 
@@ -295,6 +296,12 @@ pub fn fit_with_progress(
         }
         result.people.push(out);
     }
+    if let Some(floor) = &result.floor {
+        let plane = scene::Plane { normal: floor.normal.into(), offset: floor.offset };
+        if let Some(soles) = soles::soles_above_floor(&result.people, model, &plane) {
+            result.provenance.insert("feet_above_floor".into(), serde_json::json!(soles));
+        }
+    }
     result.frames = match ranges {
         Some(r) => r.into_iter().map(|(z_near, z_far)| FrameRange { z_near, z_far }).collect(),
         // The baseline has no scene depth; the range spans its people.
@@ -461,6 +468,17 @@ impl Fitted {
         result.source_frames = source_frames(obs);
         result.provenance.insert("people".into(), serde_json::json!(why));
         Self { result, scene: None }
+    }
+
+    /// How far the fitted feet are from the fitted floor (`provenance.feet_above_floor`), when
+    /// there is a floor and somebody on it.
+    pub fn feet_above_floor(&self) -> Option<soles::SoleHeights> {
+        let v = self.result.provenance.get("feet_above_floor")?;
+        Some(soles::SoleHeights {
+            median_m: v.get("median_m")?.as_f64()?,
+            p90_abs_m: v.get("p90_abs_m")?.as_f64()?,
+            person_frames: usize::try_from(v.get("person_frames")?.as_u64()?).ok()?,
+        })
     }
 
     /// The camera's height, tilt and roll against the fitted floor, when there is one.

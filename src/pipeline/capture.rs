@@ -61,7 +61,10 @@ impl fmt::Display for CaptureReport {
             writeln!(f, "  person {id}: {frames} frames, {height:.2} m tall")?;
         }
         match self.fitted.camera_pose() {
-            Some(pose) => writeln!(f, "  floor: {pose}")?,
+            Some(pose) => match self.fitted.feet_above_floor() {
+                Some(feet) => writeln!(f, "  floor: {pose}; {feet}")?,
+                None => writeln!(f, "  floor: {pose}")?,
+            },
             None => writeln!(f, "  floor: not found")?,
         }
         let stages: Vec<String> = self.stage_seconds.iter().map(|(s, t)| format!("{s} {t:.1} s")).collect();

@@ -126,7 +126,10 @@ pub fn fit(
             display_paths(&done.written)
         );
         match done.fitted.camera_pose() {
-            Some(pose) => eprintln!("mocap: floor: {pose}"),
+            Some(pose) => match done.fitted.feet_above_floor() {
+                Some(feet) => eprintln!("mocap: floor: {pose}; {feet}"),
+                None => eprintln!("mocap: floor: {pose}"),
+            },
             None => eprintln!("mocap: floor: not found"),
         }
     }
