@@ -109,3 +109,52 @@ fn an_altered_default_model_is_named() {
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(err.contains("movenet-multipose.onnx") && err.contains("sha256"), "{err}");
 }
+
+/// The basketball pair (two consecutive real frames, 640×480, two players: one whole, one close
+/// to the camera and cut by the frame's edge) through the default models and association: both
+/// players are tracked, and no pose is turned away by the size or confidence filters — those
+/// rejected are only MoveNet's second detections of a player.
+#[test]
+fn the_basketball_pair_tracks_both_players_and_rejects_nobody_for_being_small() {
+    let media = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/media");
+    let dir = tempfile::tempdir().unwrap();
+    for n in [1, 2] {
+        std::fs::copy(media.join(format!("basketball{n}.png")), dir.path().join(format!("b{n}.png")))
+            .unwrap();
+    }
+    let clip = dir.path().join("pair.mkv");
+    let made = Command::new("ffmpeg")
+        .args(["-v", "error", "-framerate", "10", "-i"])
+        .arg(dir.path().join("b%d.png"))
+        .args(["-c:v", "ffv1"])
+        .arg(&clip)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let obs = dir.path().join("obs");
+    let run = Command::new(env!("CARGO_BIN_EXE_mocap"))
+        .args(["perceive", "-q", "--out"])
+        .arg(&obs)
+        .arg(&clip)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let cache = mocap::observe::read_cache(&obs).unwrap();
+    assert_eq!(cache.meta.num_frames, 2);
+    let model = mocap::body::BodyModel::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz"),
+    )
+    .unwrap();
+    let config = mocap::associate::AssociateConfig::for_cache(&cache.meta);
+    let tracks = mocap::associate::associate(&cache, &model, &config).unwrap();
+    assert_eq!(tracks.people.len(), 2, "{}", tracks.summary());
+    // The same cache with the pose filters off rejects exactly as many: the duplicates only.
+    let unfiltered = mocap::associate::AssociateConfig {
+        joint_confidence: 0.0,
+        min_confident_joints: 0,
+        min_pose_extent: 0.0,
+        ..config.clone()
+    };
+    let all = mocap::associate::associate(&cache, &model, &unfiltered).unwrap();
+    assert_eq!(tracks.counts.poses_rejected, all.counts.poses_rejected, "{}", tracks.summary());
+}
