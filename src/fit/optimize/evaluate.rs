@@ -157,6 +157,7 @@ fn footing(
     }
 }
 
+/// Per-body gradient vectors as the slices the batched LBS backward takes.
 fn slices(per_body: &[Vec<DVec3>]) -> Vec<&[DVec3]> {
     per_body.iter().map(Vec::as_slice).collect()
 }
