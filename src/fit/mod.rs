@@ -473,12 +473,7 @@ impl Fitted {
     /// How far the fitted feet are from the fitted floor (`provenance.feet_above_floor`), when
     /// there is a floor and somebody on it.
     pub fn feet_above_floor(&self) -> Option<soles::SoleHeights> {
-        let v = self.result.provenance.get("feet_above_floor")?;
-        Some(soles::SoleHeights {
-            median_m: v.get("median_m")?.as_f64()?,
-            p90_abs_m: v.get("p90_abs_m")?.as_f64()?,
-            person_frames: usize::try_from(v.get("person_frames")?.as_u64()?).ok()?,
-        })
+        serde_json::from_value(self.result.provenance.get("feet_above_floor")?.clone()).ok()
     }
 
     /// The camera's height, tilt and roll against the fitted floor, when there is one.

@@ -7,7 +7,7 @@
 //! 11): their lowest along the floor's normal is the sole's lowest point, unlike the foot joints,
 //! which sit a few centimetres above it.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::body::{BodyModel, BodyParams, Vertices};
 use crate::export::PersonResult;
@@ -17,7 +17,7 @@ use crate::fit::scene::Plane;
 const FOOT_JOINTS: [usize; 4] = [7, 8, 10, 11];
 
 /// The feet's height above the floor over a capture, metres.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SoleHeights {
     pub median_m: f64,
     /// 90 % of the person-frames have their feet at most this far from the floor (either side).

@@ -65,7 +65,8 @@ pub fn run(config: &SpeedConfig, model: &BodyModel, work: &Path) -> Result<Speed
     };
     synthesize(work, &synth, model)?;
     let obs = crate::observe::read_cache(&work.join("obs"))?;
-    let fit_config = FitConfig { method: Method::Full, ..Default::default() };
+    let mut fit_config = FitConfig { method: Method::Full, ..Default::default() };
+    fit_config.optimize.iterations = config.iterations;
     let mut tracks =
         associate(&obs, model, &AssociateConfig::for_fit(&obs.meta, fit_config.regressor_betas))?;
     if tracks.people.len() < config.people {
@@ -77,8 +78,6 @@ pub fn run(config: &SpeedConfig, model: &BodyModel, work: &Path) -> Result<Speed
         });
     }
     tracks.people.truncate(config.people);
-    let mut fit_config = fit_config;
-    fit_config.optimize.iterations = config.iterations;
     let started = Instant::now();
     let fitted = fit(&obs, &tracks, model, &fit_config)?;
     let fit_s = started.elapsed().as_secs_f64();
