@@ -15,6 +15,7 @@
 //!   fragments, mesh outline and its distance band);
 //! * [`synth`]: synthetic scenes with ground truth (tests, benchmarks, the demo);
 //! * [`export`]: the result files; [`eval`]: metrics against ground truth;
+//! * [`gpu`]: the fit's kernels on the GPU (wgpu), each beside its CPU twin;
 //! * [`filter`]: signal filters shared by the stages (the 1€ filter);
 //! * [`pipeline`]: the stages chained for `mocap VIDEO`, with the observation cache reused.
 
@@ -25,6 +26,7 @@ pub mod eval;
 pub mod export;
 pub mod filter;
 pub mod fit;
+pub mod gpu;
 pub mod limits;
 pub mod observe;
 pub mod perceive;

@@ -43,7 +43,7 @@ pub enum Vertices<'a> {
 }
 
 impl Vertices<'_> {
-    fn count(&self, model: &BodyModel) -> usize {
+    pub(crate) fn count(&self, model: &BodyModel) -> usize {
         match self {
             Self::All => model.num_vertices(),
             Self::Subset(ids) => ids.len(),
@@ -51,7 +51,7 @@ impl Vertices<'_> {
         }
     }
 
-    fn id(&self, i: usize) -> usize {
+    pub(crate) fn id(&self, i: usize) -> usize {
         match self {
             Self::Subset(ids) => ids[i] as usize,
             _ => i,
@@ -75,25 +75,26 @@ pub struct BodyGradient {
     pub transl: DVec3,
 }
 
-/// The per-body quantities of steps 2 and 4.
-struct Kinematics {
+/// The per-body quantities of steps 2 and 4 (cheap: 24 joints), shared with the GPU skinning,
+/// which runs only the per-vertex steps.
+pub(crate) struct Kinematics {
     rest_joints: Vec<DVec3>,
     local: Vec<DMat3>,
-    global_r: Vec<DMat3>,
-    global_t: Vec<DVec3>,
+    pub(crate) global_r: Vec<DMat3>,
+    pub(crate) global_t: Vec<DVec3>,
     /// Translation of A_j: t(G_j) − R(G_j)·J_j.
-    skin_t: Vec<DVec3>,
+    pub(crate) skin_t: Vec<DVec3>,
     /// f(θ) when the model has pose correctives.
-    pose_feature: Option<Vec<f64>>,
+    pub(crate) pose_feature: Option<Vec<f64>>,
 }
 
 impl BodyModel {
-    fn check(&self, params: &BodyParams<'_>) {
+    pub(crate) fn check(&self, params: &BodyParams<'_>) {
         assert_eq!(params.pose.len(), NUM_POSE_PARAMS, "a pose has 72 axis-angle values");
         assert!(params.betas.len() <= self.num_betas, "more betas than the model has");
     }
 
-    fn kinematics(&self, params: &BodyParams<'_>) -> Kinematics {
+    pub(crate) fn kinematics(&self, params: &BodyParams<'_>) -> Kinematics {
         let rest_joints = self.rest_joints(params.betas);
         let local: Vec<DMat3> =
             (0..NUM_JOINTS).map(|j| rodrigues(DVec3::from_slice(&params.pose[3 * j..3 * j + 3]))).collect();
@@ -322,7 +323,7 @@ impl BodyModel {
     }
 
     /// Steps 4 and 2 backwards for one body, from the per-vertex accumulators.
-    fn backward_kinematics(
+    pub(crate) fn backward_kinematics(
         &self,
         params: &BodyParams<'_>,
         kin: &Kinematics,
@@ -436,18 +437,19 @@ impl ChunkShapes {
 /// the chunk's per-body state stays in cache.
 pub const CHUNK: usize = 16;
 
-/// One body's sums over vertices in the backward pass.
-struct Accumulators {
-    betas: Vec<f64>,
-    feature: Option<Vec<f64>>,
-    skin_r: Vec<DMat3>,
-    skin_t: Vec<DVec3>,
-    scale: f64,
-    transl: DVec3,
+/// One body's sums over vertices in the backward pass (what the GPU skinning reads back).
+pub(crate) struct Accumulators {
+    pub(crate) betas: Vec<f64>,
+    pub(crate) feature: Option<Vec<f64>>,
+    /// dL/dR(A_k) and dL/dt(A_k) per joint.
+    pub(crate) skin_r: Vec<DMat3>,
+    pub(crate) skin_t: Vec<DVec3>,
+    pub(crate) scale: f64,
+    pub(crate) transl: DVec3,
 }
 
 impl Accumulators {
-    fn new(num_betas: usize, correctives: bool) -> Self {
+    pub(crate) fn new(num_betas: usize, correctives: bool) -> Self {
         Self {
             betas: vec![0.0; num_betas],
             feature: correctives.then(|| vec![0.0; NUM_POSE_FEATURES]),

@@ -1,0 +1,18 @@
+use thiserror::Error;
+
+/// What can go wrong on the GPU path; each is one line for the user.
+#[derive(Debug, Error)]
+pub enum GpuError {
+    #[error(
+        "--device gpu: no GPU adapter found (install a Vulkan driver, e.g. Mesa's mesa-vulkan-drivers, or use --device cpu)"
+    )]
+    NoAdapter,
+    #[error("GPU adapter {adapter}: cannot open a device: {reason}")]
+    Device { adapter: String, reason: String },
+    #[error("GPU: {what} needs {needed} bytes in one buffer; the adapter allows {allowed}")]
+    TooLarge { what: &'static str, needed: u64, allowed: u64 },
+    #[error("GPU: the device stopped responding: {0}")]
+    Lost(String),
+    #[error("GPU: cannot read results back: {0}")]
+    Readback(String),
+}

@@ -1,0 +1,446 @@
+//! Linear blend skinning on the GPU (`shaders/skinning.wgsl`), the twin of
+//! [`BodyModel::forward_together`] and [`BodyModel::backward_together`].
+//!
+//! The split: the per-body kinematic chain (24 joints, cheap, and where f64 matters most) runs on
+//! the CPU exactly as in `body::lbs`; the per-vertex work (shape blend, correctives, skinning,
+//! and the vertex sums of the backward pass), which is nearly all of the time, runs on the GPU in
+//! f32 for every body at once. The model's arrays are uploaded once, when the skinning is made.
+//!
+//! Bodies are sent in batches that fit the adapter's largest binding, so a whole video's
+//! person-frames need no more device memory than one batch.
+
+use glam::{DMat3, DVec3};
+use wgpu::util::DeviceExt;
+
+use super::device::Gpu;
+use super::error::GpuError;
+use crate::body::{
+    Accumulators, BodyGradient, BodyModel, BodyParams, Kinematics, NUM_JOINTS, NUM_POSE_FEATURES, PosedBody,
+    Vertices,
+};
+
+/// The WGSL source (validated by naga in the tests, compiled by the driver at start-up).
+pub const SHADER: &str = include_str!("../../shaders/skinning.wgsl");
+
+/// Floats per (body, vertex) record of the backward pass (see the shader).
+const RECORD: usize = 13;
+/// The first sums of a body (s, Γ, A's rotations and translations), before its β.
+const SUMS_BEFORE_BETAS: usize = 4 + NUM_JOINTS * 9 + NUM_JOINTS * 3;
+const WORKGROUP: u32 = 64;
+
+/// The model on the device and the three kernels.
+pub struct Skinning<'g> {
+    gpu: &'g Gpu,
+    model: &'g BodyModel,
+    shape: wgpu::Buffer,
+    posedirs: wgpu::Buffer,
+    skin_rows: wgpu::Buffer,
+    skin_weight: wgpu::Buffer,
+    pose: wgpu::ComputePipeline,
+    records: wgpu::ComputePipeline,
+    accumulate: wgpu::ComputePipeline,
+}
+
+fn f32s(values: impl IntoIterator<Item = f64>) -> Vec<f32> {
+    values.into_iter().map(|v| v as f32).collect()
+}
+
+impl<'g> Skinning<'g> {
+    /// Uploads `model` and compiles the kernels.
+    pub fn new(gpu: &'g Gpu, model: &'g BodyModel) -> Result<Self, GpuError> {
+        let scope = ErrorScope::push(gpu);
+        let b = model.num_betas;
+        let mut shape = Vec::with_capacity(model.num_vertices() * (3 + 3 * b));
+        for (v, t) in model.v_template.iter().enumerate() {
+            shape.extend([t.x as f32, t.y as f32, t.z as f32]);
+            shape.extend(f32s(model.shapedirs[v * 3 * b..(v + 1) * 3 * b].iter().copied()));
+        }
+        // A binding cannot be empty: without correctives the shader never reads this one value.
+        let posedirs = model.posedirs.as_ref().map_or_else(|| vec![0.0f32], |p| f32s(p.iter().copied()));
+        let mut rows = model.skinning.offsets.clone();
+        rows.extend(&model.skinning.index);
+        let weights = f32s(model.skinning.weight.iter().copied());
+        let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("skinning.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let pipeline = |entry: &str| {
+            gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let out = Self {
+            gpu,
+            model,
+            shape: storage(gpu, "shape", bytemuck::cast_slice(&shape), "the body model's shape blend")?,
+            posedirs: storage(
+                gpu,
+                "posedirs",
+                bytemuck::cast_slice(&posedirs),
+                "the body model's correctives",
+            )?,
+            skin_rows: storage(gpu, "skin rows", bytemuck::cast_slice(&rows), "the skinning weights")?,
+            skin_weight: storage(
+                gpu,
+                "skin weights",
+                bytemuck::cast_slice(&weights),
+                "the skinning weights",
+            )?,
+            pose: pipeline("pose"),
+            records: pipeline("records"),
+            accumulate: pipeline("accumulate"),
+        };
+        scope.pop()?;
+        Ok(out)
+    }
+
+    /// The adapter these kernels run on.
+    pub fn adapter(&self) -> &str {
+        &self.gpu.adapter
+    }
+
+    /// Floats of one body's parameters on the device (see the shader's `body_stride`).
+    fn body_stride(&self) -> usize {
+        self.model.num_betas + NUM_POSE_FEATURES + NUM_JOINTS * 12 + 4
+    }
+
+    fn sums_per_body(&self) -> usize {
+        SUMS_BEFORE_BETAS
+            + self.model.num_betas
+            + if self.model.posedirs.is_some() { NUM_POSE_FEATURES } else { 0 }
+    }
+
+    /// Bodies per dispatch: as many as the largest per-body buffer lets one binding hold.
+    fn batch(&self, count: usize) -> usize {
+        let largest = (count * RECORD).max(self.body_stride()).max(self.sums_per_body()) * 4;
+        let by_memory = (self.gpu.limits.max_storage_buffer_binding_size / largest.max(1) as u64) as usize;
+        let by_grid = self.gpu.limits.max_compute_workgroups_per_dimension as usize;
+        by_memory.min(by_grid).clamp(1, 4096)
+    }
+
+    /// Poses every body (as [`BodyModel::forward_together`], in f32 on the device).
+    pub fn forward(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+    ) -> Result<Vec<PosedBody>, GpuError> {
+        let kins = self.kinematics(params);
+        let count = vertices.count(self.model);
+        let mut out: Vec<PosedBody> = params
+            .iter()
+            .zip(&kins)
+            .map(|(p, kin)| PosedBody {
+                vertices: Vec::with_capacity(count),
+                joints: kin.global_t.iter().map(|&t| t * p.scale + p.transl).collect(),
+            })
+            .collect();
+        if count == 0 || params.is_empty() {
+            return Ok(out);
+        }
+        let subset = self.subset(vertices, count)?;
+        let batch = self.batch(count);
+        for (start, bodies) in (0..params.len()).step_by(batch).map(|s| (s, s..(s + batch).min(params.len())))
+        {
+            let n = bodies.len();
+            let scope = ErrorScope::push(self.gpu);
+            let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
+            let sizes = self.sizes(count, n);
+            let posed = output(self.gpu, "posed", (n * count * 3 * 4) as u64, "the posed vertices")?;
+            let group = self.bind(
+                &self.pose,
+                &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
+                &[(5, &self.skin_weight), (6, &body), (7, &posed)],
+            );
+            let values =
+                self.run(&self.pose, &group, (count.div_ceil(WORKGROUP as usize) as u32, n as u32), &posed)?;
+            scope.pop()?;
+            for (k, o) in out[start..start + n].iter_mut().enumerate() {
+                let at = k * count * 3;
+                o.vertices.extend(
+                    values[at..at + count * 3]
+                        .chunks_exact(3)
+                        .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)),
+                );
+            }
+        }
+        Ok(out)
+    }
+
+    /// dL/d(parameters) of every body from dL/dṼ and dL/d(posed joints) (as
+    /// [`BodyModel::backward_together`]; the vertex sums in f32 on the device).
+    pub fn backward(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        d_vertices: &[&[DVec3]],
+        d_joints: &[&[DVec3]],
+    ) -> Result<Vec<BodyGradient>, GpuError> {
+        assert_eq!(params.len(), d_vertices.len());
+        assert_eq!(params.len(), d_joints.len());
+        let kins = self.kinematics(params);
+        let count = vertices.count(self.model);
+        for (dv, dj) in d_vertices.iter().zip(d_joints) {
+            assert_eq!(dv.len(), count, "one gradient per produced vertex");
+            assert!(dj.is_empty() || dj.len() == NUM_JOINTS, "joint gradients: none or 24");
+        }
+        let correctives = self.model.posedirs.is_some();
+        let mut sums: Vec<Accumulators> =
+            params.iter().map(|_| Accumulators::new(self.model.num_betas, correctives)).collect();
+        if count > 0 && !params.is_empty() {
+            let subset = self.subset(vertices, count)?;
+            let batch = self.batch(count);
+            for start in (0..params.len()).step_by(batch) {
+                let bodies = start..(start + batch).min(params.len());
+                let n = bodies.len();
+                let scope = ErrorScope::push(self.gpu);
+                let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
+                let sizes = self.sizes(count, n);
+                let gradient: Vec<f32> = d_vertices[bodies.clone()]
+                    .iter()
+                    .flat_map(|dv| dv.iter().flat_map(|d| [d.x as f32, d.y as f32, d.z as f32]))
+                    .collect();
+                let gradient =
+                    storage(self.gpu, "dL/dV", bytemuck::cast_slice(&gradient), "the vertex gradients")?;
+                let records =
+                    output(self.gpu, "records", (n * count * RECORD * 4) as u64, "the backward records")?;
+                let per_body = self.sums_per_body();
+                let totals = output(self.gpu, "sums", (n * per_body * 4) as u64, "the backward sums")?;
+                let record_group = self.bind(
+                    &self.records,
+                    &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
+                    &[(5, &self.skin_weight), (6, &body), (8, &gradient), (9, &records)],
+                );
+                let sum_group = self.bind(
+                    &self.accumulate,
+                    &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
+                    &[(5, &self.skin_weight), (10, &records), (11, &totals)],
+                );
+                let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+                {
+                    let mut pass = encoder.begin_compute_pass(&Default::default());
+                    pass.set_pipeline(&self.records);
+                    pass.set_bind_group(0, &record_group, &[]);
+                    pass.dispatch_workgroups(count.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
+                    pass.set_pipeline(&self.accumulate);
+                    pass.set_bind_group(0, &sum_group, &[]);
+                    pass.dispatch_workgroups(per_body as u32, n as u32, 1);
+                }
+                let values = self.read(encoder, &totals)?;
+                scope.pop()?;
+                for (k, acc) in sums[bodies].iter_mut().enumerate() {
+                    unpack_sums(&values[k * per_body..(k + 1) * per_body], acc);
+                }
+            }
+        }
+        Ok(params
+            .iter()
+            .zip(kins)
+            .zip(sums)
+            .zip(d_joints)
+            .map(|(((p, kin), acc), dj)| self.model.backward_kinematics(p, &kin, acc, dj))
+            .collect())
+    }
+
+    fn kinematics(&self, params: &[BodyParams<'_>]) -> Vec<Kinematics> {
+        params
+            .iter()
+            .map(|p| {
+                self.model.check(p);
+                self.model.kinematics(p)
+            })
+            .collect()
+    }
+
+    fn subset(&self, vertices: Vertices<'_>, count: usize) -> Result<wgpu::Buffer, GpuError> {
+        let ids: Vec<u32> = (0..count).map(|i| vertices.id(i) as u32).collect();
+        storage(self.gpu, "subset", bytemuck::cast_slice(&ids), "the posed vertex ids")
+    }
+
+    fn sizes(&self, count: usize, bodies: usize) -> wgpu::Buffer {
+        let sizes: [u32; 8] = [
+            count as u32,
+            bodies as u32,
+            self.model.num_betas as u32,
+            u32::from(self.model.posedirs.is_some()),
+            self.model.num_vertices() as u32,
+            0,
+            0,
+            0,
+        ];
+        self.gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("sizes"),
+            contents: bytemuck::cast_slice(&sizes),
+            usage: wgpu::BufferUsages::UNIFORM,
+        })
+    }
+
+    /// Each body's β (padded with zeros), pose features, joint transforms A_k and placement.
+    fn bodies(&self, params: &[BodyParams<'_>], kins: &[Kinematics]) -> Result<wgpu::Buffer, GpuError> {
+        let b = self.model.num_betas;
+        let mut data = Vec::with_capacity(params.len() * self.body_stride());
+        for (p, kin) in params.iter().zip(kins) {
+            data.extend((0..b).map(|k| p.betas.get(k).copied().unwrap_or(0.0) as f32));
+            match &kin.pose_feature {
+                Some(f) => data.extend(f32s(f.iter().copied())),
+                None => data.extend([0.0f32; NUM_POSE_FEATURES]),
+            }
+            for (r, t) in kin.global_r.iter().zip(&kin.skin_t) {
+                data.extend(f32s(r.to_cols_array()));
+                data.extend([t.x as f32, t.y as f32, t.z as f32]);
+            }
+            data.extend([p.scale as f32, p.transl.x as f32, p.transl.y as f32, p.transl.z as f32]);
+        }
+        storage(self.gpu, "bodies", bytemuck::cast_slice(&data), "the bodies' parameters")
+    }
+
+    fn bind(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        first: &[(u32, &wgpu::Buffer)],
+        rest: &[(u32, &wgpu::Buffer)],
+    ) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry<'_>> = first
+            .iter()
+            .chain(rest)
+            .map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() })
+            .collect();
+        self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        })
+    }
+
+    /// One dispatch of `pipeline` over (x, y) workgroups, then `result` read back.
+    fn run(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        group: &wgpu::BindGroup,
+        (x, y): (u32, u32),
+        result: &wgpu::Buffer,
+    ) -> Result<Vec<f32>, GpuError> {
+        let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, group, &[]);
+            pass.dispatch_workgroups(x, y, 1);
+        }
+        self.read(encoder, result)
+    }
+
+    /// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it.
+    fn read(&self, mut encoder: wgpu::CommandEncoder, result: &wgpu::Buffer) -> Result<Vec<f32>, GpuError> {
+        let size = result.size();
+        let staging = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        encoder.copy_buffer_to_buffer(result, 0, &staging, 0, size);
+        self.gpu.queue.submit([encoder.finish()]);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.gpu.wait()?;
+        receiver
+            .recv()
+            .map_err(|e| GpuError::Readback(e.to_string()))?
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let values = {
+            let view = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
+            bytemuck::pod_collect_to_vec::<u8, f32>(&view)
+        };
+        staging.unmap();
+        Ok(values)
+    }
+}
+
+/// One body's sums read back, in the shader's order, into the CPU's accumulators.
+fn unpack_sums(values: &[f32], acc: &mut Accumulators) {
+    let at = |i: usize| values[i] as f64;
+    acc.scale = at(0);
+    acc.transl = DVec3::new(at(1), at(2), at(3));
+    for k in 0..NUM_JOINTS {
+        // Stored [row][column]; glam's matrices are built from columns.
+        let m = |row: usize, column: usize| at(4 + 9 * k + 3 * row + column);
+        acc.skin_r[k] = DMat3::from_cols(
+            DVec3::new(m(0, 0), m(1, 0), m(2, 0)),
+            DVec3::new(m(0, 1), m(1, 1), m(2, 1)),
+            DVec3::new(m(0, 2), m(1, 2), m(2, 2)),
+        );
+        let t = 4 + 9 * NUM_JOINTS + 3 * k;
+        acc.skin_t[k] = DVec3::new(at(t), at(t + 1), at(t + 2));
+    }
+    let b = acc.betas.len();
+    for (k, d) in acc.betas.iter_mut().enumerate() {
+        *d = at(SUMS_BEFORE_BETAS + k);
+    }
+    if let Some(feature) = acc.feature.as_mut() {
+        for (m, d) in feature.iter_mut().enumerate() {
+            *d = at(SUMS_BEFORE_BETAS + b + m);
+        }
+    }
+}
+
+/// A read-only storage buffer holding `contents`.
+fn storage(gpu: &Gpu, label: &str, contents: &[u8], what: &'static str) -> Result<wgpu::Buffer, GpuError> {
+    check_size(gpu, contents.len() as u64, what)?;
+    Ok(gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage: wgpu::BufferUsages::STORAGE,
+    }))
+}
+
+/// A storage buffer the kernels write and the CPU reads back.
+fn output(gpu: &Gpu, label: &str, size: u64, what: &'static str) -> Result<wgpu::Buffer, GpuError> {
+    check_size(gpu, size, what)?;
+    Ok(gpu.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    }))
+}
+
+fn check_size(gpu: &Gpu, size: u64, what: &'static str) -> Result<(), GpuError> {
+    let allowed = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
+    if size > allowed {
+        return Err(GpuError::TooLarge { what, needed: size, allowed });
+    }
+    Ok(())
+}
+
+/// Captures the device's out-of-memory and validation errors of a stretch of work, so that they
+/// come back as errors instead of wgpu's default panic.
+struct ErrorScope<'g> {
+    gpu: &'g Gpu,
+    memory: wgpu::ErrorScopeGuard,
+    validation: wgpu::ErrorScopeGuard,
+}
+
+impl<'g> ErrorScope<'g> {
+    fn push(gpu: &'g Gpu) -> Self {
+        let memory = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        Self { gpu, memory, validation }
+    }
+
+    fn pop(self) -> Result<(), GpuError> {
+        let _ = self.gpu;
+        let validation = pollster::block_on(self.validation.pop());
+        let memory = pollster::block_on(self.memory.pop());
+        match memory.or(validation) {
+            Some(e) => Err(GpuError::Lost(e.to_string().lines().next().unwrap_or("").to_string())),
+            None => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,213 @@
+//! Every GPU kernel against its CPU twin, on whatever adapter `--device gpu` would take (Mesa's
+//! lavapipe in CI, which `scripts/setup.sh` installs), and the WGSL validated by naga without a
+//! device.
+//!
+//! The GPU computes the per-vertex work in f32, so values are compared within 1e-4 of the CPU's
+//! (relative to each array's largest magnitude), the tolerance.
+
+use std::path::Path;
+
+use glam::DVec3;
+use mocap::body::synthetic::{synthetic_smpl, uniform};
+use mocap::body::{BodyGradient, BodyModel, BodyParams, Vertices};
+use mocap::gpu::{DeviceChoice, Gpu, SKINNING_SHADER, Skinning};
+
+const TOLERANCE: f64 = 1e-4;
+
+fn gpu() -> Gpu {
+    Gpu::open(DeviceChoice::Gpu)
+        .expect("a GPU adapter (setup.sh installs lavapipe)")
+        .expect("--device gpu always opens an adapter or fails")
+}
+
+fn open_body() -> BodyModel {
+    BodyModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/body/open-body.npz")).unwrap()
+}
+
+fn signed(stream: u64, n: u64) -> f64 {
+    2.0 * uniform(stream, n) - 1.0
+}
+
+/// Bodies in varied poses; consecutive pairs share a β as a person's frames do.
+struct Bodies {
+    betas: Vec<Vec<f64>>,
+    poses: Vec<Vec<f64>>,
+    scales: Vec<f64>,
+    transl: Vec<DVec3>,
+}
+
+impl Bodies {
+    fn new(model: &BodyModel, count: usize, seed: u64) -> Self {
+        let b = 10.min(model.num_betas());
+        Self {
+            betas: (0..count)
+                .map(|i| (0..b).map(|k| 1.5 * signed(seed, (i / 2 * 16 + k) as u64)).collect())
+                .collect(),
+            poses: (0..count)
+                .map(|i| (0..72).map(|k| 0.6 * signed(seed + 1, (i * 72 + k) as u64)).collect())
+                .collect(),
+            scales: (0..count).map(|i| 0.8 + 0.3 * uniform(seed + 2, i as u64)).collect(),
+            transl: (0..count)
+                .map(|i| {
+                    DVec3::new(signed(seed + 3, 3 * i as u64), 1.0, 4.0 + 3.0 * uniform(seed + 3, i as u64))
+                })
+                .collect(),
+        }
+    }
+
+    fn params(&self) -> Vec<BodyParams<'_>> {
+        (0..self.poses.len())
+            .map(|i| BodyParams {
+                betas: &self.betas[i],
+                pose: &self.poses[i],
+                scale: self.scales[i],
+                transl: self.transl[i],
+            })
+            .collect()
+    }
+}
+
+/// max |a − b| over max |b|, over every component.
+fn relative(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
+    let (mut diff, mut size) = (0.0f64, 0.0f64);
+    for (x, y) in a.into_iter().zip(b) {
+        diff = diff.max((x - y).abs());
+        size = size.max(y.abs());
+    }
+    diff / size.max(1e-30)
+}
+
+fn components(v: &[DVec3]) -> impl Iterator<Item = f64> + '_ {
+    v.iter().flat_map(|p| p.to_array())
+}
+
+fn check_forward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
+    let gpu = gpu();
+    let skinning = Skinning::new(&gpu, model).unwrap();
+    let set = Bodies::new(model, bodies, 7);
+    let params = set.params();
+    let cpu = model.forward_together(&params, vertices);
+    let on_gpu = skinning.forward(&params, vertices).unwrap();
+    assert_eq!(cpu.len(), on_gpu.len());
+    for ((c, g), p) in cpu.iter().zip(&on_gpu).zip(&params) {
+        assert_eq!(c.vertices.len(), g.vertices.len());
+        assert_eq!(c.joints, g.joints, "the joints come from the same CPU kinematics");
+        // Relative to the body's own extent, not to its distance from the camera.
+        let around = |v: &[DVec3]| v.iter().map(|&x| x - p.transl).collect::<Vec<_>>();
+        let error = relative(components(&around(&g.vertices)), components(&around(&c.vertices)));
+        assert!(error < TOLERANCE, "{}: vertices differ by {error:e} of the body's size", gpu.adapter);
+        eprintln!("forward: {error:.1e} of the body's size");
+    }
+    // Not trivially equal: the bodies differ from each other.
+    assert!(relative(components(&cpu[0].vertices), components(&cpu[2].vertices)) > 0.01);
+}
+
+#[test]
+fn skinning_forward_matches_the_cpu_on_the_open_body_subset() {
+    let model = open_body();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(7).collect();
+    check_forward(&model, Vertices::Subset(&ids), 6);
+}
+
+#[test]
+fn skinning_forward_matches_the_cpu_with_pose_correctives_on_every_vertex() {
+    let model = synthetic_smpl();
+    assert!(model.has_pose_correctives());
+    check_forward(&model, Vertices::All, 3);
+}
+
+fn gradient_components(g: &BodyGradient) -> Vec<f64> {
+    let mut out = g.betas.clone();
+    out.extend(&g.pose);
+    out.push(g.scale);
+    out.extend(g.transl.to_array());
+    out
+}
+
+fn check_backward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
+    let gpu = gpu();
+    let skinning = Skinning::new(&gpu, model).unwrap();
+    let set = Bodies::new(model, bodies, 11);
+    let params = set.params();
+    let count = match vertices {
+        Vertices::All => model.num_vertices(),
+        Vertices::Subset(ids) => ids.len(),
+        Vertices::None => 0,
+    };
+    let d_vertices: Vec<Vec<DVec3>> = (0..bodies)
+        .map(|n| {
+            (0..count)
+                .map(|i| {
+                    let at = (n * count + i) as u64 * 3;
+                    DVec3::new(signed(21, at), signed(21, at + 1), signed(21, at + 2))
+                })
+                .collect()
+        })
+        .collect();
+    // Joint gradients on some bodies only, as the fit gives them.
+    let d_joints: Vec<Vec<DVec3>> = (0..bodies)
+        .map(|n| {
+            if n % 2 == 0 {
+                (0..24).map(|j| DVec3::splat(signed(22, (n * 24 + j) as u64))).collect()
+            } else {
+                vec![]
+            }
+        })
+        .collect();
+    let dv: Vec<&[DVec3]> = d_vertices.iter().map(Vec::as_slice).collect();
+    let dj: Vec<&[DVec3]> = d_joints.iter().map(Vec::as_slice).collect();
+    let cpu = model.backward_together(&params, vertices, &dv, &dj);
+    let on_gpu = skinning.backward(&params, vertices, &dv, &dj).unwrap();
+    for (n, (c, g)) in cpu.iter().zip(&on_gpu).enumerate() {
+        let (c, g) = (gradient_components(c), gradient_components(g));
+        let error = relative(g.iter().copied(), c.iter().copied());
+        assert!(error < TOLERANCE, "{}: body {n}'s gradient differs by {error:e} of its size", gpu.adapter);
+        // Per part too, so a small part (β) is not hidden behind a large one (θ).
+        let b = model.num_betas();
+        let beta_error = relative(g[..b].iter().copied(), c[..b].iter().copied());
+        assert!(beta_error < 10.0 * TOLERANCE, "body {n}: dL/dβ differs by {beta_error:e}");
+        eprintln!("backward: {error:.1e} of the gradient's size, dL/dβ {beta_error:.1e}");
+    }
+}
+
+#[test]
+fn skinning_backward_matches_the_cpu_on_the_open_body_subset() {
+    let model = open_body();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(5).collect();
+    check_backward(&model, Vertices::Subset(&ids), 5);
+}
+
+#[test]
+fn skinning_backward_matches_the_cpu_with_pose_correctives() {
+    let model = synthetic_smpl();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(3).collect();
+    check_backward(&model, Vertices::Subset(&ids), 3);
+}
+
+#[test]
+fn skinning_runs_the_same_bits_twice() {
+    let model = open_body();
+    let gpu = gpu();
+    let skinning = Skinning::new(&gpu, &model).unwrap();
+    let set = Bodies::new(&model, 4, 3);
+    let params = set.params();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(4).collect();
+    let vertices = Vertices::Subset(&ids);
+    let dv: Vec<Vec<DVec3>> =
+        (0..4).map(|n| vec![DVec3::new(0.3, -0.2, 0.1 * n as f64); ids.len()]).collect();
+    let dv: Vec<&[DVec3]> = dv.iter().map(Vec::as_slice).collect();
+    let dj: Vec<&[DVec3]> = vec![&[]; 4];
+    let first = skinning.backward(&params, vertices, &dv, &dj).unwrap();
+    let second = skinning.backward(&params, vertices, &dv, &dj).unwrap();
+    assert_eq!(first, second, "the sums are reduced in a fixed order");
+}
+
+#[test]
+fn the_wgsl_kernels_validate_with_naga() {
+    let module = naga::front::wgsl::parse_str(SKINNING_SHADER).expect("skinning.wgsl parses");
+    let mut validator =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
+    validator.validate(&module).expect("skinning.wgsl validates");
+    let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(entries, ["pose", "records", "accumulate"]);
+}
