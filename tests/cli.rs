@@ -293,6 +293,51 @@ fn bench_speed_times_every_part_of_the_fit() {
 }
 
 #[test]
+fn the_fit_runs_on_the_device_asked_for_and_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let run = mocap(&["synth", "--out", scene.to_str().unwrap(), "--frames", "6"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let obs = scene.join("obs");
+    let fit = |device: &str, no_driver: bool| {
+        let out = dir.path().join(format!("fit-{device}-{no_driver}"));
+        let mut command = Command::new(env!("CARGO_BIN_EXE_mocap"));
+        command.args(["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iterations", "3"]);
+        command.args(["--device", device]);
+        if no_driver {
+            // A machine without any Vulkan driver.
+            command.env("VK_ICD_FILENAMES", dir.path().join("no-driver.json"));
+        }
+        (command.output().unwrap(), out)
+    };
+    let device_of = |out: &std::path::Path| {
+        let result = mocap::export::CaptureResult::read(&out.join("result.json")).unwrap();
+        result.provenance["device"].as_str().unwrap().to_string()
+    };
+    // gpu: the adapter there is (lavapipe in CI), printed and recorded.
+    let (run, out) = fit("gpu", false);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let device = device_of(&out);
+    assert_ne!(device, "cpu");
+    assert!(stderr(&run).contains(&format!("on GPU {device}")), "{}", stderr(&run));
+    // cpu, and auto on a machine whose only adapter is software (or none): the CPU.
+    let (run, out) = fit("cpu", false);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(device_of(&out), "cpu");
+    assert!(!stderr(&run).contains("on GPU"), "{}", stderr(&run));
+    let (run, out) = fit("auto", true);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(device_of(&out), "cpu");
+    // gpu without any adapter: one clear line, nothing written.
+    let (run, out) = fit("gpu", true);
+    assert_fails(&run, 1, "--device gpu: no GPU adapter found");
+    assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none(), "{}", out.display());
+    let (run, _) = fit("tpu", false);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(stderr(&run).contains("invalid value 'tpu' for '--device"), "{}", stderr(&run));
+}
+
+#[test]
 fn a_video_with_nobody_in_it_runs_the_default_models_and_says_so() {
     // No --models: the built-in manifest. The square clip has no people: a capture of nobody, an
     // empty but valid result and a plain message, not a failure deep in the fit.

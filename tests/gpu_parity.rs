@@ -2,17 +2,32 @@
 //! lavapipe in CI, which `scripts/setup.sh` installs), and the WGSL validated by naga without a
 //! device.
 //!
-//! The GPU computes the per-vertex work in f32, so values are compared within 1e-4 of the CPU's
-//! (relative to each array's largest magnitude), the tolerance.
+//! The kernels run in f64 where the adapter has it (lavapipe does) and in f32 elsewhere; both are
+//! checked. Values are compared relative to each array's largest magnitude: within 1e-4 in f32
+//! (the tolerance), within 1e-12 in f64.
 
 use std::path::Path;
 
 use glam::DVec3;
+use mocap::associate::{AssociateConfig, associate};
 use mocap::body::synthetic::{synthetic_smpl, uniform};
 use mocap::body::{BodyGradient, BodyModel, BodyParams, Vertices};
-use mocap::gpu::{DeviceChoice, Gpu, SKINNING_SHADER, Skinning};
+use mocap::fit::{FitConfig, Method, fit};
+use mocap::gpu::{DeviceChoice, Gpu, Precision, SKINNING_SHADER, Skinning};
+use mocap::observe::read_cache;
+use mocap::synth::{SynthConfig, synthesize};
 
-const TOLERANCE: f64 = 1e-4;
+fn tolerance(precision: Precision) -> f64 {
+    match precision {
+        Precision::F32 => 1e-4,
+        Precision::F64 => 1e-12,
+    }
+}
+
+/// The precisions this adapter runs.
+fn precisions(gpu: &Gpu) -> Vec<Precision> {
+    if gpu.f64 { vec![Precision::F32, Precision::F64] } else { vec![Precision::F32] }
+}
 
 fn gpu() -> Gpu {
     Gpu::open(DeviceChoice::Gpu)
@@ -83,7 +98,19 @@ fn components(v: &[DVec3]) -> impl Iterator<Item = f64> + '_ {
 
 fn check_forward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
     let gpu = gpu();
-    let skinning = Skinning::new(&gpu, model).unwrap();
+    for precision in precisions(&gpu) {
+        check_forward_in(&gpu, precision, model, vertices, bodies);
+    }
+}
+
+fn check_forward_in(
+    gpu: &Gpu,
+    precision: Precision,
+    model: &BodyModel,
+    vertices: Vertices<'_>,
+    bodies: usize,
+) {
+    let skinning = Skinning::with_precision(gpu, model, precision).unwrap();
     let set = Bodies::new(model, bodies, 7);
     let params = set.params();
     let cpu = model.forward_together(&params, vertices);
@@ -95,8 +122,12 @@ fn check_forward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
         // Relative to the body's own extent, not to its distance from the camera.
         let around = |v: &[DVec3]| v.iter().map(|&x| x - p.transl).collect::<Vec<_>>();
         let error = relative(components(&around(&g.vertices)), components(&around(&c.vertices)));
-        assert!(error < TOLERANCE, "{}: vertices differ by {error:e} of the body's size", gpu.adapter);
-        eprintln!("forward: {error:.1e} of the body's size");
+        assert!(
+            error < tolerance(precision),
+            "{} {precision:?}: vertices differ by {error:e} of the body's size",
+            gpu.adapter
+        );
+        eprintln!("forward {precision:?}: {error:.1e} of the body's size");
     }
     // Not trivially equal: the bodies differ from each other.
     assert!(relative(components(&cpu[0].vertices), components(&cpu[2].vertices)) > 0.01);
@@ -126,7 +157,19 @@ fn gradient_components(g: &BodyGradient) -> Vec<f64> {
 
 fn check_backward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
     let gpu = gpu();
-    let skinning = Skinning::new(&gpu, model).unwrap();
+    for precision in precisions(&gpu) {
+        check_backward_in(&gpu, precision, model, vertices, bodies);
+    }
+}
+
+fn check_backward_in(
+    gpu: &Gpu,
+    precision: Precision,
+    model: &BodyModel,
+    vertices: Vertices<'_>,
+    bodies: usize,
+) {
+    let skinning = Skinning::with_precision(gpu, model, precision).unwrap();
     let set = Bodies::new(model, bodies, 11);
     let params = set.params();
     let count = match vertices {
@@ -161,12 +204,16 @@ fn check_backward(model: &BodyModel, vertices: Vertices<'_>, bodies: usize) {
     for (n, (c, g)) in cpu.iter().zip(&on_gpu).enumerate() {
         let (c, g) = (gradient_components(c), gradient_components(g));
         let error = relative(g.iter().copied(), c.iter().copied());
-        assert!(error < TOLERANCE, "{}: body {n}'s gradient differs by {error:e} of its size", gpu.adapter);
+        assert!(
+            error < tolerance(precision),
+            "{} {precision:?}: body {n}'s gradient differs by {error:e} of its size",
+            gpu.adapter
+        );
         // Per part too, so a small part (β) is not hidden behind a large one (θ).
         let b = model.num_betas();
         let beta_error = relative(g[..b].iter().copied(), c[..b].iter().copied());
-        assert!(beta_error < 10.0 * TOLERANCE, "body {n}: dL/dβ differs by {beta_error:e}");
-        eprintln!("backward: {error:.1e} of the gradient's size, dL/dβ {beta_error:.1e}");
+        assert!(beta_error < 10.0 * tolerance(precision), "body {n}: dL/dβ differs by {beta_error:e}");
+        eprintln!("backward {precision:?}: {error:.1e} of the gradient's size, dL/dβ {beta_error:.1e}");
     }
 }
 
@@ -203,11 +250,84 @@ fn skinning_runs_the_same_bits_twice() {
 }
 
 #[test]
-fn the_wgsl_kernels_validate_with_naga() {
-    let module = naga::front::wgsl::parse_str(SKINNING_SHADER).expect("skinning.wgsl parses");
+fn the_wgsl_kernels_validate_with_naga_in_both_precisions() {
+    for (precision, capabilities) in [
+        (Precision::F32, naga::valid::Capabilities::empty()),
+        (Precision::F64, naga::valid::Capabilities::FLOAT64),
+    ] {
+        let source = precision.shader();
+        assert_eq!(source == SKINNING_SHADER, precision == Precision::F32);
+        let module = naga::front::wgsl::parse_str(&source).expect("skinning.wgsl parses");
+        let mut validator = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities);
+        validator.validate(&module).unwrap_or_else(|e| panic!("skinning.wgsl in {precision:?}: {e:?}"));
+        let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(entries, ["pose", "records", "partials", "reduce"]);
+    }
+    // f64 needs the capability: the f32 validator must refuse the f64 source.
+    let module = naga::front::wgsl::parse_str(&Precision::F64.shader()).unwrap();
     let mut validator =
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
-    validator.validate(&module).expect("skinning.wgsl validates");
-    let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
-    assert_eq!(entries, ["pose", "records", "accumulate"]);
+    assert!(validator.validate(&module).is_err());
+}
+
+#[test]
+fn the_skinning_computes_in_f64_where_the_adapter_has_it() {
+    let gpu = gpu();
+    // CI's adapter is lavapipe, which has f64: the fit's parity below depends on it.
+    if gpu.software {
+        assert!(gpu.f64, "{} has no f64", gpu.adapter);
+    }
+    let model = open_body();
+    let expected = if gpu.f64 { Precision::F64 } else { Precision::F32 };
+    assert_eq!(Skinning::new(&gpu, &model).unwrap().precision(), expected);
+}
+
+/// A synthetic scene fitted on the CPU and with `--device gpu`, 20 iterations each: the joints of
+/// every person-frame within 1 mm of each other (the parity), and the device recorded.
+fn check_fit(synth: SynthConfig) {
+    let model = open_body();
+    let dir = tempfile::tempdir().unwrap();
+    synthesize(dir.path(), &synth, &model).unwrap();
+    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    let tracks = associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
+    let fitted = |device| {
+        let mut config = FitConfig { method: Method::Full, device, ..FitConfig::default() };
+        config.optimize.iterations = 20;
+        fit(&obs, &tracks, &model, &config).unwrap().result
+    };
+    let (cpu, on_gpu) = (fitted(DeviceChoice::Cpu), fitted(DeviceChoice::Gpu));
+    assert_eq!(cpu.provenance["device"], "cpu");
+    let adapter = on_gpu.provenance["device"].as_str().unwrap().to_string();
+    assert_ne!(adapter, "cpu");
+    assert_eq!(cpu.people.len(), on_gpu.people.len());
+    let mut worst = 0.0f64;
+    let mut moved = 0.0f64;
+    for (c, g) in cpu.people.iter().zip(&on_gpu.people) {
+        assert_eq!(c.frames, g.frames);
+        for (fc, fg) in c.joints.iter().zip(&g.joints) {
+            for (jc, jg) in fc.iter().zip(fg) {
+                let d = DVec3::from_array(*jc) - DVec3::from_array(*jg);
+                worst = worst.max(d.length());
+            }
+        }
+        // The fit moved the bodies: parity of two untouched starts would prove nothing.
+        moved = moved.max((c.scale - 1.0).abs());
+    }
+    eprintln!("{} ({}): joints within {:.4} mm of the CPU's", synth.scene, adapter, worst * 1000.0);
+    assert!(worst < 1e-3, "{adapter}: a joint {:.2} mm from the CPU's", worst * 1000.0);
+    assert!(moved > 1e-3, "the fit changed nobody's scale");
+}
+
+#[test]
+fn a_twenty_iteration_fit_on_the_gpu_matches_the_cpu_within_a_millimetre() {
+    // Five people of all sizes with depth and masks (every term), and a family without depth
+    // (the floor from the people): crowd seed 1 is the scene where f32 skinning missed by 6 mm.
+    check_fit(SynthConfig { scene: "crowd".into(), frames: 16, seed: 1, ..SynthConfig::default() });
+    check_fit(SynthConfig {
+        scene: "family".into(),
+        frames: 16,
+        seed: 2,
+        no_depth: true,
+        ..SynthConfig::default()
+    });
 }

@@ -157,6 +157,8 @@ pub struct RunArgs {
     /// it sets the scene's scale instead of the adults' average stature).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
+    #[command(flatten)]
+    pub device: FitDeviceArg,
 }
 
 #[derive(Debug, Args)]
@@ -264,6 +266,31 @@ pub enum DeviceArg {
     Gpu,
 }
 
+#[derive(Debug, Args)]
+pub struct FitDeviceArg {
+    /// Where the fit's optimisation runs: auto (a real GPU when there is one, else the CPU), cpu,
+    /// or gpu (the best adapter, a software one such as lavapipe when there is nothing else).
+    #[arg(long = "device", value_enum, default_value = "auto")]
+    pub fit_device: FitDevice,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FitDevice {
+    Auto,
+    Cpu,
+    Gpu,
+}
+
+impl From<FitDevice> for mocap::gpu::DeviceChoice {
+    fn from(arg: FitDevice) -> Self {
+        match arg {
+            FitDevice::Auto => Self::Auto,
+            FitDevice::Cpu => Self::Cpu,
+            FitDevice::Gpu => Self::Gpu,
+        }
+    }
+}
+
 impl RuntimeArgs {
     pub fn options(&self) -> mocap::perceive::RuntimeOptions {
         mocap::perceive::RuntimeOptions {
@@ -308,6 +335,8 @@ pub struct FitArgs {
     pub camera_height: Option<f64>,
     #[command(flatten)]
     pub body: BodyModelArg,
+    #[command(flatten)]
+    pub device: FitDeviceArg,
 }
 
 #[derive(Debug, Args)]
@@ -354,6 +383,8 @@ pub struct DemoArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 90)]
     pub frames: usize,
+    #[command(flatten)]
+    pub device: FitDeviceArg,
 }
 
 #[derive(Debug, Subcommand)]
@@ -401,6 +432,8 @@ pub struct BenchSpeedArgs {
     /// The scene without depth (the floor from the people, as without a depth model).
     #[arg(long)]
     pub no_depth: bool,
+    #[command(flatten)]
+    pub device: FitDeviceArg,
 }
 
 #[derive(Debug, Args)]
@@ -429,6 +462,8 @@ pub struct BenchFitArgs {
     /// (the same picture, the wrong metric scale): how each variant recovers from it.
     #[arg(long, default_value_t = 1.0)]
     pub start_scale: f64,
+    #[command(flatten)]
+    pub device: FitDeviceArg,
 }
 
 fn parse_threads(s: &str) -> Result<usize, String> {

@@ -89,6 +89,7 @@ pub enum Job {
         out: PathBuf,
         config: SynthConfig,
         body_model: PathBuf,
+        device: mocap::gpu::DeviceChoice,
     },
     BenchFit {
         out: PathBuf,
@@ -170,6 +171,7 @@ impl Config {
                     };
                     let mut fit = mocap::fit::FitConfig::default();
                     fit.optimize.camera_height_m = check_camera_height(cli.run.camera_height)?;
+                    fit.device = cli.run.device.fit_device.into();
                     Job::Capture {
                         video,
                         manifest,
@@ -229,6 +231,7 @@ impl Config {
                 }
                 config.optimize.iterations = check_iterations(args.iterations)?;
                 config.energy_log = args.log;
+                config.device = args.device.fit_device.into();
                 config.regressor_betas = args.regressor_betas.into();
                 config.optimize.camera_height_m = check_camera_height(args.camera_height)?;
                 for term in &args.disable {
@@ -270,7 +273,7 @@ impl Config {
                 config.validate().map_err(|e| UsageError(e.to_string()))?;
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 own_output(&args.out, &|name| synth_output(name) || name == "baseline" || name == "full")?;
-                Job::Demo { out: args.out, config, body_model }
+                Job::Demo { out: args.out, config, body_model, device: args.device.fit_device.into() }
             }
             Some(Command::Models { command: ModelsCommand::Check { manifest, runtime } }) => {
                 require_file(&manifest)?;
@@ -309,6 +312,7 @@ impl Config {
                     variants,
                     regressor_betas: args.regressor_betas.into(),
                     start_scale: args.start_scale,
+                    device: args.device.fit_device.into(),
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 // bench.json and a `<scene>-<seed>` directory per synthetic scene.
@@ -339,6 +343,7 @@ impl Config {
                     people: args.people,
                     iterations: check_iterations(args.iterations)?,
                     no_depth: args.no_depth,
+                    device: args.device.fit_device.into(),
                 };
                 SynthConfig { scene: config.scene.clone(), frames: config.frames, ..SynthConfig::default() }
                     .validate()

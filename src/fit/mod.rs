@@ -22,6 +22,7 @@ use thiserror::Error;
 use crate::associate::Tracks;
 use crate::body::{BodyError, BodyModel, BodyParams, JointSet, Vertices};
 use crate::export::{CaptureResult, FrameRange, PersonResult};
+use crate::gpu::{DeviceChoice, GpuError, Skinning};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -45,6 +46,8 @@ pub enum FitError {
     },
     #[error(transparent)]
     Body(#[from] BodyError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
     #[error(transparent)]
     Result(#[from] crate::export::ResultError),
     #[error(transparent)]
@@ -96,6 +99,8 @@ pub struct FitConfig {
     pub regressor_betas: RegressorBetas,
     /// Write every term's value per iteration to this CSV file (full method).
     pub energy_log: Option<std::path::PathBuf>,
+    /// Where the full method's optimisation runs (`--device`).
+    pub device: DeviceChoice,
 }
 
 impl Default for FitConfig {
@@ -105,6 +110,7 @@ impl Default for FitConfig {
             optimize: optimize::OptimizeConfig::default(),
             regressor_betas: RegressorBetas::Auto,
             energy_log: None,
+            device: DeviceChoice::default(),
         }
     }
 }
@@ -222,8 +228,23 @@ pub fn fit_with_progress(
                     "the cache has no masks: the full method runs without its depth and silhouette terms"
                 );
             }
-            let solution =
-                optimize::optimize(obs, tracks, &start, model, &k, use_betas, &config.optimize, progress)?;
+            let gpu = crate::gpu::shared(config.device)?;
+            let skinning = gpu.map(|g| Skinning::new(g, model)).transpose()?;
+            let device = skinning
+                .as_ref()
+                .map_or_else(|| "cpu".to_string(), |s| format!("{}, {}", s.adapter(), s.precision().name()));
+            result.provenance.insert("device".into(), serde_json::json!(device));
+            let solution = optimize::optimize(
+                obs,
+                tracks,
+                &start,
+                model,
+                &k,
+                use_betas,
+                &config.optimize,
+                skinning.as_ref(),
+                progress,
+            )?;
             result.timings.insert("iterations_s".into(), serde_json::json!(solution.seconds));
             for (name, value) in solution.times.named() {
                 result.timings.insert(name, serde_json::json!(value));

@@ -6,6 +6,7 @@
 
 use std::fmt;
 use std::str::FromStr;
+use std::sync::OnceLock;
 
 use super::error::GpuError;
 
@@ -53,6 +54,8 @@ pub struct Gpu {
     /// Whether the adapter is a software renderer.
     pub software: bool,
     pub limits: wgpu::Limits,
+    /// Whether the device computes in f64 (`SHADER_F64`), which the kernels then use.
+    pub f64: bool,
 }
 
 impl fmt::Debug for Gpu {
@@ -103,8 +106,10 @@ impl Gpu {
         // The adapter's own limits: the fit's buffers grow with the video, and the defaults
         // (128 MiB a binding) are far below what real GPUs allow.
         let limits = adapter.limits();
+        let f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
         let descriptor = wgpu::DeviceDescriptor {
             label: Some("mocap"),
+            required_features: if f64 { wgpu::Features::SHADER_F64 } else { wgpu::Features::empty() },
             required_limits: limits.clone(),
             ..Default::default()
         };
@@ -116,6 +121,7 @@ impl Gpu {
             adapter: describe(&info),
             software: info.device_type == wgpu::DeviceType::Cpu,
             limits,
+            f64,
         }))
     }
 
@@ -126,4 +132,21 @@ impl Gpu {
             .map(|_| ())
             .map_err(|e| GpuError::Lost(e.to_string()))
     }
+}
+
+/// The run's GPU for `choice`, opened on first use and kept for the process (one wgpu context
+/// per run, however many fits it makes: `bench fit` fits dozens of scenes). `None`: the CPU.
+pub fn shared(choice: DeviceChoice) -> Result<Option<&'static Gpu>, GpuError> {
+    static AUTO: OnceLock<Option<Gpu>> = OnceLock::new();
+    static ASKED: OnceLock<Option<Gpu>> = OnceLock::new();
+    let slot = match choice {
+        DeviceChoice::Cpu => return Ok(None),
+        DeviceChoice::Auto => &AUTO,
+        DeviceChoice::Gpu => &ASKED,
+    };
+    if let Some(gpu) = slot.get() {
+        return Ok(gpu.as_ref());
+    }
+    let opened = Gpu::open(choice)?;
+    Ok(slot.get_or_init(|| opened).as_ref())
 }

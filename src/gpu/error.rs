@@ -11,6 +11,8 @@ pub enum GpuError {
     Device { adapter: String, reason: String },
     #[error("GPU: {what} needs {needed} bytes in one buffer; the adapter allows {allowed}")]
     TooLarge { what: &'static str, needed: u64, allowed: u64 },
+    #[error("GPU adapter {adapter} does not compute in f64")]
+    NoF64 { adapter: String },
     #[error("GPU: the device stopped responding: {0}")]
     Lost(String),
     #[error("GPU: cannot read results back: {0}")]

@@ -6,7 +6,8 @@
 //! |----------------------------|-----------------------|--------------------------------------------|
 //! | skinning.wgsl `pose`       | [`Skinning::forward`] | `BodyModel::forward_together` (vertex loop) |
 //! | skinning.wgsl `records`    | [`Skinning::backward`]| `BodyModel::backward_together` (vertex loop)|
-//! | skinning.wgsl `accumulate` | [`Skinning::backward`]| the same loop's sums over vertices          |
+//! | skinning.wgsl `partials`   | [`Skinning::backward`]| the same loop's sums, per block of vertices |
+//! | skinning.wgsl `reduce`     | [`Skinning::backward`]| the same loop's sums, blocks added in order |
 //!
 //! What runs on the GPU today is the skinning of every posed body, forward and backward, for all
 //! of an iteration's person-frames in one batch; the kinematic chain, the terms, the rasteriser
@@ -17,6 +18,6 @@ mod device;
 mod error;
 mod skinning;
 
-pub use device::{DeviceChoice, Gpu};
+pub use device::{DeviceChoice, Gpu, shared};
 pub use error::GpuError;
-pub use skinning::{SHADER as SKINNING_SHADER, Skinning};
+pub use skinning::{Precision, SHADER as SKINNING_SHADER, Skinning};

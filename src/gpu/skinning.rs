@@ -1,10 +1,16 @@
 //! Linear blend skinning on the GPU (`shaders/skinning.wgsl`), the twin of
 //! [`BodyModel::forward_together`] and [`BodyModel::backward_together`].
 //!
-//! The split: the per-body kinematic chain (24 joints, cheap, and where f64 matters most) runs on
-//! the CPU exactly as in `body::lbs`; the per-vertex work (shape blend, correctives, skinning,
-//! and the vertex sums of the backward pass), which is nearly all of the time, runs on the GPU in
-//! f32 for every body at once. The model's arrays are uploaded once, when the skinning is made.
+//! The split: the per-body kinematic chain (24 joints, cheap) runs on the CPU exactly as in
+//! `body::lbs`; the per-vertex work (shape blend, correctives, skinning, and the vertex sums of
+//! the backward pass), which is nearly all of the time, runs on the GPU for every body at once.
+//! The model's arrays are uploaded once, when the skinning is made.
+//!
+//! Precision: f64 where the adapter has it (`SHADER_F64`: NVIDIA's and AMD's GPUs, lavapipe),
+//! else f32. It matters more than it seems: the silhouette's rim is a discrete choice of edges,
+//! so positions a fraction of a micrometre off (f32 at a body's size) flip an edge-on face now
+//! and then and move that person-frame by millimetres after a few iterations; in f64 the GPU's
+//! fit stays within float summation order of the CPU's.
 //!
 //! Bodies are sent in batches that fit the adapter's largest binding, so a whole video's
 //! person-frames need no more device memory than one batch.
@@ -19,50 +25,114 @@ use crate::body::{
     Vertices,
 };
 
-/// The WGSL source (validated by naga in the tests, compiled by the driver at start-up).
+/// The WGSL source (validated by naga in the tests, compiled by the driver at start-up), in f32.
 pub const SHADER: &str = include_str!("../../shaders/skinning.wgsl");
+
+/// The float type the kernels compute in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+impl Precision {
+    /// The shader in this precision (the source declares `alias real = f32;`).
+    pub fn shader(self) -> String {
+        match self {
+            Self::F32 => SHADER.to_string(),
+            Self::F64 => SHADER.replacen("alias real = f32;", "alias real = f64;", 1),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::F64 => "f64",
+        }
+    }
+
+    fn bytes(self) -> usize {
+        match self {
+            Self::F32 => 4,
+            Self::F64 => 8,
+        }
+    }
+
+    /// `values` as the device's floats.
+    fn encode(self, values: impl IntoIterator<Item = f64>) -> Vec<u8> {
+        match self {
+            Self::F32 => values.into_iter().flat_map(|v| (v as f32).to_ne_bytes()).collect(),
+            Self::F64 => values.into_iter().flat_map(f64::to_ne_bytes).collect(),
+        }
+    }
+
+    fn decode(self, bytes: &[u8]) -> Vec<f64> {
+        match self {
+            Self::F32 => {
+                bytes.chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]) as f64).collect()
+            }
+            Self::F64 => bytes
+                .chunks_exact(8)
+                .map(|b| f64::from_ne_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
+                .collect(),
+        }
+    }
+}
 
 /// Floats per (body, vertex) record of the backward pass (see the shader).
 const RECORD: usize = 13;
 /// The first sums of a body (s, Γ, A's rotations and translations), before its β.
 const SUMS_BEFORE_BETAS: usize = 4 + NUM_JOINTS * 9 + NUM_JOINTS * 3;
 const WORKGROUP: u32 = 64;
+/// Vertices per block of the backward sums (the shader's `BLOCK`).
+const BLOCK: usize = 64;
 
 /// The model on the device and the three kernels.
 pub struct Skinning<'g> {
     gpu: &'g Gpu,
     model: &'g BodyModel,
+    precision: Precision,
     shape: wgpu::Buffer,
     posedirs: wgpu::Buffer,
     skin_rows: wgpu::Buffer,
     skin_weight: wgpu::Buffer,
     pose: wgpu::ComputePipeline,
     records: wgpu::ComputePipeline,
-    accumulate: wgpu::ComputePipeline,
-}
-
-fn f32s(values: impl IntoIterator<Item = f64>) -> Vec<f32> {
-    values.into_iter().map(|v| v as f32).collect()
+    partials: wgpu::ComputePipeline,
+    reduce: wgpu::ComputePipeline,
 }
 
 impl<'g> Skinning<'g> {
-    /// Uploads `model` and compiles the kernels.
+    /// Uploads `model` and compiles the kernels, in f64 where the device has it.
     pub fn new(gpu: &'g Gpu, model: &'g BodyModel) -> Result<Self, GpuError> {
+        Self::with_precision(gpu, model, if gpu.f64 { Precision::F64 } else { Precision::F32 })
+    }
+
+    /// As [`Self::new`] in the precision asked for (the tests check both).
+    pub fn with_precision(
+        gpu: &'g Gpu,
+        model: &'g BodyModel,
+        precision: Precision,
+    ) -> Result<Self, GpuError> {
+        if precision == Precision::F64 && !gpu.f64 {
+            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
+        }
         let scope = ErrorScope::push(gpu);
         let b = model.num_betas;
-        let mut shape = Vec::with_capacity(model.num_vertices() * (3 + 3 * b));
-        for (v, t) in model.v_template.iter().enumerate() {
-            shape.extend([t.x as f32, t.y as f32, t.z as f32]);
-            shape.extend(f32s(model.shapedirs[v * 3 * b..(v + 1) * 3 * b].iter().copied()));
-        }
+        let shape = precision.encode(model.v_template.iter().enumerate().flat_map(|(v, t)| {
+            t.to_array().into_iter().chain(model.shapedirs[v * 3 * b..(v + 1) * 3 * b].iter().copied())
+        }));
         // A binding cannot be empty: without correctives the shader never reads this one value.
-        let posedirs = model.posedirs.as_ref().map_or_else(|| vec![0.0f32], |p| f32s(p.iter().copied()));
+        let posedirs = match &model.posedirs {
+            Some(p) => precision.encode(p.iter().copied()),
+            None => precision.encode([0.0]),
+        };
         let mut rows = model.skinning.offsets.clone();
         rows.extend(&model.skinning.index);
-        let weights = f32s(model.skinning.weight.iter().copied());
+        let weights = precision.encode(model.skinning.weight.iter().copied());
         let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("skinning.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(precision.shader().into()),
         });
         let pipeline = |entry: &str| {
             gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -77,23 +147,15 @@ impl<'g> Skinning<'g> {
         let out = Self {
             gpu,
             model,
-            shape: storage(gpu, "shape", bytemuck::cast_slice(&shape), "the body model's shape blend")?,
-            posedirs: storage(
-                gpu,
-                "posedirs",
-                bytemuck::cast_slice(&posedirs),
-                "the body model's correctives",
-            )?,
+            precision,
+            shape: storage(gpu, "shape", &shape, "the body model's shape blend")?,
+            posedirs: storage(gpu, "posedirs", &posedirs, "the body model's correctives")?,
             skin_rows: storage(gpu, "skin rows", bytemuck::cast_slice(&rows), "the skinning weights")?,
-            skin_weight: storage(
-                gpu,
-                "skin weights",
-                bytemuck::cast_slice(&weights),
-                "the skinning weights",
-            )?,
+            skin_weight: storage(gpu, "skin weights", &weights, "the skinning weights")?,
             pose: pipeline("pose"),
             records: pipeline("records"),
-            accumulate: pipeline("accumulate"),
+            partials: pipeline("partials"),
+            reduce: pipeline("reduce"),
         };
         scope.pop()?;
         Ok(out)
@@ -102,6 +164,10 @@ impl<'g> Skinning<'g> {
     /// The adapter these kernels run on.
     pub fn adapter(&self) -> &str {
         &self.gpu.adapter
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// Floats of one body's parameters on the device (see the shader's `body_stride`).
@@ -117,13 +183,14 @@ impl<'g> Skinning<'g> {
 
     /// Bodies per dispatch: as many as the largest per-body buffer lets one binding hold.
     fn batch(&self, count: usize) -> usize {
-        let largest = (count * RECORD).max(self.body_stride()).max(self.sums_per_body()) * 4;
+        let partials = count.div_ceil(BLOCK) * self.sums_per_body();
+        let largest = (count * RECORD).max(self.body_stride()).max(partials) * self.precision.bytes();
         let by_memory = (self.gpu.limits.max_storage_buffer_binding_size / largest.max(1) as u64) as usize;
         let by_grid = self.gpu.limits.max_compute_workgroups_per_dimension as usize;
         by_memory.min(by_grid).clamp(1, 4096)
     }
 
-    /// Poses every body (as [`BodyModel::forward_together`], in f32 on the device).
+    /// Poses every body (as [`BodyModel::forward_together`]).
     pub fn forward(
         &self,
         params: &[BodyParams<'_>],
@@ -150,7 +217,7 @@ impl<'g> Skinning<'g> {
             let scope = ErrorScope::push(self.gpu);
             let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
             let sizes = self.sizes(count, n);
-            let posed = output(self.gpu, "posed", (n * count * 3 * 4) as u64, "the posed vertices")?;
+            let posed = self.output("posed", n * count * 3, "the posed vertices")?;
             let group = self.bind(
                 &self.pose,
                 &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
@@ -159,12 +226,12 @@ impl<'g> Skinning<'g> {
             let values =
                 self.run(&self.pose, &group, (count.div_ceil(WORKGROUP as usize) as u32, n as u32), &posed)?;
             scope.pop()?;
-            for (k, o) in out[start..start + n].iter_mut().enumerate() {
+            for (k, (o, p)) in out[start..start + n].iter_mut().zip(&params[start..start + n]).enumerate() {
                 let at = k * count * 3;
                 o.vertices.extend(
                     values[at..at + count * 3]
                         .chunks_exact(3)
-                        .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)),
+                        .map(|v| DVec3::new(v[0], v[1], v[2]) + p.transl),
                 );
             }
         }
@@ -172,7 +239,7 @@ impl<'g> Skinning<'g> {
     }
 
     /// dL/d(parameters) of every body from dL/dṼ and dL/d(posed joints) (as
-    /// [`BodyModel::backward_together`]; the vertex sums in f32 on the device).
+    /// [`BodyModel::backward_together`]; the vertex sums on the device).
     pub fn backward(
         &self,
         params: &[BodyParams<'_>],
@@ -200,35 +267,39 @@ impl<'g> Skinning<'g> {
                 let scope = ErrorScope::push(self.gpu);
                 let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
                 let sizes = self.sizes(count, n);
-                let gradient: Vec<f32> = d_vertices[bodies.clone()]
-                    .iter()
-                    .flat_map(|dv| dv.iter().flat_map(|d| [d.x as f32, d.y as f32, d.z as f32]))
-                    .collect();
-                let gradient =
-                    storage(self.gpu, "dL/dV", bytemuck::cast_slice(&gradient), "the vertex gradients")?;
-                let records =
-                    output(self.gpu, "records", (n * count * RECORD * 4) as u64, "the backward records")?;
+                let gradient = self.precision.encode(
+                    d_vertices[bodies.clone()].iter().flat_map(|dv| dv.iter().flat_map(|d| d.to_array())),
+                );
+                let gradient = storage(self.gpu, "dL/dV", &gradient, "the vertex gradients")?;
+                let records = self.output("records", n * count * RECORD, "the backward records")?;
                 let per_body = self.sums_per_body();
-                let totals = output(self.gpu, "sums", (n * per_body * 4) as u64, "the backward sums")?;
+                let totals = self.output("sums", n * per_body, "the backward sums")?;
+                let blocks = count.div_ceil(BLOCK);
+                let partial_sums = self.output("partial sums", n * blocks * per_body, "the backward sums")?;
                 let record_group = self.bind(
                     &self.records,
                     &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
                     &[(5, &self.skin_weight), (6, &body), (8, &gradient), (9, &records)],
                 );
-                let sum_group = self.bind(
-                    &self.accumulate,
+                let partial_group = self.bind(
+                    &self.partials,
                     &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
-                    &[(5, &self.skin_weight), (10, &records), (11, &totals)],
+                    &[(5, &self.skin_weight), (10, &records), (12, &partial_sums)],
                 );
+                let reduce_group =
+                    self.bind(&self.reduce, &[(0, &sizes)], &[(11, &totals), (12, &partial_sums)]);
                 let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
                 {
                     let mut pass = encoder.begin_compute_pass(&Default::default());
                     pass.set_pipeline(&self.records);
                     pass.set_bind_group(0, &record_group, &[]);
                     pass.dispatch_workgroups(count.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
-                    pass.set_pipeline(&self.accumulate);
-                    pass.set_bind_group(0, &sum_group, &[]);
-                    pass.dispatch_workgroups(per_body as u32, n as u32, 1);
+                    pass.set_pipeline(&self.partials);
+                    pass.set_bind_group(0, &partial_group, &[]);
+                    pass.dispatch_workgroups(blocks as u32, n as u32, 1);
+                    pass.set_pipeline(&self.reduce);
+                    pass.set_bind_group(0, &reduce_group, &[]);
+                    pass.dispatch_workgroups(per_body.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
                 }
                 let values = self.read(encoder, &totals)?;
                 scope.pop()?;
@@ -284,18 +355,23 @@ impl<'g> Skinning<'g> {
         let b = self.model.num_betas;
         let mut data = Vec::with_capacity(params.len() * self.body_stride());
         for (p, kin) in params.iter().zip(kins) {
-            data.extend((0..b).map(|k| p.betas.get(k).copied().unwrap_or(0.0) as f32));
+            data.extend((0..b).map(|k| p.betas.get(k).copied().unwrap_or(0.0)));
             match &kin.pose_feature {
-                Some(f) => data.extend(f32s(f.iter().copied())),
-                None => data.extend([0.0f32; NUM_POSE_FEATURES]),
+                Some(f) => data.extend(f),
+                None => data.extend([0.0; NUM_POSE_FEATURES]),
             }
             for (r, t) in kin.global_r.iter().zip(&kin.skin_t) {
-                data.extend(f32s(r.to_cols_array()));
-                data.extend([t.x as f32, t.y as f32, t.z as f32]);
+                data.extend(r.to_cols_array());
+                data.extend(t.to_array());
             }
-            data.extend([p.scale as f32, p.transl.x as f32, p.transl.y as f32, p.transl.z as f32]);
+            data.extend([p.scale, p.transl.x, p.transl.y, p.transl.z]);
         }
-        storage(self.gpu, "bodies", bytemuck::cast_slice(&data), "the bodies' parameters")
+        storage(self.gpu, "bodies", &self.precision.encode(data), "the bodies' parameters")
+    }
+
+    /// A buffer of `values` floats that the kernels write and the CPU reads back.
+    fn output(&self, label: &str, values: usize, what: &'static str) -> Result<wgpu::Buffer, GpuError> {
+        output(self.gpu, label, (values * self.precision.bytes()) as u64, what)
     }
 
     fn bind(
@@ -323,7 +399,7 @@ impl<'g> Skinning<'g> {
         group: &wgpu::BindGroup,
         (x, y): (u32, u32),
         result: &wgpu::Buffer,
-    ) -> Result<Vec<f32>, GpuError> {
+    ) -> Result<Vec<f64>, GpuError> {
         let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -335,7 +411,7 @@ impl<'g> Skinning<'g> {
     }
 
     /// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it.
-    fn read(&self, mut encoder: wgpu::CommandEncoder, result: &wgpu::Buffer) -> Result<Vec<f32>, GpuError> {
+    fn read(&self, mut encoder: wgpu::CommandEncoder, result: &wgpu::Buffer) -> Result<Vec<f64>, GpuError> {
         let size = result.size();
         let staging = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
@@ -356,7 +432,7 @@ impl<'g> Skinning<'g> {
             .map_err(|e| GpuError::Readback(e.to_string()))?;
         let values = {
             let view = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-            bytemuck::pod_collect_to_vec::<u8, f32>(&view)
+            self.precision.decode(&view)
         };
         staging.unmap();
         Ok(values)
@@ -364,8 +440,8 @@ impl<'g> Skinning<'g> {
 }
 
 /// One body's sums read back, in the shader's order, into the CPU's accumulators.
-fn unpack_sums(values: &[f32], acc: &mut Accumulators) {
-    let at = |i: usize| values[i] as f64;
+fn unpack_sums(values: &[f64], acc: &mut Accumulators) {
+    let at = |i: usize| values[i];
     acc.scale = at(0);
     acc.transl = DVec3::new(at(1), at(2), at(3));
     for k in 0..NUM_JOINTS {
@@ -439,7 +515,10 @@ impl<'g> ErrorScope<'g> {
         let validation = pollster::block_on(self.validation.pop());
         let memory = pollster::block_on(self.memory.pop());
         match memory.or(validation) {
-            Some(e) => Err(GpuError::Lost(e.to_string().lines().next().unwrap_or("").to_string())),
+            // wgpu's messages run over several lines; the user gets one.
+            Some(e) => Err(GpuError::Lost(
+                e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(": "),
+            )),
             None => Ok(()),
         }
     }

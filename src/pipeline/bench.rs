@@ -16,6 +16,7 @@ use crate::body::BodyModel;
 use crate::eval::bench::BenchRow;
 use crate::eval::evaluate;
 use crate::fit::{FitConfig, Method, RegressorBetas, fit};
+use crate::gpu::DeviceChoice;
 use crate::synth::{SynthConfig, Truth, synthesize};
 
 /// One fitted configuration: a name, the terms it switches off, and whether it sees the cache
@@ -72,6 +73,7 @@ impl Variant {
         let mut config = FitConfig {
             method: if self.baseline { Method::Baseline } else { Method::Full },
             regressor_betas: bench.regressor_betas,
+            device: bench.device,
             ..Default::default()
         };
         config.optimize.iterations = bench.iterations;
@@ -98,6 +100,8 @@ pub struct BenchConfig {
     /// The full method's start scale (see `OptimizeConfig::start_scale`; the baseline rows are
     /// the baseline's either way): how the variants recover from a start of the wrong size.
     pub start_scale: f64,
+    /// Where the full method's fits run.
+    pub device: DeviceChoice,
 }
 
 /// Runs every scene × seed × variant, synthesising into `out` (one subdirectory per scene and
@@ -197,6 +201,7 @@ mod tests {
             variants: vec![v.clone()],
             regressor_betas: RegressorBetas::Ignore,
             start_scale: 1.25,
+            device: DeviceChoice::Cpu,
         };
         let config = v.config(&bench);
         assert_eq!((config.optimize.iterations, config.optimize.start_scale), (10, 1.25));

@@ -67,6 +67,9 @@ impl fmt::Display for CaptureReport {
             },
             None => writeln!(f, "  floor: not found")?,
         }
+        if let Some(device) = self.fitted.result.provenance.get("device").and_then(|d| d.as_str()) {
+            writeln!(f, "  fit on: {device}")?;
+        }
         let stages: Vec<String> = self.stage_seconds.iter().map(|(s, t)| format!("{s} {t:.1} s")).collect();
         write!(f, "  time: {}", stages.join(", "))?;
         if self.perceived.is_none() {

@@ -16,6 +16,7 @@ use crate::associate::{AssociateConfig, associate};
 use crate::body::BodyModel;
 use crate::eval::{Metrics, PersonMetrics, evaluate};
 use crate::fit::{FitConfig, Method, fit, write_outputs};
+use crate::gpu::DeviceChoice;
 use crate::observe::read_cache;
 use crate::synth::{SynthConfig, SynthSummary, Truth, synthesize};
 use crate::video::{VideoInfo, probe};
@@ -52,6 +53,7 @@ pub fn run(
     out: &Path,
     config: &SynthConfig,
     model: &BodyModel,
+    device: DeviceChoice,
     synthesized: &mut dyn FnMut(&SynthSummary),
 ) -> Result<DemoReport, PipelineError> {
     let config = SynthConfig { video: true, ..config.clone() };
@@ -69,7 +71,7 @@ pub fn run(
     let truth = Truth::read(&truth_path)?;
     let fit_with = |name: &'static str, method: Method| -> Result<DemoFit, PipelineError> {
         let started = Instant::now();
-        let fitted = fit(&obs, &tracks, model, &FitConfig { method, ..Default::default() })?;
+        let fitted = fit(&obs, &tracks, model, &FitConfig { method, device, ..Default::default() })?;
         // The full fit with every export, the overlay drawn on the demo's own video.
         let written = match method {
             Method::Full => write_run(&out.join(name), &fitted, model, Some(&video))?,

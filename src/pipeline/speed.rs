@@ -16,6 +16,7 @@ use super::PipelineError;
 use crate::associate::{AssociateConfig, associate};
 use crate::body::BodyModel;
 use crate::fit::{FitConfig, Method, fit};
+use crate::gpu::DeviceChoice;
 use crate::synth::{SynthConfig, synthesize};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +28,8 @@ pub struct SpeedConfig {
     pub iterations: usize,
     /// Fit the cache without its depth (the floor from the people, as without a depth model).
     pub no_depth: bool,
+    /// Where the fit runs.
+    pub device: DeviceChoice,
 }
 
 /// One part of an iteration: its name as the fit's timers have it, and CPU milliseconds per
@@ -47,6 +50,8 @@ pub struct SpeedReport {
     pub iterations: usize,
     pub depth: bool,
     pub threads: usize,
+    /// Where the fit ran: "cpu" or the GPU adapter and its precision (result.json's provenance).
+    pub device: String,
     /// Wall seconds of the iterations alone, and of the whole fit (start, scene, outputs).
     pub iterations_s: f64,
     pub fit_s: f64,
@@ -65,7 +70,7 @@ pub fn run(config: &SpeedConfig, model: &BodyModel, work: &Path) -> Result<Speed
     };
     synthesize(work, &synth, model)?;
     let obs = crate::observe::read_cache(&work.join("obs"))?;
-    let mut fit_config = FitConfig { method: Method::Full, ..Default::default() };
+    let mut fit_config = FitConfig { method: Method::Full, device: config.device, ..Default::default() };
     fit_config.optimize.iterations = config.iterations;
     let mut tracks =
         associate(&obs, model, &AssociateConfig::for_fit(&obs.meta, fit_config.regressor_betas))?;
@@ -103,6 +108,7 @@ pub fn run(config: &SpeedConfig, model: &BodyModel, work: &Path) -> Result<Speed
         iterations: config.iterations,
         depth: obs.depth.is_some(),
         threads: rayon::current_num_threads(),
+        device: fitted.result.provenance.get("device").and_then(|d| d.as_str()).unwrap_or("cpu").to_owned(),
         iterations_s: seconds("iterations_s").unwrap_or(0.0),
         fit_s,
         parts,
@@ -113,7 +119,7 @@ pub fn run(config: &SpeedConfig, model: &BodyModel, work: &Path) -> Result<Speed
 /// says what was measured.
 pub fn markdown(report: &SpeedReport) -> String {
     let mut out = format!(
-        "{} seed {}: {} frames × {} people ({} person-frames), {} iterations, {}, {} threads\n\n",
+        "{} seed {}: {} frames × {} people ({} person-frames), {} iterations, {}, {} threads, on {}\n\n",
         report.scene,
         report.seed,
         report.frames,
@@ -121,8 +127,12 @@ pub fn markdown(report: &SpeedReport) -> String {
         report.person_frames,
         report.iterations,
         if report.depth { "with depth" } else { "without depth" },
-        report.threads
+        report.threads,
+        report.device
     );
+    if report.device != "cpu" {
+        out.push_str("On the GPU, pose and backward are the wall time of the device's calls (upload, kernels, readback).\n\n");
+    }
     out.push_str("| part | CPU ms / iteration | share |\n|---|---:|---:|\n");
     let total: f64 = report.parts.iter().map(|p| p.ms_per_iteration).sum();
     for p in &report.parts {
@@ -157,6 +167,7 @@ mod tests {
             iterations: 4,
             depth: true,
             threads: 2,
+            device: "cpu".into(),
             iterations_s: 2.0,
             fit_s: 3.0,
             parts: vec![

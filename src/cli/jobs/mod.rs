@@ -40,7 +40,9 @@ pub fn run(config: Config) -> Result<ExitCode> {
         }
         Job::Eval { result, gt, json, body_model } => results::eval(&result, &gt, json, &body_model),
         Job::Synth { out, config, body_model } => synthetic::synth(&out, &config, &body_model, verbosity),
-        Job::Demo { out, config, body_model } => synthetic::demo(&out, &config, &body_model, verbosity),
+        Job::Demo { out, config, body_model, device } => {
+            synthetic::demo(&out, &config, &body_model, device, verbosity)
+        }
         Job::BenchFit { out, config, body_model } => {
             synthetic::bench_fit(&out, &config, &body_model, verbosity)
         }

@@ -118,11 +118,12 @@ pub fn fit(
     bar.finish_and_clear();
     if verbosity != Verbosity::Quiet {
         eprintln!(
-            "mocap: {}; {} fit of {} people in {:.2} s; wrote {}",
+            "mocap: {}; {} fit of {} people in {:.2} s{}; wrote {}",
             done.tracks.summary(),
             if config.method == Method::Baseline { "baseline" } else { "full" },
             done.fitted.result.people.len(),
             done.seconds,
+            on_device(&done.fitted),
             display_paths(&done.written)
         );
         match done.fitted.camera_pose() {
@@ -134,4 +135,12 @@ pub fn fit(
         }
     }
     Ok(())
+}
+
+/// " on GPU <adapter>" when the full method ran on a GPU (result.json's provenance), else "".
+fn on_device(fitted: &mocap::fit::Fitted) -> String {
+    match fitted.result.provenance.get("device").and_then(|d| d.as_str()) {
+        Some(device) if device != "cpu" => format!(" on GPU {device}"),
+        _ => String::new(),
+    }
 }

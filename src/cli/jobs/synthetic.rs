@@ -36,10 +36,17 @@ fn report_synthesized(summary: &SynthSummary, config: &SynthConfig, verbosity: V
 }
 
 /// The built-in default job: a synthetic family scene (no downloads), then every stage on it.
-pub fn demo(out: &Path, config: &SynthConfig, body_model: &Path, verbosity: Verbosity) -> Result<()> {
+pub fn demo(
+    out: &Path,
+    config: &SynthConfig,
+    body_model: &Path,
+    device: mocap::gpu::DeviceChoice,
+    verbosity: Verbosity,
+) -> Result<()> {
     let model = BodyModel::load(body_model)?;
-    let report =
-        mocap::pipeline::demo::run(out, config, &model, &mut |s| report_synthesized(s, config, verbosity))?;
+    let report = mocap::pipeline::demo::run(out, config, &model, device, &mut |s| {
+        report_synthesized(s, config, verbosity)
+    })?;
     println!("{report}");
     Ok(())
 }

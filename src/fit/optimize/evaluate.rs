@@ -12,6 +12,7 @@ use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
 };
+use crate::gpu::{GpuError, Skinning};
 use crate::render::fragments::Fragment;
 
 /// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
@@ -162,20 +163,10 @@ fn slices(per_body: &[Vec<DVec3>]) -> Vec<&[DVec3]> {
     per_body.iter().map(Vec::as_slice).collect()
 }
 
-/// Poses, scores and differentiates one chunk of one person's frames.
-fn evaluate_chunk(
-    problem: &Problem<'_>,
-    state: &IterationState<'_>,
-    active: &Active<'_>,
-    x: &[f64],
-    chunk: Chunk,
-    kept: &[Option<Vec<Fragment>>],
-    refresh: bool,
-) -> ChunkResult {
-    let (model, subset) = (problem.model, &problem.subset);
-    let n = chunk.person;
-    let p = &problem.people[n];
-    // The frame before the chunk is posed again when a pair term needs it.
+/// The frames of a chunk that are posed: the chunk's, and the frame before it again when a pair
+/// term needs it.
+fn posed_indices(problem: &Problem<'_>, active: &Active<'_>, chunk: Chunk) -> Vec<usize> {
+    let p = &problem.people[chunk.person];
     let first = if !active.pair.is_empty()
         && chunk.start > 0
         && p.frames[chunk.start] == p.frames[chunk.start - 1] + 1
@@ -184,14 +175,40 @@ fn evaluate_chunk(
     } else {
         chunk.start
     };
-    let indices: Vec<usize> = (first..chunk.end).collect();
-    let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| problem.params(x, n, i)).collect();
-    let vertices = problem.vertices();
+    (first..chunk.end).collect()
+}
+
+/// A chunk scored by the terms, before the backward pass: dL/d(vertices) and dL/d(joints) of
+/// each posed body and, for the pose-only pair terms, dL/d(temporal subset).
+struct Scored {
+    values: Vec<f64>,
+    times: PartTimes,
+    indices: Vec<usize>,
+    d_vertices: Vec<Vec<DVec3>>,
+    d_joints: Vec<Vec<DVec3>>,
+    d_pose_only: Option<Vec<Vec<DVec3>>>,
+    range: Vec<(usize, depth::RangeGradient)>,
+    fragments: Vec<(usize, Vec<Fragment>)>,
+}
+
+/// Scores one chunk of one person's frames, posed at `indices` (see [`posed_indices`]).
+#[allow(clippy::too_many_arguments)]
+fn score_chunk(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    active: &Active<'_>,
+    x: &[f64],
+    chunk: Chunk,
+    kept: &[Option<Vec<Fragment>>],
+    refresh: bool,
+    indices: Vec<usize>,
+    posed: &[PosedBody],
+) -> Scored {
+    let subset = &problem.subset;
+    let n = chunk.person;
+    let p = &problem.people[n];
     let mut times = PartTimes::default();
     let mut lap = Laps::start();
-    // One person's frames: posed together, so their shared β is blended once.
-    let posed: Vec<PosedBody> = model.forward_together(&params, vertices);
-    lap.charge(&mut times.pose);
     let mut d_vertices: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.vertices.len()]).collect();
     let mut d_joints: Vec<Vec<DVec3>> = posed.iter().map(|b| vec![DVec3::ZERO; b.joints.len()]).collect();
     let mut values = vec![0.0; TERMS.len()];
@@ -279,21 +296,142 @@ fn evaluate_chunk(
         }
     }
 
-    let temporal_vertices = Vertices::Subset(&subset.temporal_ids);
-    let mut gradients = model.backward_together(&params, vertices, &slices(&d_vertices), &slices(&d_joints));
-    if pose_only {
+    Scored {
+        values,
+        times,
+        indices,
+        d_vertices,
+        d_joints,
+        d_pose_only: pose_only.then_some(d_pose_only),
+        range,
+        fragments: fresh,
+    }
+}
+
+/// Poses, scores and differentiates one chunk on this thread (the CPU path).
+fn evaluate_chunk(
+    problem: &Problem<'_>,
+    state: &IterationState<'_>,
+    active: &Active<'_>,
+    x: &[f64],
+    chunk: Chunk,
+    kept: &[Option<Vec<Fragment>>],
+    refresh: bool,
+) -> ChunkResult {
+    let model = problem.model;
+    let indices = posed_indices(problem, active, chunk);
+    let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| problem.params(x, chunk.person, i)).collect();
+    let mut lap = Laps::start();
+    // One person's frames: posed together, so their shared β is blended once.
+    let posed: Vec<PosedBody> = model.forward_together(&params, problem.vertices());
+    let mut pose_seconds = 0.0;
+    lap.charge(&mut pose_seconds);
+    let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed);
+    let mut lap = Laps::start();
+    let mut gradients = model.backward_together(
+        &params,
+        problem.vertices(),
+        &slices(&scored.d_vertices),
+        &slices(&scored.d_joints),
+    );
+    if let Some(d_pose_only) = &scored.d_pose_only {
         let no_joints: Vec<&[DVec3]> = vec![&[]; params.len()];
-        let pose = model.backward_together(&params, temporal_vertices, &slices(&d_pose_only), &no_joints);
-        for (g, p) in gradients.iter_mut().zip(&pose) {
-            for (a, d) in g.pose.iter_mut().zip(&p.pose) {
-                *a += d;
-            }
+        let temporal = Vertices::Subset(&problem.subset.temporal_ids);
+        let pose = model.backward_together(&params, temporal, &slices(d_pose_only), &no_joints);
+        add_pose_only(&mut gradients, &pose);
+    }
+    let mut backward_seconds = 0.0;
+    lap.charge(&mut backward_seconds);
+    let mut result = scored.finish(gradients);
+    result.times.pose += pose_seconds;
+    result.times.backward += backward_seconds;
+    result
+}
+
+/// A pose-only term's gradient reaches θ alone.
+fn add_pose_only(gradients: &mut [BodyGradient], pose_only: &[BodyGradient]) {
+    for (g, p) in gradients.iter_mut().zip(pose_only) {
+        for (a, d) in g.pose.iter_mut().zip(&p.pose) {
+            *a += d;
         }
     }
-    let bodies = indices.iter().copied().zip(gradients).collect();
-    lap.charge(&mut times.backward);
-    ChunkResult { values, times, bodies, range, fragments: fresh }
 }
+
+impl Scored {
+    /// The chunk's result once its bodies' gradients (in `indices` order) are known.
+    fn finish(self, gradients: Vec<BodyGradient>) -> ChunkResult {
+        let bodies = self.indices.iter().copied().zip(gradients).collect();
+        ChunkResult {
+            values: self.values,
+            times: self.times,
+            bodies,
+            range: self.range,
+            fragments: self.fragments,
+        }
+    }
+}
+
+/// Every chunk posed in one batch on the GPU, scored on the CPU threads, then differentiated in
+/// one batch on the GPU again.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_on_gpu(
+    problem: &Problem<'_>,
+    skinning: &Skinning<'_>,
+    state: &IterationState<'_>,
+    active: &Active<'_>,
+    x: &[f64],
+    cache: &[Option<Vec<Fragment>>],
+    refresh: bool,
+    times: &mut PartTimes,
+) -> Result<Vec<ChunkResult>, GpuError> {
+    let indices: Vec<Vec<usize>> =
+        problem.chunks.iter().map(|&c| posed_indices(problem, active, c)).collect();
+    let params: Vec<BodyParams<'_>> = problem
+        .chunks
+        .iter()
+        .zip(&indices)
+        .flat_map(|(c, ids)| ids.iter().map(|&i| problem.params(x, c.person, i)))
+        .collect();
+    let mut lap = Laps::start();
+    let mut posed = skinning.forward(&params, problem.vertices())?.into_iter();
+    lap.charge(&mut times.pose);
+    let posed: Vec<Vec<PosedBody>> =
+        indices.iter().map(|ids| posed.by_ref().take(ids.len()).collect()).collect();
+    let scored: Vec<Scored> = problem
+        .chunks
+        .par_iter()
+        .zip(indices)
+        .zip(&posed)
+        .map(|((&chunk, ids), bodies)| {
+            let from = problem.task_index(chunk.person, chunk.start);
+            let to = from + chunk.end - chunk.start;
+            score_chunk(problem, state, active, x, chunk, &cache[from..to], refresh, ids, bodies)
+        })
+        .collect();
+    let mut lap = Laps::start();
+    let d_vertices: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_vertices)).collect();
+    let d_joints: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_joints)).collect();
+    let mut gradients = skinning.backward(&params, problem.vertices(), &d_vertices, &d_joints)?;
+    if scored.iter().any(|s| s.d_pose_only.is_some()) {
+        let d_pose_only: Vec<&[DVec3]> =
+            scored.iter().flat_map(|s| slices(s.d_pose_only.as_deref().unwrap_or_default())).collect();
+        let no_joints: Vec<&[DVec3]> = vec![&[]; params.len()];
+        let temporal = Vertices::Subset(&problem.subset.temporal_ids);
+        add_pose_only(&mut gradients, &skinning.backward(&params, temporal, &d_pose_only, &no_joints)?);
+    }
+    lap.charge(&mut times.backward);
+    let mut gradients = gradients.into_iter();
+    Ok(scored
+        .into_iter()
+        .map(|s| {
+            let mine = gradients.by_ref().take(s.indices.len()).collect();
+            s.finish(mine)
+        })
+        .collect())
+}
+
+/// Each term's name and value.
+pub type TermValues = Vec<(&'static str, f64)>;
 
 /// The energy's terms at `x` (every term of `TERMS`, 0 where off) and its gradient. Fragments
 /// are re-rasterised when `refresh` (or on the first call) and kept in `fragment_cache`
@@ -305,7 +443,7 @@ pub fn evaluate(
     fragment_cache: &mut Vec<Option<Vec<Fragment>>>,
     refresh: bool,
     times: &mut PartTimes,
-) -> (Vec<f64>, Vec<(&'static str, f64)>) {
+) -> Result<(Vec<f64>, TermValues), GpuError> {
     let layout = &problem.layout;
     let tasks = problem.person_frames();
     let refresh = refresh || fragment_cache.len() != tasks;
@@ -314,15 +452,18 @@ pub fn evaluate(
     }
     let active = Active::new(problem, state);
     let cache: &[Option<Vec<Fragment>>] = fragment_cache;
-    let results: Vec<ChunkResult> = problem
-        .chunks
-        .par_iter()
-        .map(|&chunk| {
-            let from = problem.task_index(chunk.person, chunk.start);
-            let to = from + chunk.end - chunk.start;
-            evaluate_chunk(problem, state, &active, x, chunk, &cache[from..to], refresh)
-        })
-        .collect();
+    let results: Vec<ChunkResult> = match problem.skinning {
+        Some(skinning) => evaluate_on_gpu(problem, skinning, state, &active, x, cache, refresh, times)?,
+        None => problem
+            .chunks
+            .par_iter()
+            .map(|&chunk| {
+                let from = problem.task_index(chunk.person, chunk.start);
+                let to = from + chunk.end - chunk.start;
+                evaluate_chunk(problem, state, &active, x, chunk, &cache[from..to], refresh)
+            })
+            .collect(),
+    };
 
     // Summed in chunk order, so the result does not depend on the thread count.
     let mut grad = vec![0.0; layout.len];
@@ -372,5 +513,5 @@ pub fn evaluate(
     }
     layout.add_range_gradient(x, &range_grad, &mut grad);
     let terms = TERMS.iter().zip(values).map(|(t, v)| (t.name(), v)).collect();
-    (grad, terms)
+    Ok((grad, terms))
 }

@@ -50,6 +50,7 @@ use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
 use crate::body::BodyModel;
+use crate::gpu::Skinning;
 use crate::observe::Observations;
 use crate::render::fragments::Fragment;
 use crate::video::Intrinsics;
@@ -95,9 +96,10 @@ pub fn optimize(
     k: &Intrinsics,
     use_betas: bool,
     config: &OptimizeConfig,
+    skinning: Option<&Skinning<'_>>,
     progress: Option<Progress<'_>>,
-) -> Result<Solution, crate::body::BodyError> {
-    let problem = Problem::new(obs, tracks, start, model, k, use_betas, config)?;
+) -> Result<Solution, super::FitError> {
+    let problem = Problem::new(obs, tracks, start, model, k, use_betas, config, skinning)?;
     let layout = &problem.layout;
     let mut x = problem.start(start);
     let mut times = PartTimes::default();
@@ -167,7 +169,7 @@ pub fn optimize(
         let floor_now = people_floor.filter(|_| iteration >= config.scene_from);
         let state =
             IterationState { scene: scene.as_ref(), floor: floor_now.as_ref(), targets: targets.as_deref() };
-        let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times);
+        let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times)?;
         history.push(terms.iter().map(|t| t.1).collect());
         if let Some(report) = progress {
             report(iteration, &terms);
@@ -177,7 +179,7 @@ pub fn optimize(
     let seconds = started.elapsed().as_secs_f64();
     let state =
         IterationState { scene: scene.as_ref(), floor: people_floor.as_ref(), targets: targets.as_deref() };
-    let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default());
+    let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default())?;
     // The scene under the final depth ranges (built even when energy II is off: it is an output).
     let scene = problem.scene(&x);
 

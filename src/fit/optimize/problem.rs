@@ -15,6 +15,7 @@ use crate::fit::energy;
 use crate::fit::floor::SizedPerson;
 use crate::fit::init::FittedPerson;
 use crate::fit::scene::{Background, Plane, SceneCloud, SceneConfig};
+use crate::gpu::Skinning;
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -53,6 +54,8 @@ pub struct Problem<'a> {
     /// The regressor's β are in the body model's shape space (else a N(0, I) prior holds β).
     pub use_betas: bool,
     pub config: &'a OptimizeConfig,
+    /// The GPU's skinning when the fit runs there (`--device`), else the CPU poses the bodies.
+    pub skinning: Option<&'a Skinning<'a>>,
 }
 
 /// What changes from iteration to iteration besides the state: the scene (energy II) and the
@@ -96,6 +99,7 @@ impl<'a> Problem<'a> {
         k: &'a Intrinsics,
         use_betas: bool,
         config: &'a OptimizeConfig,
+        skinning: Option<&'a Skinning<'a>>,
     ) -> Result<Self, crate::body::BodyError> {
         // 32 vertices per keypoint move no keypoint of the open body by more than 5 mm (see
         // tests/body_joints.rs) and pose 500 vertices instead of its regressor's 8 000.
@@ -151,6 +155,7 @@ impl<'a> Problem<'a> {
             grid,
             use_betas,
             config,
+            skinning,
         })
     }
 

@@ -65,7 +65,8 @@ fn check_gradient(s: &Scene, floor: Option<Plane>, only: Option<&str>) {
             *config.weights.get_mut(term.name()).expect("a term") = 0.0;
         }
     }
-    let problem = Problem::new(&s.obs, &s.tracks, &start, &s.model, &k, true, &config).expect("a problem");
+    let problem =
+        Problem::new(&s.obs, &s.tracks, &start, &s.model, &k, true, &config, None).expect("a problem");
     let layout = &problem.layout;
     // Away from the start, so that no L1 prior sits on its kink.
     let mut x = problem.start(&start);
@@ -78,13 +79,13 @@ fn check_gradient(s: &Scene, floor: Option<Plane>, only: Option<&str>) {
     let state = IterationState { scene: scene.as_ref(), floor: floor.as_ref(), targets: Some(&targets) };
     let mut fragments = Vec::new();
     let mut times = PartTimes::default();
-    evaluate(&problem, &state, &x, &mut fragments, true, &mut times);
+    evaluate(&problem, &state, &x, &mut fragments, true, &mut times).unwrap();
     // The fragments are kept from here on: between re-rasterisations the energy is smooth.
-    let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, false, &mut times);
+    let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, false, &mut times).unwrap();
     // E_temporal's gradient reaches θ alone by design (`energy::temporal::Temporal`): against
     // any other variable the energy is compared without it.
     let total = |x: &[f64], fragments: &mut Vec<_>, pose: bool| -> f64 {
-        let terms = evaluate(&problem, &state, x, fragments, false, &mut PartTimes::default()).1;
+        let terms = evaluate(&problem, &state, x, fragments, false, &mut PartTimes::default()).unwrap().1;
         terms.iter().filter(|t| pose || t.0 != "temporal").map(|t| t.1).sum()
     };
     let expected: Vec<&str> = if s.obs.depth.is_some() {
