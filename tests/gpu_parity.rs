@@ -290,12 +290,16 @@ fn check_fit(synth: SynthConfig) {
     synthesize(dir.path(), &synth, &model).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let tracks = associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
-    let fitted = |device| {
+    let fitted = |device, bodies_per_pass| {
         let mut config = FitConfig { method: Method::Full, device, ..FitConfig::default() };
         config.optimize.iterations = 20;
+        config.optimize.gpu_bodies_per_pass = bodies_per_pass;
         fit(&obs, &tracks, &model, &config).unwrap().result
     };
-    let (cpu, on_gpu) = (fitted(DeviceChoice::Cpu), fitted(DeviceChoice::Gpu));
+    let (cpu, on_gpu) = (fitted(DeviceChoice::Cpu, 2048), fitted(DeviceChoice::Gpu, 2048));
+    // In passes of a chunk or two (as a long video is), exactly the same.
+    let in_passes = fitted(DeviceChoice::Gpu, 20);
+    assert_eq!(in_passes.people, on_gpu.people, "the passes change the result");
     assert_eq!(cpu.provenance["device"], "cpu");
     let adapter = on_gpu.provenance["device"].as_str().unwrap().to_string();
     assert_ne!(adapter, "cpu");

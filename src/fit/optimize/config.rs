@@ -66,6 +66,10 @@ pub struct OptimizeConfig {
     /// (the same picture, a scene this much larger): a start whose metric scale is wrong, for
     /// robustness experiments (`mocap bench fit --start-scale`). 1 = the baseline's.
     pub start_scale: f64,
+    /// On the GPU: bodies posed per pass (chunks are gathered until they reach it). A pass's
+    /// posed vertices and their gradients are held on the CPU in between, about 40 KB per body;
+    /// the result does not depend on it.
+    pub gpu_bodies_per_pass: usize,
 }
 
 impl Default for OptimizeConfig {
@@ -96,6 +100,7 @@ impl Default for OptimizeConfig {
             silhouette_frame_stride: 3,
             mesh_cell_m: crate::body::decimate::DEFAULT_CELL_M,
             start_scale: 1.0,
+            gpu_bodies_per_pass: 2048,
         }
     }
 }

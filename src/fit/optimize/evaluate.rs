@@ -371,8 +371,10 @@ impl Scored {
     }
 }
 
-/// Every chunk posed in one batch on the GPU, scored on the CPU threads, then differentiated in
-/// one batch on the GPU again.
+/// The chunks in passes of about `gpu_bodies_per_pass` bodies (enough to fill a large GPU, few
+/// enough that what the CPU holds between the GPU's calls stays in the tens of MB whatever the
+/// video's length): each pass posed in one batch on the GPU, scored on the CPU threads, then
+/// differentiated in one batch on the GPU again.
 #[allow(clippy::too_many_arguments)]
 fn evaluate_on_gpu(
     problem: &Problem<'_>,
@@ -384,30 +386,54 @@ fn evaluate_on_gpu(
     refresh: bool,
     times: &mut PartTimes,
 ) -> Result<Vec<ChunkResult>, GpuError> {
-    let indices: Vec<Vec<usize>> =
-        problem.chunks.iter().map(|&c| posed_indices(problem, active, c)).collect();
-    let params: Vec<BodyParams<'_>> = problem
-        .chunks
-        .iter()
-        .zip(&indices)
-        .flat_map(|(c, ids)| ids.iter().map(|&i| problem.params(x, c.person, i)))
-        .collect();
+    let mut results = Vec::with_capacity(problem.chunks.len());
+    let mut pass: Vec<(Chunk, Vec<usize>)> = Vec::new();
+    let mut bodies = 0;
+    for (k, &chunk) in problem.chunks.iter().enumerate() {
+        let indices = posed_indices(problem, active, chunk);
+        bodies += indices.len();
+        pass.push((chunk, indices));
+        if bodies >= problem.config.gpu_bodies_per_pass || k + 1 == problem.chunks.len() {
+            let chunks = std::mem::take(&mut pass);
+            results.extend(evaluate_pass_on_gpu(
+                problem, skinning, state, active, x, cache, refresh, times, chunks,
+            )?);
+            bodies = 0;
+        }
+    }
+    Ok(results)
+}
+
+/// One pass of [`evaluate_on_gpu`]: `chunks` with the frames each poses.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_pass_on_gpu(
+    problem: &Problem<'_>,
+    skinning: &Skinning<'_>,
+    state: &IterationState<'_>,
+    active: &Active<'_>,
+    x: &[f64],
+    cache: &[Option<Vec<Fragment>>],
+    refresh: bool,
+    times: &mut PartTimes,
+    chunks: Vec<(Chunk, Vec<usize>)>,
+) -> Result<Vec<ChunkResult>, GpuError> {
+    let params: Vec<BodyParams<'_>> =
+        chunks.iter().flat_map(|(c, ids)| ids.iter().map(|&i| problem.params(x, c.person, i))).collect();
     let mut lap = Laps::start();
     let mut posed = skinning.forward(&params, problem.vertices())?.into_iter();
     lap.charge(&mut times.pose);
     let posed: Vec<Vec<PosedBody>> =
-        indices.iter().map(|ids| posed.by_ref().take(ids.len()).collect()).collect();
-    let scored: Vec<Scored> = problem
-        .chunks
-        .par_iter()
-        .zip(indices)
+        chunks.iter().map(|(_, ids)| posed.by_ref().take(ids.len()).collect()).collect();
+    let scored: Vec<Scored> = chunks
+        .into_par_iter()
         .zip(&posed)
-        .map(|((&chunk, ids), bodies)| {
+        .map(|((chunk, ids), bodies)| {
             let from = problem.task_index(chunk.person, chunk.start);
             let to = from + chunk.end - chunk.start;
             score_chunk(problem, state, active, x, chunk, &cache[from..to], refresh, ids, bodies)
         })
         .collect();
+    drop(posed);
     let mut lap = Laps::start();
     let d_vertices: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_vertices)).collect();
     let d_joints: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_joints)).collect();
