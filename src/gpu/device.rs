@@ -113,8 +113,18 @@ impl Gpu {
             required_limits: limits.clone(),
             ..Default::default()
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&descriptor))
-            .map_err(|e| GpuError::Device { adapter: describe(&info), reason: e.to_string() })?;
+        let (device, queue) = match pollster::block_on(adapter.request_device(&descriptor)) {
+            Ok(opened) => opened,
+            // `auto` promises a working fit: a GPU whose driver refuses is a reason for the CPU.
+            Err(e) if choice == DeviceChoice::Auto => {
+                log::warn!(
+                    "GPU adapter {}: cannot open a device ({e}); the fit runs on the CPU",
+                    describe(&info)
+                );
+                return Ok(None);
+            }
+            Err(e) => return Err(GpuError::Device { adapter: describe(&info), reason: e.to_string() }),
+        };
         Ok(Some(Self {
             device,
             queue,
