@@ -320,6 +320,9 @@ fn the_fit_runs_on_the_device_asked_for_and_says_which() {
     let device = device_of(&out);
     assert_ne!(device, "cpu");
     assert!(stderr(&run).contains(&format!("on GPU {device}")), "{}", stderr(&run));
+    // Nothing from the Vulkan stack that reads as an error (Mesa's device-selection layer on a
+    // machine without a display).
+    assert!(!stderr(&run).contains("error"), "{}", stderr(&run));
     // cpu, and auto on a machine whose only adapter is software (or none): the CPU.
     let (run, out) = fit("cpu", false);
     assert!(run.status.success(), "{}", stderr(&run));

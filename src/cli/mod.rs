@@ -31,6 +31,7 @@ impl std::error::Error for UsageError {}
 /// Parses, resolves and runs the command line; every error becomes one line on stderr and an exit
 /// code (module docs).
 pub fn main() -> ExitCode {
+    quiet_vulkan_device_selection();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -82,4 +83,17 @@ fn init_logging(quiet: bool, verbose: u8) {
         })
         .init();
     mocap::video::set_ffmpeg_log_verbose(verbose >= 3);
+}
+
+/// Mesa's Vulkan device-selection layer asks the display server which GPU is the default, and
+/// on a machine without one (no XDG_RUNTIME_DIR: a server, CI) libwayland prints "error:
+/// XDG_RUNTIME_DIR is invalid" twice at every `--device gpu` run, which reads as a failure. mocap
+/// chooses its adapter itself (`mocap::gpu`), so the layer is switched off there, through the
+/// variable the layer itself honours, unless the user has set it.
+fn quiet_vulkan_device_selection() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: the first thing the process does, before any thread exists (the signal thread
+        // and rayon's pool start later), so nothing reads the environment concurrently.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
 }
