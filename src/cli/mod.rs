@@ -76,8 +76,15 @@ fn init_logging(quiet: bool, verbose: u8) {
         (false, 2) => log::LevelFilter::Debug,
         (false, _) => log::LevelFilter::Trace,
     };
+    // wgpu's own log is for debugging mocap's kernels (-vv): device errors reach the user as
+    // mocap's one-line errors (`mocap::gpu::GpuError`).
+    let gpu_level = if verbose >= 2 { level } else { log::LevelFilter::Off };
     env_logger::Builder::new()
         .filter_level(level)
+        .filter_module("wgpu_hal", gpu_level)
+        .filter_module("wgpu_core", gpu_level)
+        .filter_module("wgpu", gpu_level)
+        .filter_module("naga", gpu_level)
         .format(|out, record| {
             writeln!(out, "mocap: {}: {}", record.level().as_str().to_lowercase(), record.args())
         })

@@ -93,7 +93,12 @@ impl Gpu {
         if choice == DeviceChoice::Cpu {
             return Ok(None);
         }
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        // The same flags in debug and release builds: wgpu's default turns Vulkan's validation on
+        // in debug builds, and its loader's messages ("Found no drivers!") would reach the user as
+        // errors. WGPU_VALIDATION and WGPU_DEBUG still switch them on.
+        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
+        descriptor.flags = wgpu::InstanceFlags::empty();
+        let instance = wgpu::Instance::new(descriptor.with_env());
         let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
         adapters.sort_by_key(|a| rank(a.get_info().device_type));
         let adapter = match adapters.into_iter().next() {
