@@ -472,6 +472,10 @@ fn demo_runs_on_a_fresh_checkout() {
     let text = stdout(&run);
     assert!(text.contains("demo video") && text.contains("640x360") && text.contains("12 frames"), "{text}");
     assert!(text.contains("observations"), "{text}");
+    // Where the full fit ran, as its provenance has it (auto: the CPU on a machine without a GPU).
+    let result = mocap::export::CaptureResult::read(&out.join("full/result.json")).unwrap();
+    let device = result.provenance["device"].as_str().unwrap();
+    assert!(text.contains(&format!("s on {device}\n")), "{text}");
     assert!(out.join("video.mp4").is_file());
     // The full fit's exports, the overlay on the demo's own video among them.
     for file in [

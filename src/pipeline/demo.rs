@@ -45,6 +45,8 @@ pub struct DemoFit {
     pub written: Vec<PathBuf>,
     pub seconds: f64,
     pub metrics: Metrics,
+    /// Where the fit ran (result.json's `provenance.device`; none for the baseline).
+    pub device: Option<String>,
 }
 
 /// Runs the demo into `out`; `synthesized` sees the scene as soon as it is written (the fits
@@ -78,7 +80,8 @@ pub fn run(
             Method::Baseline => write_outputs(&out.join(name), &fitted)?,
         };
         let seconds = started.elapsed().as_secs_f64();
-        Ok(DemoFit { name, written, seconds, metrics: evaluate(&fitted.result, &truth, model) })
+        let device = fitted.result.provenance.get("device").and_then(|d| d.as_str()).map(str::to_owned);
+        Ok(DemoFit { name, written, seconds, metrics: evaluate(&fitted.result, &truth, model), device })
     };
     let fits = [fit_with("baseline", Method::Baseline)?, fit_with("full", Method::Full)?];
     Ok(DemoReport {
@@ -142,10 +145,11 @@ impl fmt::Display for DemoReport {
         for fit in &self.fits {
             writeln!(
                 f,
-                "{} fit written to {} in {:.1} s",
+                "{} fit written to {} in {:.1} s{}",
                 fit.name,
                 display_paths(&fit.written),
-                fit.seconds
+                fit.seconds,
+                fit.device.as_ref().map_or_else(String::new, |d| format!(" on {d}"))
             )?;
         }
         let [baseline, full] = [&self.fits[0].metrics, &self.fits[1].metrics];
