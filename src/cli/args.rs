@@ -270,7 +270,7 @@ pub enum DeviceArg {
 pub struct FitDeviceArg {
     /// Where the fit's optimisation runs: auto (a real GPU when there is one, else the CPU), cpu,
     /// or gpu (the best adapter, a software one such as lavapipe when there is nothing else).
-    #[arg(long = "device", value_enum, default_value = "auto")]
+    #[arg(long = "device", value_name = "DEVICE", value_enum, default_value = "auto")]
     pub fit_device: FitDevice,
 }
 
