@@ -211,9 +211,8 @@ impl<'g> Skinning<'g> {
         }
         let subset = self.subset(vertices, count)?;
         let batch = self.batch(count);
-        for (start, bodies) in (0..params.len()).step_by(batch).map(|s| (s, s..(s + batch).min(params.len())))
-        {
-            let n = bodies.len();
+        for bodies in batches(params.len(), batch) {
+            let (start, n) = (bodies.start, bodies.len());
             let scope = ErrorScope::push(self.gpu);
             let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
             let sizes = self.sizes(count, n);
@@ -261,8 +260,7 @@ impl<'g> Skinning<'g> {
         if count > 0 && !params.is_empty() {
             let subset = self.subset(vertices, count)?;
             let batch = self.batch(count);
-            for start in (0..params.len()).step_by(batch) {
-                let bodies = start..(start + batch).min(params.len());
+            for bodies in batches(params.len(), batch) {
                 let n = bodies.len();
                 let scope = ErrorScope::push(self.gpu);
                 let body = self.bodies(&params[bodies.clone()], &kins[bodies.clone()])?;
@@ -439,6 +437,11 @@ impl<'g> Skinning<'g> {
     }
 }
 
+/// The ranges of `len` bodies in dispatches of at most `batch`.
+fn batches(len: usize, batch: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..len).step_by(batch).map(move |start| start..(start + batch).min(len))
+}
+
 /// One body's sums read back, in the shader's order, into the CPU's accumulators.
 fn unpack_sums(values: &[f64], acc: &mut Accumulators) {
     let at = |i: usize| values[i];
@@ -497,21 +500,19 @@ fn check_size(gpu: &Gpu, size: u64, what: &'static str) -> Result<(), GpuError> 
 
 /// Captures the device's out-of-memory and validation errors of a stretch of work, so that they
 /// come back as errors instead of wgpu's default panic.
-struct ErrorScope<'g> {
-    gpu: &'g Gpu,
+struct ErrorScope {
     memory: wgpu::ErrorScopeGuard,
     validation: wgpu::ErrorScopeGuard,
 }
 
-impl<'g> ErrorScope<'g> {
-    fn push(gpu: &'g Gpu) -> Self {
+impl ErrorScope {
+    fn push(gpu: &Gpu) -> Self {
         let memory = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        Self { gpu, memory, validation }
+        Self { memory, validation }
     }
 
     fn pop(self) -> Result<(), GpuError> {
-        let _ = self.gpu;
         let validation = pollster::block_on(self.validation.pop());
         let memory = pollster::block_on(self.memory.pop());
         match memory.or(validation) {
@@ -521,5 +522,18 @@ impl<'g> ErrorScope<'g> {
             )),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::batches;
+
+    #[test]
+    fn batches_cover_every_body_once_in_order() {
+        let ranges: Vec<_> = batches(10, 4).collect();
+        assert_eq!(ranges, [0..4, 4..8, 8..10]);
+        assert_eq!(batches(8, 4).collect::<Vec<_>>(), [0..4, 4..8]);
+        assert_eq!(batches(0, 4).count(), 0);
     }
 }
