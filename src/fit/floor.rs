@@ -7,14 +7,18 @@
 //! floor and the sizes are found together:
 //!
 //! 1. the floor's normal: the direction in which no person's feet spread ([`normal_from_walkers`]:
-//!    linear, whatever the sizes are at the start);
+//!    linear, whatever the sizes are at the start), then refined where the feet's errors are —
+//!    along the camera's rays ([`refine_by_ranges`]);
 //! 2. each person's k: their feet on the plane, k = −d / n·f (the median over their planted feet);
 //! 3. the gauge d (everyone, and the plane, × one factor: the same picture): the stature prior —
 //!    the adults in view are on average [`ADULT_STATURE_M`] tall — or the camera height the user gave.
 //!
-//! A person is an adult for the prior when at least [`ADULT_FRACTION`] of the tallest people's
-//! height (the 75th percentile of everyone's), so a child's height comes from the floor, never
-//! from the prior. The fit then keeps the feet on this plane (`energy::floor`), refits it every
+//! Who is an adult for the prior is decided from the heights the floor gives ([`adults`]): the
+//! scene's people are a mixture of adults (log-normal about [`ADULT_STATURE_M`]) and children
+//! (anywhere from an infant to a teenager), and the adults are the k tallest for the k under
+//! which, scaled so that those k average the prior, everyone's heights are likeliest. So a child's
+//! height comes from the floor, never from the prior, and a 10-year-old beside a short adult is
+//! not counted as a short adult. The fit then keeps the feet on this plane (`energy::floor`), refits it every
 //! few iterations from the bodies as they move, and holds the gauge with `energy::stature`.
 
 use glam::DVec3;
@@ -26,10 +30,15 @@ use crate::video::Intrinsics;
 /// (NCD-RisC 2016: about 1.63 m for women, 1.76 m for men, born 1996); the documented gauge of a
 /// scene without depth or a known camera height.
 pub const ADULT_STATURE_M: f64 = 1.70;
-/// People at least this fraction of the reference height (the 75th percentile of everyone's)
-/// count as adults for the stature prior: 0.85 keeps adults of 1.55–1.95 m together and leaves
-/// out children up to about 12 years beside an adult of average height.
-pub const ADULT_FRACTION: f64 = 0.85;
+/// The spread of adult statures in log height: women and men pooled (NCD-RisC 2016: means 1.63
+/// and 1.76 m, each with a standard deviation of about 7 cm), about 0.056 in ln metres.
+pub const ADULT_STATURE_LOG_SD: f64 = 0.056;
+/// Children's statures, metres: anywhere from a one-year-old to a teenager not yet at adult
+/// height, equally likely in log height (the mixture's child part says only "some child").
+pub const CHILD_STATURE_RANGE_M: (f64, f64) = (0.7, 1.65);
+/// The share of adults among the people in view that the mixture expects (children are the
+/// minority in most footage; the choice matters only where the heights leave it open).
+pub const ADULT_SHARE: f64 = 0.7;
 /// A foot is planted when it moves less than this many body heights per second in the image: a
 /// walker's swing foot moves at about two body heights per second, the body at about one.
 pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
@@ -51,6 +60,14 @@ pub const MIN_SPREAD_M: f64 = 0.2;
 /// do not (everyone walks nearly along one line, the depth noise not far below the sideways
 /// spread), the image's verticals settle the tilt about that line.
 pub const UPRIGHT_PRIOR_M2: f64 = 0.04;
+/// How much the upright 2D axes count against the feet once the normal is refined by ranges
+/// ([`refine_by_ranges`]): their mean squared sine (axis plane against the normal) weighs this
+/// much against the feet's mean squared log-range residual. Small, because the axes lean with the
+/// walk and the perspective (alone they put the tilt 2–6° off on our scenes); enough to settle the
+/// tilt about a line everyone walked along. Chosen on family seeds 1 and 3 and crowd seeds 1 and 2.
+pub const UPRIGHT_RANGE_WEIGHT: f64 = 0.3;
+/// Gauss-Newton steps of the range refinement (it converges in three or four).
+const RANGE_STEPS: usize = 8;
 /// A 2D body axis (mid-ankles to mid-shoulders) shorter than this, pixels, says little about its
 /// direction.
 const MIN_AXIS_PX: f64 = 10.0;
@@ -100,6 +117,20 @@ pub fn planted_frames(
         .collect()
 }
 
+/// Where the planted feet handed to [`normal_from_walkers`] come from, which says where their
+/// errors lie.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FeetFrom {
+    /// Bodies placed by their apparent size (the fit's start): each foot's direction is sure, its
+    /// range errs from frame to frame, so the normal is refined by ranges ([`refine_by_ranges`]).
+    ApparentSize,
+    /// Bodies the fit has already moved onto a floor (the refits): the range errors are gone
+    /// into the fit's compromise with the 2D evidence, and the pooled spread is used as it is.
+    /// (Refined by ranges there, the refits drifted: 11.8° at the start to 13.6° over 250
+    /// iterations on crowd seed 1, truth 12°.)
+    FittedBodies,
+}
+
 /// The floor's upward normal from the planted feet of several people, each at an unknown size,
 /// and the planes that hold their upright 2D axes (see [`axis_planes`]).
 ///
@@ -113,9 +144,11 @@ pub fn planted_frames(
 /// It is the image's own evidence (the verticals converge on the vertical vanishing point), so it
 /// does not lean on a lifted body's orientation. Feet further than three robust deviations from
 /// their person's plane (a misdetected ankle, a jump) are left out and the normal solved again.
+/// For feet of bodies at their apparent size ([`FeetFrom::ApparentSize`]) that solve is the start
+/// of [`refine_by_ranges`], which takes their errors where they are: along the rays.
 /// `None` when the feet cannot determine it: too few, nobody walked, or the pooled spread is not
 /// clearly flat (a plane, or with the axes a thin line: not a cloud of noisy feet).
-pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3]) -> Option<DVec3> {
+pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) -> Option<DVec3> {
     let upright = (axes.len() >= MIN_FEET).then(|| {
         let mut p = [[0.0; 3]; 3];
         for m in axes {
@@ -173,6 +206,10 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3]) -> Option<DVec3>
         if n.dot(DVec3::NEG_Y) < 0.0 {
             n = -n;
         }
+        let n = match from {
+            FeetFrom::ApparentSize => refine_by_ranges(&kept, axes, n),
+            FeetFrom::FittedBodies => n,
+        };
         normal = Some(n);
         // Robust deviation of the feet from their person's plane, then the outliers out.
         let residuals = |person: &[DVec3]| -> Vec<f64> {
@@ -189,6 +226,78 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3]) -> Option<DVec3>
             .collect();
     }
     normal.filter(|n| n.dot(DVec3::NEG_Y) >= MAX_TILT_DEG.to_radians().cos())
+}
+
+/// The floor's normal refined where the feet's errors are: along the camera's rays.
+///
+/// A foot's direction from the camera is as sure as its 2D ankle; its range comes from the body's
+/// apparent size and errs by a few per cent from frame to frame. The spread of the feet pooled
+/// ([`normal_from_walkers`]' start) counts those range errors as spread across the floor — along
+/// a ray that dips below the horizon, so they tilt the plane (2–10° on our scenes at the fit's
+/// start). Here each person's feet lie on the plane n·x + d = 0 at their own size k, i.e. a foot
+/// seen along the unit ray u at range ρ satisfies ln ρ + ln(−n·u) = ln(k·d) for every foot of that
+/// person: the normal that makes g = ln ρ + ln(−n·u) constant per person (least squares on g,
+/// each person's mean taken out, plus [`UPRIGHT_RANGE_WEIGHT`] × the axes' mean squared sine) is
+/// the one the range errors do not tilt. Gauss-Newton on the normal's two tangent directions from
+/// `start`; `start` back if a step would put a foot above the horizon.
+pub fn refine_by_ranges(feet: &[Vec<DVec3>], axes: &[DVec3], start: DVec3) -> DVec3 {
+    let count: usize = feet.iter().map(Vec::len).sum();
+    if count == 0 {
+        return start;
+    }
+    let mut n = start;
+    for _ in 0..RANGE_STEPS {
+        // Tangent directions of the unit normal.
+        let e1 = n.any_orthonormal_vector();
+        let e2 = n.cross(e1);
+        // Normal equations of the 2 × 2 Gauss-Newton step.
+        let (mut h, mut b) = ([[0.0; 2]; 2], [0.0; 2]);
+        let mut add = |r: f64, j: [f64; 2], w: f64| {
+            for a in 0..2 {
+                b[a] += w * j[a] * r;
+                for c in 0..2 {
+                    h[a][c] += w * j[a] * j[c];
+                }
+            }
+        };
+        for person in feet {
+            // g and dg/dn per foot; d ln(−n·u) = u·dn / (n·u).
+            let mut rows = Vec::with_capacity(person.len());
+            for f in person {
+                let (range, u) = (f.length(), f.normalize_or_zero());
+                let along = n.dot(u);
+                if along >= -1e-9 {
+                    return start;
+                }
+                let grad = u / along;
+                rows.push(((range.ln() + (-along).ln()), [grad.dot(e1), grad.dot(e2)]));
+            }
+            let m = rows.len() as f64;
+            let mean_g = rows.iter().map(|r| r.0).sum::<f64>() / m;
+            let mean_j = [0, 1].map(|a| rows.iter().map(|r| r.1[a]).sum::<f64>() / m);
+            for (g, j) in rows {
+                add(g - mean_g, [j[0] - mean_j[0], j[1] - mean_j[1]], 1.0 / count as f64);
+            }
+        }
+        if !axes.is_empty() {
+            let w = UPRIGHT_RANGE_WEIGHT / axes.len() as f64;
+            for m in axes {
+                add(m.dot(n), [m.dot(e1), m.dot(e2)], w);
+            }
+        }
+        let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+        if det.abs() < 1e-300 || !det.is_finite() {
+            return n;
+        }
+        let step = [(h[1][1] * b[0] - h[0][1] * b[1]) / det, (h[0][0] * b[1] - h[1][0] * b[0]) / det];
+        let next = (n - e1 * step[0] - e2 * step[1]).normalize();
+        let moved = next.angle_between(n);
+        n = next;
+        if moved < 1e-9 {
+            break;
+        }
+    }
+    if !n.is_finite() { start } else { n }
 }
 
 /// Per planted frame of one person with confident ankles and shoulders: the unit normal of the
@@ -270,7 +379,7 @@ pub struct Sizing {
 pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
     let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();
-    let normal = normal_from_walkers(&feet, &axes)?;
+    let normal = normal_from_walkers(&feet, &axes, FeetFrom::ApparentSize)?;
     // k_p for a floor at distance 1.
     let unit: Vec<Option<f64>> = people
         .iter()
@@ -293,17 +402,42 @@ pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
     Some(Sizing { floor: Plane { normal, offset }, factors, stature_camera_height_m: stature_height })
 }
 
-/// Which of `heights_m` are adults for the stature prior (module docs).
+/// Which of `heights_m` are adults for the stature prior (module docs): the k tallest, for the k
+/// whose gauge — everyone × the factor that brings those k to [`ADULT_STATURE_M`] on average (log
+/// heights) — makes everyone's heights likeliest under the adults-and-children mixture. The
+/// heights' common scale is what the prior sets, so only their ratios decide: a toddler and a
+/// 10-year-old beside two adults are children at the adults' gauge, and calling them adults would
+/// make the adults giants. Non-finite heights are nobody.
 pub fn adults(heights_m: &[f64]) -> Vec<bool> {
-    let mut sorted: Vec<f64> = heights_m.iter().copied().filter(|h| h.is_finite()).collect();
-    if sorted.is_empty() {
+    let mut logs: Vec<f64> =
+        heights_m.iter().filter(|h| h.is_finite() && **h > 0.0).map(|h| h.ln()).collect();
+    if logs.is_empty() {
         return vec![false; heights_m.len()];
     }
-    sorted.sort_by(f64::total_cmp);
-    let q = 0.75 * (sorted.len() - 1) as f64;
-    let (lo, hi) = (q.floor() as usize, q.ceil() as usize);
-    let reference = sorted[lo] + (sorted[hi] - sorted[lo]) * (q - lo as f64);
-    heights_m.iter().map(|&h| h >= ADULT_FRACTION * reference).collect()
+    logs.sort_by(|a, b| b.total_cmp(a));
+    let (mut best, mut best_k) = (f64::NEG_INFINITY, 1);
+    let mut sum = 0.0;
+    for k in 1..=logs.len() {
+        sum += logs[k - 1];
+        let shift = ADULT_STATURE_M.ln() - sum / k as f64;
+        let likelihood: f64 = logs.iter().map(|l| mixture_log_density(l + shift)).sum();
+        if likelihood > best {
+            (best, best_k) = (likelihood, k);
+        }
+    }
+    // The k-th tallest log height: everyone at least that tall is an adult (ties included).
+    let shortest_adult = logs[best_k - 1];
+    heights_m.iter().map(|h| h.is_finite() && *h > 0.0 && h.ln() >= shortest_adult).collect()
+}
+
+/// ln p(ln h) of one stature under the mixture: adults log-normal, children uniform in log height.
+fn mixture_log_density(log_height: f64) -> f64 {
+    let z = (log_height - ADULT_STATURE_M.ln()) / ADULT_STATURE_LOG_SD;
+    let adult =
+        ADULT_SHARE * (-0.5 * z * z).exp() / (ADULT_STATURE_LOG_SD * (2.0 * std::f64::consts::PI).sqrt());
+    let (lo, hi) = (CHILD_STATURE_RANGE_M.0.ln(), CHILD_STATURE_RANGE_M.1.ln());
+    let child = if (lo..=hi).contains(&log_height) { (1.0 - ADULT_SHARE) / (hi - lo) } else { 0.0 };
+    (adult + child).max(f64::MIN_POSITIVE).ln()
 }
 
 /// The geometric mean height of the adults, metres.
@@ -423,14 +557,14 @@ mod tests {
                 (0..30).map(|t| on_plane(&truth, n as f64, 5.0) + DVec3::splat(t as f64 * 1e-4)).collect()
             })
             .collect();
-        assert!(normal_from_walkers(&still, &[]).is_none());
+        assert!(normal_from_walkers(&still, &[], FeetFrom::ApparentSize).is_none());
         let upright: Vec<DVec3> =
             still.iter().flatten().map(|f| f.cross(*f + truth.normal).normalize()).collect();
-        assert!(normal_from_walkers(&still, &upright).is_none(), "nobody walked");
+        assert!(normal_from_walkers(&still, &upright, FeetFrom::ApparentSize).is_none(), "nobody walked");
         let line: Vec<DVec3> =
             (0..30).map(|t| on_plane(&truth, 0.1 * t as f64, 5.0 + 0.1 * t as f64)).collect();
-        assert!(normal_from_walkers(std::slice::from_ref(&line), &[]).is_none());
-        assert!(normal_from_walkers(&[line[..5].to_vec()], &[]).is_none());
+        assert!(normal_from_walkers(std::slice::from_ref(&line), &[], FeetFrom::ApparentSize).is_none());
+        assert!(normal_from_walkers(&[line[..5].to_vec()], &[], FeetFrom::ApparentSize).is_none());
     }
 
     #[test]
@@ -460,12 +594,67 @@ mod tests {
             })
             .collect();
         let error = |n: Option<DVec3>| n.expect("a normal").angle_between(truth.normal).to_degrees();
-        let (without, with) =
-            (error(normal_from_walkers(&people, &[])), error(normal_from_walkers(&people, &axes)));
+        let (without, with) = (
+            error(normal_from_walkers(&people, &[], FeetFrom::FittedBodies)),
+            error(normal_from_walkers(&people, &axes, FeetFrom::FittedBodies)),
+        );
         assert!(without > 2.0, "the feet alone: {without:.2}°");
         // The sway's variance (0.06 m²) is near the prior's weight (0.04 m²): the axes take away
         // about half of the feet's error (none of it would be left with the weight far above).
         assert!(with < 0.65 * without, "with the axes: {with:.2}° (the feet alone: {without:.2}°)");
+    }
+
+    #[test]
+    fn range_errors_along_the_rays_do_not_tilt_the_floor() {
+        let truth = floor();
+        // Three walkers at their own wrong sizes, each foot's range off by up to ±6 % (the body's
+        // apparent size from frame to frame), its direction exact.
+        // A fixed pseudo-random number in (−1, 1) per foot.
+        let jitter = |i: usize| ((i as f64 * 12.9898).sin() * 43_758.545).fract();
+        let people: Vec<Vec<DVec3>> = (0..3)
+            .map(|n| {
+                let k = [0.9, 1.1, 1.25][n];
+                let heading = (30.0 + 60.0 * n as f64).to_radians();
+                (0..40)
+                    .map(|t| {
+                        let step = 0.15 * t as f64;
+                        let (x, z) =
+                            (-1.5 + n as f64 + step * heading.cos(), 4.0 + n as f64 + step * heading.sin());
+                        on_plane(&truth, x, z) * k * (1.0 + 0.06 * jitter(40 * n + t))
+                    })
+                    .collect()
+            })
+            .collect();
+        // The pooled spread alone: the range errors tilt it.
+        let count = people.iter().map(Vec::len).sum::<usize>() as f64;
+        let mut scatter = [[0.0; 3]; 3];
+        for person in &people {
+            let mean = person.iter().sum::<DVec3>() / person.len() as f64;
+            for f in person {
+                let d = (*f - mean).to_array();
+                for (i, row) in scatter.iter_mut().enumerate() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v += d[i] * d[j] / count;
+                    }
+                }
+            }
+        }
+        let pooled = crate::fit::scene::smallest_eigenvector(scatter);
+        let pooled_error = pooled.dot(truth.normal).abs().min(1.0).acos().to_degrees();
+        let found = normal_from_walkers(&people, &[], FeetFrom::ApparentSize).expect("a floor");
+        let error = found.angle_between(truth.normal).to_degrees();
+        assert!(pooled_error > 0.5, "the pooled spread: {pooled_error:.2}°");
+        assert!(error < 0.25, "refined by ranges: {error:.3}° (the pooled spread: {pooled_error:.2}°)");
+        // Exact feet give the exact normal.
+        let exact: Vec<Vec<DVec3>> = (0..3)
+            .map(|n| {
+                (0..20)
+                    .map(|t| on_plane(&truth, n as f64 + 0.1 * t as f64, 4.0 + 0.2 * t as f64 * n as f64))
+                    .collect()
+            })
+            .collect();
+        let found = refine_by_ranges(&exact, &[], (truth.normal + DVec3::new(0.05, 0.0, 0.05)).normalize());
+        assert!(found.angle_between(truth.normal) < 1e-9, "{found:?}");
     }
 
     #[test]
@@ -491,6 +680,25 @@ mod tests {
         assert_eq!(adults(&[1.8, 1.65, 1.1]), vec![true, true, false]);
         assert_eq!(adults(&[0.9, 1.75, 1.7, 1.2, 1.6]), vec![false, true, true, false, true]);
         assert_eq!(adults(&[1.2]), vec![true]);
+        assert_eq!(adults(&[1.7, f64::NAN, 1.0]), vec![true, false, false]);
+    }
+
+    #[test]
+    fn a_ten_year_old_beside_a_short_adult_is_a_child_at_any_gauge() {
+        // Synthetic crowd seed 1: a man 1.87, a woman 1.55, a boy of 14 at 1.54, a child of 10 at
+        // 1.41 and a toddler at 0.94 m; the old rule (85 % of the 75th percentile) counted the
+        // 10-year-old as an adult and made everyone 7 % too tall.
+        let crowd = [1.87, 1.55, 1.54, 1.41, 0.94];
+        for k in [0.8, 1.0, 1.07, 1.3] {
+            let seen: Vec<f64> = crowd.iter().map(|h| h * k).collect();
+            assert_eq!(adults(&seen), vec![true, true, true, false, false], "× {k}");
+        }
+        // Adults as far apart as a tall man and a short woman stay adults together (a 1.52 m
+        // woman beside a 1.95 m man is as likely a 13-year-old: the heights cannot tell).
+        assert_eq!(adults(&[1.88, 1.58, 1.75, 1.63]), vec![true; 4]);
+        assert_eq!(adults(&[1.87, 1.55, 1.72, 1.80, 1.62, 1.66]), vec![true; 6]);
+        // One adult and one child of 1.15 m: not two short adults.
+        assert_eq!(adults(&[1.75, 1.15]), vec![true, false]);
     }
 
     #[test]

@@ -45,7 +45,7 @@ pub use problem::{IterationState, Problem};
 
 use self::layout::scale_variable;
 use self::rmsprop::RmsProp;
-use super::floor::{Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
+use super::floor::{FeetFrom, Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
 use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
@@ -227,11 +227,13 @@ fn refit_floor(
     let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
     let all: Vec<DVec3> = people.iter().flatten().copied().collect();
     let axes: Vec<DVec3> = problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
-    let refitted = normal_from_walkers(&people, &axes).and_then(|n| plane_with_normal(n, &all));
+    let refitted =
+        normal_from_walkers(&people, &axes, FeetFrom::FittedBodies).and_then(|n| plane_with_normal(n, &all));
     let mut plane = refitted.or(old)?;
     if let Some(h) = camera_height_m {
         plane.offset = h;
     }
+    log::debug!("floor refitted from the bodies: {}", super::floor::CameraPose::from_floor(&plane));
     Some(plane)
 }
 
