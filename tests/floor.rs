@@ -36,9 +36,12 @@ fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
     check_held_out(4);
 }
 
-/// Held-out seed 5 misses targets of issue #13: the median foot is 75 mm above the true floor and
-/// the camera 1.52 m (−5 %, at the edge); tilt, heights and MRPE pass (before the image's verticals
-/// joined the floor's normal: camera −6.7 %, feet 78 mm). Kept as the open failure it is, run with
+/// Held-out seed 5 misses a target of issue #13: the median foot is 63 mm above the true floor
+/// (camera 1.545 m, −3.4 %; tilt 11.9°, heights −1.7 to −4.7 %, MRPE 119 mm). The fitted feet are
+/// on the fitted floor; the gap is the gauge: this family's adults (1.88 and 1.60 m) average 2 %
+/// above the stature prior's 1.70 m, and a scene 3.4 % small puts the floor 5.4 cm high at the
+/// camera. (Before the start's normal was refined by ranges: 75 mm, camera −5 %; before the image's
+/// verticals joined it: 78 mm, −6.7 %.) Kept as the open failure it is, run with
 /// `cargo test --test floor -- --ignored`.
 #[test]
 #[ignore = "open: seed 5 misses the feet-on-floor and camera-height targets (issue #13)"]

@@ -61,11 +61,18 @@ pub const MIN_SPREAD_M: f64 = 0.2;
 /// spread), the image's verticals settle the tilt about that line.
 pub const UPRIGHT_PRIOR_M2: f64 = 0.04;
 /// How much the upright 2D axes count against the feet once the normal is refined by ranges
-/// ([`refine_by_ranges`]): their mean squared sine (axis plane against the normal) weighs this
-/// much against the feet's mean squared log-range residual. Small, because the axes lean with the
-/// walk and the perspective (alone they put the tilt 2–6° off on our scenes); enough to settle the
-/// tilt about a line everyone walked along. Chosen on family seeds 1 and 3 and crowd seeds 1 and 2.
+/// ([`refine_by_ranges`]), where the feet leave the tilt about their walk open: the axes' mean
+/// squared sine (axis plane against the normal) weighs this much against the feet's mean squared
+/// log-range residual. The axes lean with the walk and the perspective (alone they put the tilt
+/// 2–6° off on our scenes), so they count only as much as the feet need them: fully where the
+/// feet spread less than [`MIN_SPREAD_M`] across their walk (the second standard deviation), not
+/// at all beyond [`AXES_UNNEEDED_SPREAD_M`], linearly in the variance between. Chosen on family
+/// seeds 1 and 3 and crowd seeds 1, 2 and 6 (family 3, everyone along one line: 0.21 m; the
+/// others 0.32–0.41 m, where any weight of the axes tilted the floor further off).
 pub const UPRIGHT_RANGE_WEIGHT: f64 = 0.3;
+/// Feet spread this far across their walk (m, second standard deviation) settle the floor's tilt
+/// about it without the image's verticals.
+pub const AXES_UNNEEDED_SPREAD_M: f64 = 0.3;
 /// Gauss-Newton steps of the range refinement (it converges in three or four).
 const RANGE_STEPS: usize = 8;
 /// A 2D body axis (mid-ankles to mid-shoulders) shorter than this, pixels, says little about its
@@ -207,7 +214,11 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) 
             n = -n;
         }
         let n = match from {
-            FeetFrom::ApparentSize => refine_by_ranges(&kept, axes, n),
+            FeetFrom::ApparentSize => {
+                let (full, none) = (MIN_SPREAD_M.powi(2), AXES_UNNEEDED_SPREAD_M.powi(2));
+                let need = ((none - values[1]) / (none - full)).clamp(0.0, 1.0);
+                refine_by_ranges(&kept, axes, UPRIGHT_RANGE_WEIGHT * need, n)
+            }
             FeetFrom::FittedBodies => n,
         };
         normal = Some(n);
@@ -237,10 +248,10 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) 
 /// start). Here each person's feet lie on the plane n·x + d = 0 at their own size k, i.e. a foot
 /// seen along the unit ray u at range ρ satisfies ln ρ + ln(−n·u) = ln(k·d) for every foot of that
 /// person: the normal that makes g = ln ρ + ln(−n·u) constant per person (least squares on g,
-/// each person's mean taken out, plus [`UPRIGHT_RANGE_WEIGHT`] × the axes' mean squared sine) is
+/// each person's mean taken out, plus `axes_weight` × the axes' mean squared sine) is
 /// the one the range errors do not tilt. Gauss-Newton on the normal's two tangent directions from
 /// `start`; `start` back if a step would put a foot above the horizon.
-pub fn refine_by_ranges(feet: &[Vec<DVec3>], axes: &[DVec3], start: DVec3) -> DVec3 {
+pub fn refine_by_ranges(feet: &[Vec<DVec3>], axes: &[DVec3], axes_weight: f64, start: DVec3) -> DVec3 {
     let count: usize = feet.iter().map(Vec::len).sum();
     if count == 0 {
         return start;
@@ -279,8 +290,8 @@ pub fn refine_by_ranges(feet: &[Vec<DVec3>], axes: &[DVec3], start: DVec3) -> DV
                 add(g - mean_g, [j[0] - mean_j[0], j[1] - mean_j[1]], 1.0 / count as f64);
             }
         }
-        if !axes.is_empty() {
-            let w = UPRIGHT_RANGE_WEIGHT / axes.len() as f64;
+        if !axes.is_empty() && axes_weight > 0.0 {
+            let w = axes_weight / axes.len() as f64;
             for m in axes {
                 add(m.dot(n), [m.dot(e1), m.dot(e2)], w);
             }
@@ -602,6 +613,16 @@ mod tests {
         // The sway's variance (0.06 m²) is near the prior's weight (0.04 m²): the axes take away
         // about half of the feet's error (none of it would be left with the weight far above).
         assert!(with < 0.65 * without, "with the axes: {with:.2}° (the feet alone: {without:.2}°)");
+        // Refined by ranges (the fit's start), the verticals still settle it: these feet spread
+        // about 25 cm across their walk, so the axes count at about half their weight.
+        let (without, with) = (
+            error(normal_from_walkers(&people, &[], FeetFrom::ApparentSize)),
+            error(normal_from_walkers(&people, &axes, FeetFrom::ApparentSize)),
+        );
+        assert!(
+            with < 0.65 * without,
+            "by ranges, with the axes: {with:.2}° (the feet alone: {without:.2}°)"
+        );
     }
 
     #[test]
@@ -645,6 +666,14 @@ mod tests {
         let error = found.angle_between(truth.normal).to_degrees();
         assert!(pooled_error > 0.5, "the pooled spread: {pooled_error:.2}°");
         assert!(error < 0.25, "refined by ranges: {error:.3}° (the pooled spread: {pooled_error:.2}°)");
+        // Feet spread this wide need no verticals, and verticals that lean 6° (walkers lean into
+        // their walk) do not tilt them.
+        let lean = (truth.normal * 6f64.to_radians().cos() + DVec3::Z * 6f64.to_radians().sin()).normalize();
+        let leaning: Vec<DVec3> =
+            people.iter().flatten().map(|f| f.cross(*f + lean * 1.4).normalize()).collect();
+        let with_lean = normal_from_walkers(&people, &leaning, FeetFrom::ApparentSize).expect("a floor");
+        let moved = with_lean.angle_between(found).to_degrees();
+        assert!(moved < 0.01, "the leaning axes moved the floor by {moved:.3}°");
         // Exact feet give the exact normal.
         let exact: Vec<Vec<DVec3>> = (0..3)
             .map(|n| {
@@ -653,7 +682,8 @@ mod tests {
                     .collect()
             })
             .collect();
-        let found = refine_by_ranges(&exact, &[], (truth.normal + DVec3::new(0.05, 0.0, 0.05)).normalize());
+        let found =
+            refine_by_ranges(&exact, &[], 0.0, (truth.normal + DVec3::new(0.05, 0.0, 0.05)).normalize());
         assert!(found.angle_between(truth.normal) < 1e-9, "{found:?}");
     }
 

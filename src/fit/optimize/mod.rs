@@ -113,6 +113,11 @@ pub fn optimize(
         let clock = std::time::Instant::now();
         match size_from_floor(&problem.planted_feet(&x, DVec3::Y), gauge) {
             Some(sizing) => {
+                log::debug!(
+                    "floor from the people at the start: {}; size factors {:?}",
+                    super::floor::CameraPose::from_floor(&sizing.floor),
+                    sizing.factors
+                );
                 for (n, k) in sizing.factors.iter().enumerate() {
                     x[layout.scale(n)] += scale_variable(*k);
                     for i in 0..problem.people[n].frames.len() {
