@@ -1,6 +1,7 @@
 //! A scene without a depth model: the floor, the people's sizes and the metric scale come from
-//! the people (`fit::floor`, `energy::floor`, `energy::stature`). Held-out seeds 4 and 5 of the
-//! family scene: the floor's constants were chosen looking at seeds 1 and 2 only.
+//! the people (`fit::floor`, `energy::floor`, `energy::stature`). The checked seed, family 10, was
+//! first fitted on the final code of the last change to the floor's estimate (2026-12-21); that
+//! change looked at seeds 1–9 (README "How well it works").
 
 use std::path::Path;
 
@@ -33,14 +34,13 @@ fn fit_scene(seed: u64, camera_height_m: Option<f64>) -> (mocap::fit::Fitted, Tr
 
 #[test]
 fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
-    check_held_out(4);
+    check_held_out(10);
 }
 
-/// Held-out seed 5 misses a target of issue #13: the median foot is 63 mm above the true floor
-/// (camera 1.545 m, −3.4 %; tilt 11.9°, heights −1.7 to −4.7 %, MRPE 119 mm). The fitted feet are
-/// on the fitted floor; the gap is the gauge: this family's adults (1.88 and 1.60 m) average 2 %
-/// above the stature prior's 1.70 m, and a scene 3.4 % small puts the floor 5.4 cm high at the
-/// camera. (Before the start's normal was refined by ranges: 75 mm, camera −5 %; before the image's
+/// Seed 5 misses a target of issue #13: the median foot is 67 mm above the true floor (camera
+/// 1.547 m, −3.3 %; tilt 12.0°, heights −1.6 to −5.0 %, MRPE 123 mm). The fitted feet are on the
+/// fitted floor; the gap is the gauge: this family's adults (1.88 and 1.60 m) average 2 % above
+/// the stature prior's 1.70 m, and a scene 3.3 % small puts the floor 5.3 cm high at the camera. (Before the start's normal was refined by ranges: 75 mm, camera −5 %; before the image's
 /// verticals joined it: 78 mm, −6.7 %.) Kept as the open failure it is, run with
 /// `cargo test --test floor -- --ignored`.
 #[test]
