@@ -1,7 +1,7 @@
 //! E_stature = λ (1/|A| Σ_{a∈A} ln h_a − ln H*)², h_n = s_n·H(β_n): the gauge of a scene without
 //! depth. Everyone's size, their distances and the floor's height × one factor explain the same
 //! picture; this prior sets that factor so that the adults in view (A, chosen from the heights
-//! themselves by `fit::floor::adults`: at least 85 % of the tallest people's height) are on
+//! themselves by `fit::floor::adults`: the tallest k under an adults-and-children mixture) are on
 //! average H* = 1.70 m tall. It acts on the group's mean only, so each person's size relative to
 //! the others stays the floor's, and a child's height never comes from it. `h` in metres; the
 //! weight is per person-frame (it must outweigh metre-valued terms summed over every frame).
