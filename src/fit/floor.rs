@@ -175,18 +175,7 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) 
         if count < MIN_FEET {
             return None;
         }
-        let mut scatter = [[0.0; 3]; 3];
-        for person in &kept {
-            let mean = person.iter().sum::<DVec3>() / person.len() as f64;
-            for f in person {
-                let d = (*f - mean).to_array();
-                for (i, row) in scatter.iter_mut().enumerate() {
-                    for (j, v) in row.iter_mut().enumerate() {
-                        *v += d[i] * d[j] / count as f64;
-                    }
-                }
-            }
-        }
+        let mut scatter = pooled_spread(&kept);
         let values = super::scene::symmetric_eigenvalues(scatter);
         log::debug!(
             "floor from {count} planted feet of {} people: spread variances {values:?} m²",
@@ -237,6 +226,24 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) 
             .collect();
     }
     normal.filter(|n| n.dot(DVec3::NEG_Y) >= MAX_TILT_DEG.to_radians().cos())
+}
+
+/// The covariance of every person's feet about their own mean, pooled over everyone (m²).
+fn pooled_spread(people: &[Vec<DVec3>]) -> [[f64; 3]; 3] {
+    let count: usize = people.iter().map(Vec::len).sum();
+    let mut scatter = [[0.0; 3]; 3];
+    for person in people {
+        let mean = person.iter().sum::<DVec3>() / person.len() as f64;
+        for f in person {
+            let d = (*f - mean).to_array();
+            for (i, row) in scatter.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v += d[i] * d[j] / count as f64;
+                }
+            }
+        }
+    }
+    scatter
 }
 
 /// The floor's normal refined where the feet's errors are: along the camera's rays.
@@ -647,20 +654,7 @@ mod tests {
             })
             .collect();
         // The pooled spread alone: the range errors tilt it.
-        let count = people.iter().map(Vec::len).sum::<usize>() as f64;
-        let mut scatter = [[0.0; 3]; 3];
-        for person in &people {
-            let mean = person.iter().sum::<DVec3>() / person.len() as f64;
-            for f in person {
-                let d = (*f - mean).to_array();
-                for (i, row) in scatter.iter_mut().enumerate() {
-                    for (j, v) in row.iter_mut().enumerate() {
-                        *v += d[i] * d[j] / count;
-                    }
-                }
-            }
-        }
-        let pooled = crate::fit::scene::smallest_eigenvector(scatter);
+        let pooled = crate::fit::scene::smallest_eigenvector(pooled_spread(&people));
         let pooled_error = pooled.dot(truth.normal).abs().min(1.0).acos().to_degrees();
         let found = normal_from_walkers(&people, &[], FeetFrom::ApparentSize).expect("a floor");
         let error = found.angle_between(truth.normal).to_degrees();
