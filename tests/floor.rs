@@ -40,11 +40,12 @@ fn without_depth_the_people_give_the_floor_their_sizes_and_the_scale() {
 /// Seed 5 misses a target of issue #13: the median foot is 67 mm above the true floor (camera
 /// 1.547 m, −3.3 %; tilt 12.0°, heights −1.6 to −5.0 %, MRPE 123 mm). The fitted feet are on the
 /// fitted floor; the gap is the gauge: this family's adults (1.88 and 1.60 m) average 2 % above
-/// the stature prior's 1.70 m, and a scene 3.3 % small puts the floor 5.3 cm high at the camera. (Before the start's normal was refined by ranges: 75 mm, camera −5 %; before the image's
+/// the stature prior's 1.70 m, and a scene 3.3 % small puts the floor 5.3 cm high at the camera.
+/// (Before the start's normal was refined by ranges: 75 mm, camera −5 %; before the image's
 /// verticals joined it: 78 mm, −6.7 %.) Kept as the open failure it is, run with
 /// `cargo test --test floor -- --ignored`.
 #[test]
-#[ignore = "open: seed 5 misses the feet-on-floor and camera-height targets (issue #13)"]
+#[ignore = "open: seed 5 misses the feet-on-floor target (issue #13)"]
 fn held_out_seed_5_meets_the_floor_targets() {
     check_held_out(5);
 }

@@ -18,8 +18,9 @@
 //! (anywhere from an infant to a teenager), and the adults are the k tallest for the k under
 //! which, scaled so that those k average the prior, everyone's heights are likeliest. So a child's
 //! height comes from the floor, never from the prior, and a 10-year-old beside a short adult is
-//! not counted as a short adult. The fit then keeps the feet on this plane (`energy::floor`), refits it every
-//! few iterations from the bodies as they move, and holds the gauge with `energy::stature`.
+//! not counted as a short adult. The fit then keeps the feet on this plane (`energy::floor`),
+//! refits it every few iterations from the bodies as they move, and holds the gauge with
+//! `energy::stature`.
 
 use glam::DVec3;
 
@@ -636,8 +637,8 @@ mod tests {
     fn range_errors_along_the_rays_do_not_tilt_the_floor() {
         let truth = floor();
         // Three walkers at their own wrong sizes, each foot's range off by up to ±6 % (the body's
-        // apparent size from frame to frame), its direction exact.
-        // A fixed pseudo-random number in (−1, 1) per foot.
+        // apparent size from frame to frame; a fixed pseudo-random number per foot), its
+        // direction exact.
         let jitter = |i: usize| ((i as f64 * 12.9898).sin() * 43_758.545).fract();
         let people: Vec<Vec<DVec3>> = (0..3)
             .map(|n| {
