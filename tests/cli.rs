@@ -437,6 +437,19 @@ fn synth_writes_a_scene_and_rejects_bad_options() {
     assert!(!out.join("video.mp4").exists());
     assert_fails(&mocap(&["synth", "--out", o, "--scene", "party"]), 2, "unknown scene");
     assert_fails(&mocap(&["synth", "--out", o, "--noise", "-1"]), 2, "noise");
+    assert_fails(
+        &mocap(&["synth", "--out", o, "--outliers", "0.7"]),
+        2,
+        "outliers must be a share in [0, 0.5]",
+    );
+    // Heavy-tailed keypoints are recorded with the scene.
+    let heavy =
+        mocap(&["synth", "-q", "--out", o, "--frames", "2", "--size", "320x180", "--outliers", "0.1"]);
+    assert!(heavy.status.success(), "{}", stderr(&heavy));
+    let truth: Value = serde_json::from_slice(&std::fs::read(out.join("gt.json")).unwrap()).unwrap();
+    assert_eq!(truth["outliers"], 0.1);
+    let meta: Value = serde_json::from_slice(&std::fs::read(out.join("obs/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["synthetic"]["outliers"], 0.1);
     assert_fails(&mocap(&["synth", "--out", o, "--frames", "0"]), 2, "frame");
     assert_fails(
         &mocap(&["synth", "--out", o, "--body-model", "missing.npz"]),

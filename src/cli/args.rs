@@ -359,6 +359,10 @@ pub struct SynthArgs {
     /// Also write a flat-shaded video of the scene.
     #[arg(long)]
     pub video: bool,
+    /// The share of visible 2D keypoints placed confidently wrong, 10-30 % of the person's
+    /// height away (heavy-tailed detector errors; 0 = none)
+    #[arg(long, value_name = "SHARE", default_value_t = 0.0)]
+    pub outliers: f64,
     /// Write no disparity: the cache of a user without a depth model.
     #[arg(long)]
     pub no_depth: bool,

@@ -260,6 +260,7 @@ impl Config {
                     noise: args.noise,
                     video: args.video,
                     no_depth: args.no_depth,
+                    outliers: args.outliers,
                     width: args.size.0,
                     height: args.size.1,
                     ..SynthConfig::default()

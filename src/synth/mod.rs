@@ -92,6 +92,9 @@ pub struct SynthConfig {
     pub working_scale: f64,
     /// Write no disparity (the cache of a user without a depth model).
     pub no_depth: bool,
+    /// The share of visible keypoints the 2D detector puts, as confident as ever, somewhere else
+    /// (heavy tails: see `noise::pose`). 0, the default, leaves the default noise model as it is.
+    pub outliers: f64,
 }
 
 impl Default for SynthConfig {
@@ -107,6 +110,7 @@ impl Default for SynthConfig {
             height: 360,
             working_scale: 0.25,
             no_depth: false,
+            outliers: 0.0,
         }
     }
 }
@@ -121,6 +125,9 @@ impl SynthConfig {
             .map_err(|reason| SynthError::InvalidOption(format!("fps: {reason}")))?;
         if !(self.noise.is_finite() && (0.0..=5.0).contains(&self.noise)) {
             return bad(format!("noise must be in [0, 5], got {:?}", self.noise));
+        }
+        if !(self.outliers.is_finite() && (0.0..=0.5).contains(&self.outliers)) {
+            return bad(format!("outliers must be a share in [0, 0.5], got {:?}", self.outliers));
         }
         if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
             return bad(format!(
@@ -276,7 +283,9 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     let mut extra = serde_json::Map::new();
     extra.insert(
         "synthetic".into(),
-        serde_json::json!({"scene": spec.name, "seed": config.seed, "noise": config.noise}),
+        serde_json::json!({
+            "scene": spec.name, "seed": config.seed, "noise": config.noise, "outliers": config.outliers
+        }),
     );
     let cache = CacheSpec {
         width: config.width,
@@ -538,7 +547,7 @@ impl FrameContext<'_> {
                 .map(|(k, uv)| self.visibility(&raster, n, *k, *uv))
                 .collect();
             let mut rng = Rng::stream(config.seed, Purpose::Detection, &[t as u64, n as u64]);
-            if let Some(pose) = noise::pose(&projected, &visibility, level, &mut rng) {
+            if let Some(pose) = noise::pose(&projected, &visibility, level, config.outliers, &mut rng) {
                 detections.poses.push(pose);
                 if let Some(body) = self.regressor_body(person, p, &projected, &visibility, &mut rng) {
                     detections.bodies.push(body);

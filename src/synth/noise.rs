@@ -92,7 +92,17 @@ pub enum Visibility {
 /// * 2 % of poses have left and right swapped; 3 % of people are missed;
 ///
 /// probabilities and σ scaled by `level`. A person with fewer than 4 visible joints is missed.
-pub fn pose(projected: &[[f64; 2]], visibility: &[Visibility], level: f64, rng: &mut Rng) -> Option<Pose2d> {
+/// Heavy tails on top (`outliers` > 0; no random draws otherwise, so the default scenes stay as
+/// they are): that share of the visible keypoints is moved, confidence unchanged, by 10–30 % of
+/// the person's image height in a random direction — a limb found on a neighbour or on the
+/// background, the errors a squared 2D loss follows and a robust one should not.
+pub fn pose(
+    projected: &[[f64; 2]],
+    visibility: &[Visibility],
+    level: f64,
+    outliers: f64,
+    rng: &mut Rng,
+) -> Option<Pose2d> {
     let visible = visibility.iter().filter(|v| **v == Visibility::Visible).count();
     if visible < 4 || rng.chance(0.03 * level) {
         return None;
@@ -119,6 +129,17 @@ pub fn pose(projected: &[[f64; 2]], visibility: &[Visibility], level: f64, rng: 
     if rng.chance(0.02 * level) {
         for (l, r) in LR_PAIRS {
             keypoints.swap(l, r);
+        }
+    }
+    if outliers > 0.0 {
+        let height = (y_hi - y_lo).max(1.0);
+        for (k, v) in keypoints.iter_mut().zip(visibility) {
+            if *v == Visibility::Visible && rng.chance(outliers) {
+                let angle = std::f64::consts::TAU * rng.uniform();
+                let length = height * (0.1 + 0.2 * rng.uniform());
+                k[0] += (length * angle.cos()) as f32;
+                k[1] += (length * angle.sin()) as f32;
+            }
         }
     }
     let bbox = keypoint_box(&keypoints)?;
@@ -361,6 +382,38 @@ mod tests {
                 && (f64::from(ftx) - tx).abs() < 1e-6
                 && (f64::from(fty) - ty).abs() < 1e-6
         );
+    }
+
+    #[test]
+    fn outliers_move_their_share_of_the_visible_keypoints_far_and_keep_their_confidence() {
+        // A 200 px tall person, exact otherwise (level 0): every visible keypoint is either where
+        // it projects or 20-60 px off; out-of-frame ones never move.
+        let projected: Vec<[f64; 2]> =
+            (0..17).map(|i| [300.0 + 3.0 * i as f64, 100.0 + 12.5 * i as f64]).collect();
+        let mut visibility = vec![Visibility::Visible; 17];
+        visibility[16] = Visibility::OutOfFrame;
+        let (mut moved, mut visible) = (0usize, 0usize);
+        for seed in 0..400 {
+            let exact = pose(&projected, &visibility, 0.0, 0.0, &mut Rng::new(seed, &[])).unwrap();
+            let heavy = pose(&projected, &visibility, 0.0, 0.2, &mut Rng::new(seed, &[])).unwrap();
+            for (j, ((e, h), p)) in exact.keypoints.iter().zip(&heavy.keypoints).zip(&projected).enumerate() {
+                assert!((f64::from(e[0]) - p[0]).abs() < 1e-3 && (f64::from(e[1]) - p[1]).abs() < 1e-3);
+                assert_eq!(e[2], h[2], "the confidence stays");
+                let off = (f64::from(h[0]) - p[0]).hypot(f64::from(h[1]) - p[1]);
+                if j == 16 {
+                    assert!(off < 1e-3, "an unseen keypoint is not moved");
+                    continue;
+                }
+                visible += 1;
+                if off > 1e-3 {
+                    // 10-30 % of the 200 px span (f32 rounding aside).
+                    assert!((19.9..=60.1).contains(&off), "{off}");
+                    moved += 1;
+                }
+            }
+        }
+        let share = moved as f64 / visible as f64;
+        assert!((0.18..0.22).contains(&share), "{share}");
     }
 
     #[test]

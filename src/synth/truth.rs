@@ -19,6 +19,9 @@ pub struct Truth {
     pub scene: String,
     pub seed: u64,
     pub noise: f64,
+    /// The share of keypoints placed confidently wrong (`SynthConfig::outliers`).
+    #[serde(default)]
+    pub outliers: f64,
     pub fps: f64,
     pub width: u32,
     pub height: u32,
@@ -119,6 +122,7 @@ impl Truth {
             scene: scene.into(),
             seed: config.seed,
             noise: config.noise,
+            outliers: config.outliers,
             fps: config.fps,
             width: config.width,
             height: config.height,
