@@ -7,6 +7,16 @@
 //! correction: in a family of two adults and a child whose scale should be 0.7, the adults grow
 //! by 10–15 %. The median is the same constraint for one or two people and ignores the minority
 //! that the regressor got wrong for three or more.
+//!
+//! Without depth the pin is a second gauge beside E_stature ("the median person is the body
+//! model's size"), and it is kept on purpose though it costs the crowds: there the median person
+//! is the 14-year-old, whom it inflates by 3 %, and as the children walk near the camera and the
+//! adults far, the people come out compressed in depth and the floor refitted from them tilts
+//! (crowd seed 6: camera +5.9 %, +3.8 % with the term off). Off, family seed 1 collapses
+//! (everyone 9–14 % small): its tall man and short woman are a near tie in E_stature's
+//! adults-or-children mixture, the start calls the woman a child, and only the pin brings her
+//! back (issue #13's note of 2026-12-21). Evidence of age from the body's proportions would let
+//! both go.
 
 use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
 
