@@ -14,8 +14,8 @@
 //! adults far, the people come out compressed in depth and the floor refitted from them tilts
 //! (crowd seed 6: camera +5.9 %, +3.8 % with the term off). Off, family seed 1 collapses
 //! (everyone 9–14 % small): its tall man and short woman are a near tie in E_stature's
-//! adults-or-children mixture, the start calls the woman a child, and only the pin brings her
-//! back (issue #13's note of 2026-12-21). Evidence of age from the body's proportions would let
+//! adults-or-children mixture, the start already sizes the woman small, and only the pin brings
+//! her back (issue #13's note of 2026-12-21). Evidence of age from the body's proportions would let
 //! both go.
 
 use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
