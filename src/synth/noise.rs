@@ -126,11 +126,7 @@ pub fn pose(
             [x as f32, y as f32, confidence as f32]
         })
         .collect();
-    if rng.chance(0.02 * level) {
-        for (l, r) in LR_PAIRS {
-            keypoints.swap(l, r);
-        }
-    }
+    // Before any left/right swap, while keypoint j is still joint j (its visibility).
     if outliers > 0.0 {
         let height = (y_hi - y_lo).max(1.0);
         for (k, v) in keypoints.iter_mut().zip(visibility) {
@@ -140,6 +136,11 @@ pub fn pose(
                 k[0] += (length * angle.cos()) as f32;
                 k[1] += (length * angle.sin()) as f32;
             }
+        }
+    }
+    if rng.chance(0.02 * level) {
+        for (l, r) in LR_PAIRS {
+            keypoints.swap(l, r);
         }
     }
     let bbox = keypoint_box(&keypoints)?;
