@@ -253,3 +253,119 @@ fn every_scene_generates_a_valid_cache_and_the_video_decodes() {
     let bad = SynthConfig { scene: "party".into(), ..config(1.0, 2) };
     assert!(synthesize(&dir.path().join("bad"), &bad, &model()).is_err());
 }
+
+/// A `--hard` scene of captured motion is what the held-out benchmark describes: a drawn camera
+/// in its range, three to five people with a child or toddler of the stated sizes, bodies on the
+/// floor and never in it, detections whose errors wander from frame to frame and that miss people
+/// in bursts, and a regressor from another shape space.
+#[test]
+fn a_hard_captured_scene_is_seen_like_the_benchmark() {
+    let dir = tempfile::tempdir().unwrap();
+    let seed = 4;
+    let (width, height) = mocap::synth::View::drawn_size(seed);
+    let config = SynthConfig {
+        scene: "captured".into(),
+        hard: true,
+        seed,
+        frames: 90,
+        outliers: 0.05,
+        width,
+        height,
+        working_scale: 0.125,
+        ..SynthConfig::default()
+    };
+    let out = generate(dir.path(), &config);
+    let obs = read_cache(&out.join("obs")).unwrap();
+    let truth = Truth::read(&out.join("gt.json")).unwrap();
+    let model = model();
+
+    let camera = &truth.camera;
+    assert!((1.55..=3.0).contains(&camera.height_m) && (6.0..=23.0).contains(&camera.tilt_deg));
+    assert!(camera.roll_deg.abs() <= 1.0 && camera.roll_deg != 0.0, "roll {}", camera.roll_deg);
+    let hfov = 2.0 * (0.5 * f64::from(truth.width) / truth.intrinsics.fx).atan().to_degrees();
+    assert!((52.0..=68.0).contains(&hfov), "{hfov}°");
+    assert!((3..=5).contains(&truth.people.len()));
+    let small = truth.people.iter().filter(|p| {
+        (p.preset.ends_with("6y") && (1.10..=1.25).contains(&p.height_m))
+            || (p.preset == "toddler_3y" && (0.85..=0.90).contains(&p.height_m))
+    });
+    assert!(
+        small.count() >= 1,
+        "{:?}",
+        truth.people.iter().map(|p| (&p.preset, p.height_m)).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        obs.meta.models.regressor.as_ref().and_then(|r| r.shape_space.as_deref()),
+        Some(mocap::observe::SMPL_SHAPE_SPACE)
+    );
+
+    // On the floor: nobody below it, each person's lowest point at it most of the time.
+    let (n, d) = (DVec3::from_array(truth.floor.normal), truth.floor.offset);
+    for p in &truth.people {
+        let mut lowest: Vec<f64> = (0..config.frames)
+            .map(|t| {
+                let params = BodyParams {
+                    betas: &p.betas,
+                    pose: &p.pose[t],
+                    scale: p.scale,
+                    transl: DVec3::from_array(p.transl[t]),
+                };
+                let v = model.forward(&params, Vertices::All).vertices;
+                v.iter().map(|v| n.dot(*v) + d).fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        lowest.sort_by(f64::total_cmp);
+        assert!(lowest[0] > -1e-6, "{}: {} m into the floor", p.preset, lowest[0]);
+        assert!(lowest[lowest.len() / 2] < 0.03, "{}: floats {} m", p.preset, lowest[lowest.len() / 2]);
+    }
+
+    // Detections: a pose is its person's when its keypoints are nearest theirs. Errors of one
+    // keypoint persist from frame to frame; people are missed for runs of frames while in view.
+    let mut errors: Vec<Vec<Option<[f64; 2]>>> = vec![vec![None; config.frames]; truth.people.len()];
+    let mut detected = vec![vec![false; config.frames]; truth.people.len()];
+    for (t, frame) in obs.detections.iter().enumerate() {
+        for pose in &frame.poses {
+            let distance = |n: usize| {
+                let exact = &truth.people[n].keypoints_px[t];
+                let d: f64 = pose
+                    .keypoints
+                    .iter()
+                    .zip(exact)
+                    .map(|(k, e)| (f64::from(k[0]) - e[0]).hypot(f64::from(k[1]) - e[1]))
+                    .sum();
+                d / exact.len() as f64
+            };
+            let owner = (0..truth.people.len()).min_by(|a, b| distance(*a).total_cmp(&distance(*b))).unwrap();
+            detected[owner][t] = true;
+            // The left hip (11), in units of the person's image height; outliers and left/right
+            // swaps (errors over 8 %) left out.
+            let exact = &truth.people[owner].keypoints_px[t];
+            let (lo, hi) =
+                exact.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p[1]), hi.max(p[1])));
+            let (k, e) = (pose.keypoints[11], exact[11]);
+            let error = [(f64::from(k[0]) - e[0]) / (hi - lo), (f64::from(k[1]) - e[1]) / (hi - lo)];
+            errors[owner][t] = Some(error).filter(|e| e[0].hypot(e[1]) < 0.08);
+        }
+    }
+    let (mut product, mut square) = (0.0, 0.0);
+    let mut burst = false;
+    for (person, series) in errors.iter().enumerate() {
+        for t in 1..config.frames {
+            if let (Some(a), Some(b)) = (series[t - 1], series[t]) {
+                product += a[0] * b[0] + a[1] * b[1];
+                square += a[0] * a[0] + a[1] * a[1];
+            }
+        }
+        let seen = &truth.people[person].visible_keypoints;
+        let mut run = 0;
+        for t in 0..config.frames {
+            run = if !detected[person][t] && seen[t] >= 12 { run + 1 } else { 0 };
+            burst |= run >= 4;
+        }
+    }
+    // The wandering part (1.5 %) over the default per-frame jitter (1.2 %): about 0.6; white
+    // noise alone would give about 0.
+    let correlation = product / square;
+    assert!(correlation > 0.4, "a keypoint's error correlates {correlation} with the next frame's");
+    assert!(burst, "nobody in full view is missed for four frames in a row");
+}

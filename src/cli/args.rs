@@ -344,7 +344,8 @@ pub struct SynthArgs {
     /// The directory to write (obs/, gt.json, video.mp4).
     #[arg(long, short)]
     pub out: PathBuf,
-    /// family (two adults and a child), crowd (five people of all sizes), static (standing people).
+    /// family (two adults and a child), crowd (five people of all sizes), static (standing
+    /// people), captured (3-5 people of all ages, drawn from the seed, performing motion capture).
     #[arg(long, default_value = "family")]
     pub scene: String,
     #[arg(long, default_value_t = 150)]
@@ -360,15 +361,20 @@ pub struct SynthArgs {
     #[arg(long)]
     pub video: bool,
     /// The share of visible 2D keypoints placed confidently wrong, 10-30 % of the person's
-    /// height away (heavy-tailed detector errors; 0 = none)
-    #[arg(long, value_name = "SHARE", default_value_t = 0.0)]
-    pub outliers: f64,
+    /// height away (heavy-tailed detector errors; default 0, with --hard 0.05)
+    #[arg(long, value_name = "SHARE")]
+    pub outliers: Option<f64>,
+    /// Build the scene like the held-out benchmark: camera height, tilt, roll, lens and (unless
+    /// --size) picture size drawn from the seed; wandering keypoint errors, bursts of misses and
+    /// outliers; a disparity with a spatial error field; a regressor from another shape space
+    #[arg(long)]
+    pub hard: bool,
     /// Write no disparity: the cache of a user without a depth model.
     #[arg(long)]
     pub no_depth: bool,
-    /// Video size in pixels.
-    #[arg(long, value_name = "WxH", default_value = "640x360", value_parser = parse_size)]
-    pub size: (u32, u32),
+    /// Video size in pixels (default 640x360; with --hard drawn from the seed).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
     #[command(flatten)]
     pub body: BodyModelArg,
 }
@@ -421,7 +427,7 @@ pub struct BenchSpeedArgs {
     /// Where the synthetic scene and speed.json (the table's numbers) are written.
     #[arg(long, short, default_value = "mocap-bench-speed")]
     pub out: PathBuf,
-    /// The synthetic scene (family, crowd, static).
+    /// The synthetic scene (family, crowd, static, captured).
     #[arg(long, default_value = "family")]
     pub scene: String,
     #[arg(long, default_value_t = 1)]
@@ -445,7 +451,7 @@ pub struct BenchFitArgs {
     /// Where the scenes and a bench.json of every row are written.
     #[arg(long, short, default_value = "mocap-bench")]
     pub out: PathBuf,
-    /// Synthetic scenes (family, crowd, static).
+    /// Synthetic scenes (family, crowd, static, captured).
     #[arg(long, value_delimiter = ',', default_value = "family,crowd,static")]
     pub scenes: Vec<String>,
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]

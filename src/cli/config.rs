@@ -252,6 +252,11 @@ impl Config {
                 }
             }
             Some(Command::Synth(args)) => {
+                let size = match args.size {
+                    Some(size) => size,
+                    None if args.hard => mocap::synth::View::drawn_size(args.seed),
+                    None => (640, 360),
+                };
                 let config = SynthConfig {
                     scene: args.scene,
                     frames: args.frames,
@@ -260,9 +265,10 @@ impl Config {
                     noise: args.noise,
                     video: args.video,
                     no_depth: args.no_depth,
-                    outliers: args.outliers,
-                    width: args.size.0,
-                    height: args.size.1,
+                    outliers: args.outliers.unwrap_or(if args.hard { 0.05 } else { 0.0 }),
+                    hard: args.hard,
+                    width: size.0,
+                    height: size.1,
                     ..SynthConfig::default()
                 };
                 config.validate().map_err(|e| UsageError(e.to_string()))?;

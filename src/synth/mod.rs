@@ -9,12 +9,14 @@
 //! frame's true z range, and the regressor reports the true pose, shape and a least-squares
 //! weak-perspective camera.
 
+mod capture;
 mod motion;
 mod noise;
 mod rng;
 mod scene;
 mod truth;
 mod video;
+mod view;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -35,6 +37,7 @@ use crate::video::Intrinsics;
 pub use rng::{Purpose, Rng};
 pub use scene::{Rig, SCENE_NAMES};
 pub use truth::{FrameTruth, PersonTruth, Truth};
+pub use view::View;
 
 #[derive(Debug, Error)]
 pub enum SynthError {
@@ -95,6 +98,11 @@ pub struct SynthConfig {
     /// The share of visible keypoints the 2D detector puts, as confident as ever, somewhere else
     /// (heavy tails: see `noise::pose`). 0, the default, leaves the default noise model as it is.
     pub outliers: f64,
+    /// A scene built like the held-out benchmark's: the camera's height, tilt, roll and lens drawn
+    /// from the seed ([`View::drawn`]); keypoint errors that wander and bursts of misses, a
+    /// disparity with a smooth spatial error field and more blur, and a regressor from another
+    /// shape space (`noise::hard`). Off by default: the default scenes are as they were.
+    pub hard: bool,
 }
 
 impl Default for SynthConfig {
@@ -111,6 +119,7 @@ impl Default for SynthConfig {
             working_scale: 0.25,
             no_depth: false,
             outliers: 0.0,
+            hard: false,
         }
     }
 }
@@ -150,7 +159,16 @@ impl SynthConfig {
         let per_frame = (w * h * 5) as u128 + 8192;
         crate::limits::check_memory(&format!("{} frames", self.frames), per_frame * self.frames as u128)
             .map_err(SynthError::InvalidOption)?;
-        scene::scene(&self.scene).map(|_| ())
+        scene::scene(&self.scene, self.seed, &self.view()).map(|_| ())
+    }
+
+    /// The camera and picture of this scene.
+    pub fn view(&self) -> View {
+        if self.hard {
+            View::drawn(self.seed, self.width, self.height)
+        } else {
+            View::standard(self.width, self.height)
+        }
     }
 
     fn working_size(&self) -> (usize, usize) {
@@ -176,10 +194,10 @@ struct Person {
     scale: f64,
     height_m: f64,
     colour: [u8; 3],
-    /// Per frame: where the pelvis stands on the floor (world x, z) and the heading; integrated
-    /// from the planted foot so that feet do not slide (see [`plan_trajectory`]).
-    trajectory: Vec<(glam::DVec2, f64)>,
-    cycle_m: f64,
+    /// Per frame: where the pelvis stands on the floor (world x, z), the heading and the pose;
+    /// walkers' positions integrated from the planted foot so that feet do not slide (see
+    /// [`plan_trajectory`]).
+    placements: Vec<motion::PersonState>,
 }
 
 /// Everything computed for one frame.
@@ -209,9 +227,9 @@ const PERSON_COLOURS: [[u8; 3]; 6] =
 pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result<SynthSummary, SynthError> {
     config.validate()?;
     let started = Instant::now();
-    let spec = scene::scene(&config.scene)?;
-    let rig = Rig::DEFAULT;
-    let intrinsics = Intrinsics::default_for(config.width, config.height);
+    let view = config.view();
+    let spec = scene::scene(&config.scene, config.seed, &view)?;
+    let (rig, intrinsics) = (view.rig, view.intrinsics);
     let (ww, wh) = config.working_size();
     let working =
         intrinsics.scaled(ww as f64 / f64::from(config.width), wh as f64 / f64::from(config.height));
@@ -229,9 +247,15 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
         .enumerate()
         .map(|(n, p)| {
             let betas = preset(p.preset)?.betas.clone();
-            // Individual size within ±3 % (σ) of the preset's, so scale is not always exactly 1.
-            let mut rng = Rng::stream(config.seed, Purpose::PersonSize, &[n as u64]);
-            let scale = (1.0 + 0.03 * rng.normal()).clamp(0.9, 1.1);
+            // Individual size within ±3 % (σ) of the preset's, so scale is not always exactly 1,
+            // unless the scene sets the height.
+            let scale = match p.height_m {
+                Some(h) => h / model.height_m(&betas),
+                None => {
+                    let mut rng = Rng::stream(config.seed, Purpose::PersonSize, &[n as u64]);
+                    (1.0 + 0.03 * rng.normal()).clamp(0.9, 1.1)
+                }
+            };
             let height_m = scale * model.height_m(&betas);
             let mut person = Person {
                 spec: p.clone(),
@@ -239,8 +263,7 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
                 scale,
                 height_m,
                 colour: PERSON_COLOURS[n % PERSON_COLOURS.len()],
-                trajectory: Vec::new(),
-                cycle_m: 1.0,
+                placements: Vec::new(),
             };
             plan_trajectory(&mut person, model, config)?;
             Ok(person)
@@ -274,17 +297,19 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     };
     models.depth = (!config.no_depth).then(|| synthetic("disparity"));
     models.pose2d = Some(synthetic("pose2d"));
-    // The regressor's β are the scene model's own β (with noise).
+    // The regressor's β are the scene model's own β (with noise), or a foreign space's.
+    let shape_space = if config.hard { crate::observe::SMPL_SHAPE_SPACE } else { model.shape_space() };
     models.regressor = Some(ModelRecord {
-        shape_space: Some(model.shape_space().to_owned()),
-        ..synthetic(&format!("regressor, {} shape space", model.shape_space()))
+        shape_space: Some(shape_space.to_owned()),
+        ..synthetic(&format!("regressor, {shape_space} shape space"))
     });
     models.segment = Some(synthetic("segment"));
     let mut extra = serde_json::Map::new();
     extra.insert(
         "synthetic".into(),
         serde_json::json!({
-            "scene": spec.name, "seed": config.seed, "noise": config.noise, "outliers": config.outliers
+            "scene": spec.name, "seed": config.seed, "noise": config.noise, "outliers": config.outliers,
+            "hard": config.hard
         }),
     );
     let cache = CacheSpec {
@@ -411,43 +436,86 @@ fn shuffle(detections: &mut FrameDetections, masks: &mut ndarray::Array2<u8>, rn
 /// path's heading, but their position advances by what the planted (lower) foot pushes back,
 /// so the stance foot stays where it is on the floor — the root motion is the steps' — with a 2 %
 /// per-frame pull back onto the path against drift (about 1 mm of slide a frame at most).
+/// Performers of a capture follow its root; their height above the floor is the capture's, offset
+/// once so that their planted feet (the lowest foot point still on the ground, median over the
+/// video) are on the floor: a jump still leaves it; no frame goes into it ([`FrameContext`]).
 fn plan_trajectory(person: &mut Person, model: &BodyModel, config: &SynthConfig) -> Result<(), SynthError> {
     let feet_ids = crate::body::foot_vertices(model)
         .ok_or_else(|| SynthError::InvalidOption("the body model has no foot vertices".into()))?;
-    let feet = |local_pose: &[f64], yaw: f64| -> Vec<DVec3> {
+    let rest = vec![0.0; crate::body::NUM_POSE_PARAMS];
+    let rest_joints = model
+        .forward(
+            &BodyParams { betas: &person.betas, pose: &rest, scale: person.scale, transl: DVec3::ZERO },
+            Vertices::Subset(&[]),
+        )
+        .joints;
+    // Hip to knee to ankle, the left leg.
+    let leg_m = (rest_joints[1] - rest_joints[4]).length() + (rest_joints[4] - rest_joints[7]).length();
+    let feet = |local_pose: &[f64], yaw: f64, lean: DMat3| -> Vec<DVec3> {
         let mut pose = local_pose.to_vec();
-        pose[..3].copy_from_slice(&axis_angle(&DMat3::from_rotation_y(yaw)).to_array());
+        pose[..3].copy_from_slice(&axis_angle(&(DMat3::from_rotation_y(yaw) * lean)).to_array());
         let params =
             BodyParams { betas: &person.betas, pose: &pose, scale: person.scale, transl: DVec3::ZERO };
         let posed = model.forward(&params, Vertices::Subset(&feet_ids));
         posed.vertices.iter().map(|v| *v - posed.joints[0]).collect()
     };
-    person.cycle_m = motion::gait_cycle_m(&person.spec, |pose| feet(pose, 0.0)).max(0.1);
-    let mut trajectory = Vec::with_capacity(config.frames);
+    let cycle_m = motion::gait_cycle_m(&person.spec, |pose| feet(pose, 0.0, DMat3::IDENTITY)).max(0.1);
+    let mut placements = Vec::with_capacity(config.frames);
     let mut previous: Option<(glam::DVec2, Vec<DVec3>)> = None;
     for t in 0..config.frames {
-        let state = motion::person_state(&person.spec, person.cycle_m, t as f64 / config.fps);
-        let position = match (&person.spec.path, &previous) {
-            (scene::Path::Walk { .. }, Some((last, last_feet))) => {
-                let now = feet(&state.local_pose, state.yaw);
-                let stance = motion::stance_side(last_feet);
-                let side = stance * 3..stance * 3 + 3;
-                let push: DVec3 =
-                    last_feet[side.clone()].iter().zip(&now[side]).map(|(a, b)| *a - *b).sum::<DVec3>() / 3.0;
-                let planted = *last + glam::DVec2::new(push.x, push.z);
-                let p = planted + (state.position - planted) * 0.02;
-                previous = Some((p, now));
-                p
-            }
-            (scene::Path::Walk { .. }, None) => {
-                previous = Some((state.position, feet(&state.local_pose, state.yaw)));
-                state.position
-            }
-            (scene::Path::Stand { .. }, _) => state.position,
-        };
-        trajectory.push((position, state.yaw));
+        let mut state = motion::person_state(&person.spec, cycle_m, leg_m, t as f64 / config.fps);
+        if let scene::Path::Walk { .. } = &person.spec.path {
+            let now = feet(&state.local_pose, state.yaw, state.lean);
+            state.position = match &previous {
+                Some((last, last_feet)) => {
+                    let stance = motion::stance_side(last_feet);
+                    let side = stance * 3..stance * 3 + 3;
+                    let push: DVec3 =
+                        last_feet[side.clone()].iter().zip(&now[side]).map(|(a, b)| *a - *b).sum::<DVec3>()
+                            / 3.0;
+                    let planted = *last + glam::DVec2::new(push.x, push.z);
+                    planted + (state.position - planted) * 0.02
+                }
+                None => state.position,
+            };
+            previous = Some((state.position, now));
+        }
+        placements.push(state);
     }
-    person.trajectory = trajectory;
+    if let scene::Path::Capture { at, .. } = &person.spec.path {
+        // The performance centred on its spot.
+        let mean =
+            placements.iter().map(|s| s.position).sum::<glam::DVec2>() / placements.len().max(1) as f64;
+        for s in &mut placements {
+            s.position += glam::DVec2::new(at.0, at.1) - mean;
+        }
+        // Where each frame's lowest foot point is, in the world, and its height with the
+        // capture's pelvis height; planted = that point moves under 0.25 m/s along the floor.
+        let lowest: Vec<DVec3> = placements
+            .iter()
+            .map(|s| {
+                let foot = feet(&s.local_pose, s.yaw, s.lean).into_iter().min_by(|a, b| a.y.total_cmp(&b.y));
+                let foot = foot.unwrap_or(DVec3::ZERO);
+                DVec3::new(s.position.x, s.pelvis_height_m.unwrap_or(0.0), s.position.y) + foot
+            })
+            .collect();
+        let mut planted: Vec<f64> = (0..lowest.len())
+            .filter(|&t| {
+                let next = lowest.get(t + 1).or_else(|| t.checked_sub(1).map(|p| &lowest[p]));
+                next.is_some_and(|n| (n.x - lowest[t].x).hypot(n.z - lowest[t].z) * config.fps < 0.25)
+            })
+            .map(|t| lowest[t].y)
+            .collect();
+        if planted.is_empty() {
+            planted = lowest.iter().map(|p| p.y).collect();
+        }
+        planted.sort_by(f64::total_cmp);
+        let offset = -planted[planted.len() / 2];
+        for s in &mut placements {
+            s.pelvis_height_m = s.pelvis_height_m.map(|h| h + offset);
+        }
+    }
+    person.placements = placements;
     Ok(())
 }
 
@@ -480,23 +548,22 @@ impl FrameContext<'_> {
     }
 
     fn pose_person(&self, person: &Person, t: usize) -> Posed {
-        let t_s = t as f64 / self.config.fps;
-        let mut state = motion::person_state(&person.spec, person.cycle_m, t_s);
-        (state.position, state.yaw) = person.trajectory[t];
+        let state = &person.placements[t];
         let r_wc = self.rig.world_to_camera();
         let mut pose = state.local_pose.clone();
-        let root = r_wc * DMat3::from_rotation_y(state.yaw);
+        let root = r_wc * DMat3::from_rotation_y(state.yaw) * state.lean;
         pose[..3].copy_from_slice(&axis_angle(&root).to_array());
         let params =
             BodyParams { betas: &person.betas, pose: &pose, scale: person.scale, transl: DVec3::ZERO };
         let posed = self.model.forward(&params, Vertices::All);
         // Put the pelvis above the person's floor position, low enough for the lowest vertex to
-        // touch the floor: with pelvis at P (world), a camera-frame vertex v lands at
-        // R_wcᵀ·(v − s·J₀) + P.
+        // touch the floor (or at the capture's height, but never into the floor): with pelvis at
+        // P (world), a camera-frame vertex v lands at R_wcᵀ·(v − s·J₀) + P.
         let pelvis = posed.joints[0];
         let r_cw = r_wc.transpose();
         let lowest = posed.vertices.iter().map(|v| (r_cw * (*v - pelvis)).y).fold(f64::INFINITY, f64::min);
-        let pelvis_world = DVec3::new(state.position.x, -lowest, state.position.y);
+        let height = state.pelvis_height_m.map_or(-lowest, |h| h.max(-lowest));
+        let pelvis_world = DVec3::new(state.position.x, height, state.position.y);
         let transl = self.rig.to_camera(pelvis_world) - pelvis;
         let vertices: Vec<DVec3> = posed.vertices.iter().map(|v| *v + transl).collect();
         let joints: Vec<DVec3> = posed.joints.iter().map(|j| *j + transl).collect();
@@ -524,13 +591,28 @@ impl FrameContext<'_> {
 
         let (z_near, z_far) =
             raster.depth.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &z| (lo.min(z), hi.max(z)));
-        let disparity = noise::disparity(
-            &raster.depth,
-            ww,
-            wh,
-            level,
-            &mut Rng::stream(config.seed, Purpose::Disparity, &[t as u64]),
-        );
+        let disparity = if config.hard {
+            let field = noise::hard::depth_field(config.seed, t, ww, wh);
+            let depth: Vec<f64> =
+                raster.depth.iter().zip(&field).map(|(z, f)| z * (1.0 + level * (f - 1.0))).collect();
+            noise::disparity(
+                &depth,
+                ww,
+                wh,
+                level,
+                1.5,
+                &mut Rng::stream(config.seed, Purpose::Disparity, &[t as u64]),
+            )
+        } else {
+            noise::disparity(
+                &raster.depth,
+                ww,
+                wh,
+                level,
+                0.7,
+                &mut Rng::stream(config.seed, Purpose::Disparity, &[t as u64]),
+            )
+        };
         let person_map: Vec<Option<usize>> = (0..ww * wh).map(person_at).collect();
         let to_original = f64::from(config.width) / ww as f64;
         let mut mask_rng = Rng::stream(config.seed, Purpose::Masks, &[t as u64]);
@@ -547,7 +629,11 @@ impl FrameContext<'_> {
                 .map(|(k, uv)| self.visibility(&raster, n, *k, *uv))
                 .collect();
             let mut rng = Rng::stream(config.seed, Purpose::Detection, &[t as u64, n as u64]);
-            if let Some(pose) = noise::pose(&projected, &visibility, level, config.outliers, &mut rng) {
+            let observed = if config.hard { self.drifted(&projected, n, t) } else { projected.clone() };
+            let missed = config.hard && level > 0.0 && noise::hard::in_miss_burst(config.seed, n, t);
+            let pose =
+                (!missed).then(|| noise::pose(&observed, &visibility, level, config.outliers, &mut rng));
+            if let Some(pose) = pose.flatten() {
                 detections.poses.push(pose);
                 if let Some(body) = self.regressor_body(person, p, &projected, &visibility, &mut rng) {
                     detections.bodies.push(body);
@@ -596,6 +682,23 @@ impl FrameContext<'_> {
         meshes
     }
 
+    /// Keypoints with their `--hard` wandering error (scaled by the noise level and the person's
+    /// image height).
+    fn drifted(&self, projected: &[[f64; 2]], person: usize, t: usize) -> Vec<[f64; 2]> {
+        let (lo, hi) = projected
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[1]), hi.max(p[1])));
+        let size = self.config.noise * (hi - lo).max(1.0);
+        projected
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                let d = noise::hard::drift(self.config.seed, person, j, t);
+                [p[0] + size * d[0], p[1] + size * d[1]]
+            })
+            .collect()
+    }
+
     fn project(&self, p: DVec3) -> [f64; 2] {
         let k = &self.intrinsics;
         [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy]
@@ -630,6 +733,7 @@ impl FrameContext<'_> {
         }
         let pose = noise::regressor_pose(&posed.pose, level, rng);
         let betas = noise::regressor_betas(&person.betas, self.adult_mean, level, rng);
+        let betas = if self.config.hard { noise::hard::foreign_betas(&betas) } else { betas };
         // The regressor's own body, at its own (adult-biased) size, relative to its pelvis.
         let pose64: Vec<f64> = pose.iter().map(|&v| f64::from(v)).collect();
         let betas64: Vec<f64> = betas.iter().map(|&v| f64::from(v)).collect();

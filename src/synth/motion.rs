@@ -6,9 +6,14 @@
 //! 1.45 leg lengths, the leg being about half the body's height, so small people take small, fast
 //! steps. Hips, knees and ankles follow the cycle, arms swing against the legs. Standing people sway
 //! a little. The vertical position is set afterwards so the lowest vertex touches the floor.
+//!
+//! Performers of a captured clip ([`super::capture`]) do what the capture did, scaled to their
+//! legs: ground covered and pelvis height by the ratio of leg lengths, time by its square root
+//! (a smaller body at the same Froude number), starting at their spot and heading.
 
 use glam::{DMat3, DVec2};
 
+use super::capture;
 use super::scene::{Path, PersonSpec};
 use crate::body::NUM_POSE_PARAMS;
 use crate::body::rotation::axis_angle;
@@ -21,6 +26,12 @@ pub struct PersonState {
     pub yaw: f64,
     /// 72 axis-angle values in the body's own frame; the root entry is zero.
     pub local_pose: Vec<f64>,
+    /// The root's orientation after its heading: a captured body leans, bows and spins off the
+    /// vertical; the procedural ones stay upright (identity).
+    pub lean: DMat3,
+    /// The pelvis above the floor, metres, when the motion says (a capture: jumps leave the
+    /// floor); `None` puts the lowest vertex on the floor.
+    pub pelvis_height_m: Option<f64>,
 }
 
 const L_HIP: usize = 1;
@@ -73,10 +84,38 @@ fn arm(left: bool, down: f64, swing: f64) -> DMat3 {
 
 /// The state of a person `t_s` seconds into the scene. `cycle_m` is the distance one gait cycle
 /// (two steps) carries the body, measured for this body by [`gait_cycle_m`], so that the path's
-/// schedule and the legs agree.
-pub fn person_state(spec: &PersonSpec, cycle_m: f64, t_s: f64) -> PersonState {
+/// schedule and the legs agree; `leg_m` is the body's hip-to-ankle length (captured motion is
+/// scaled by it).
+pub fn person_state(spec: &PersonSpec, cycle_m: f64, leg_m: f64, t_s: f64) -> PersonState {
     let mut pose = vec![0.0; NUM_POSE_PARAMS];
+    let upright = |position: DVec2, yaw: f64, local_pose: Vec<f64>| PersonState {
+        position,
+        yaw,
+        local_pose,
+        lean: DMat3::IDENTITY,
+        pelvis_height_m: None,
+    };
     match &spec.path {
+        Path::Capture { clip, at, yaw, time_offset_s } => {
+            let clip = capture::clip(clip).expect("scenes name clips that exist");
+            let k = leg_m / clip.leg_m;
+            let sample = clip.sample(time_offset_s + t_s / k.sqrt());
+            let (s, c) = yaw.sin_cos();
+            let ground = DVec2::new(
+                k * (sample.ground.x * c + sample.ground.y * s),
+                k * (-sample.ground.x * s + sample.ground.y * c),
+            );
+            let mut local_pose = sample.pose;
+            let lean = crate::body::rotation::rodrigues(glam::DVec3::from_slice(&local_pose[..3]));
+            local_pose[..3].fill(0.0);
+            PersonState {
+                position: DVec2::new(at.0, at.1) + ground,
+                yaw: yaw + sample.yaw,
+                local_pose,
+                lean,
+                pelvis_height_m: Some(k * sample.height_m),
+            }
+        }
         Path::Stand { at, yaw } => {
             // A slow sway: weight shifting and breathing-sized arm motion.
             let sway = (t_s * 0.7 + spec.phase_offset_m).sin();
@@ -86,7 +125,7 @@ pub fn person_state(spec: &PersonSpec, cycle_m: f64, t_s: f64) -> PersonState {
             set(&mut pose, R_ELBOW, DMat3::from_rotation_y(0.15));
             set(&mut pose, L_HIP, DMat3::from_rotation_z(0.03 * sway));
             set(&mut pose, R_HIP, DMat3::from_rotation_z(0.03 * sway));
-            PersonState { position: DVec2::new(at.0, at.1), yaw: *yaw + 0.05 * sway, local_pose: pose }
+            upright(DVec2::new(at.0, at.1), *yaw + 0.05 * sway, pose)
         }
         Path::Walk { waypoints, speed } => {
             let points = walking_loop(waypoints);
@@ -112,7 +151,7 @@ pub fn person_state(spec: &PersonSpec, cycle_m: f64, t_s: f64) -> PersonState {
             set(&mut pose, L_ELBOW, DMat3::from_rotation_y(-0.25 - 0.1 * c));
             set(&mut pose, R_ELBOW, DMat3::from_rotation_y(0.25 + 0.1 * c));
             set(&mut pose, SPINE1, DMat3::from_rotation_y(-0.06 * s));
-            PersonState { position, yaw, local_pose: pose }
+            upright(position, yaw, pose)
         }
     }
 }
@@ -130,7 +169,7 @@ pub fn gait_cycle_m(spec: &PersonSpec, mut feet: impl FnMut(&[f64]) -> Vec<glam:
     let mut travel = 0.0;
     let mut previous: Option<Vec<glam::DVec3>> = None;
     for i in 0..=STEPS {
-        let state = person_state(&straight, 1.0, i as f64 / STEPS as f64);
+        let state = person_state(&straight, 1.0, 1.0, i as f64 / STEPS as f64);
         let points = feet(&state.local_pose);
         if let Some(prev) = &previous {
             let stance = stance_side(prev);
@@ -160,14 +199,15 @@ mod tests {
             preset: "adult_male",
             path: Path::Walk { waypoints: vec![(-2.0, 5.0), (2.0, 5.0)], speed: 1.0 },
             phase_offset_m: 0.0,
+            height_m: None,
         };
-        let a = person_state(&spec, 1.3, 1.0);
-        let b = person_state(&spec, 1.3, 1.1);
+        let a = person_state(&spec, 1.3, 0.8, 1.0);
+        let b = person_state(&spec, 1.3, 0.8, 1.1);
         assert!(((b.position - a.position).length() - 0.1).abs() < 1e-9);
         // Walking along +x: yaw = atan2(1, 0) = π/2.
         assert!((a.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{}", a.yaw);
         // Back along the return leg, facing −x.
-        let back = person_state(&spec, 1.3, 6.0);
+        let back = person_state(&spec, 1.3, 0.8, 6.0);
         assert!((back.yaw + std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{}", back.yaw);
         assert!((back.position.y - 5.6).abs() < 1e-9);
         // The legs alternate.

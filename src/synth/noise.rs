@@ -17,10 +17,18 @@ const LR_PAIRS: [(usize, usize); 8] = [(1, 2), (3, 4), (5, 6), (7, 8), (9, 10), 
 ///   affine-invariant, so this cancels in the normalisation below, as it does for real outputs;
 /// * a per-frame gamma x^(1 + 0.08·N): the part that does not cancel, i.e. temporal inconsistency;
 /// * pixel noise N(0, (0.01·range)²);
-/// * a Gaussian blur of σ = 0.7 px (at the working resolution): soft depth edges;
+/// * a Gaussian blur of σ = `blur_px` (0.7 px by default, at the working resolution): soft depth
+///   edges;
 ///
 /// all scaled by `level`, then min-max normalised to [0, 1] (1 = nearest).
-pub fn disparity(depth_m: &[f64], width: usize, height: usize, level: f64, rng: &mut Rng) -> Array2<f32> {
+pub fn disparity(
+    depth_m: &[f64],
+    width: usize,
+    height: usize,
+    level: f64,
+    blur_px: f64,
+    rng: &mut Rng,
+) -> Array2<f32> {
     let mut x: Vec<f64> = depth_m.iter().map(|&z| 1.0 / z).collect();
     if level > 0.0 {
         let mean = x.iter().sum::<f64>() / x.len() as f64;
@@ -33,7 +41,7 @@ pub fn disparity(depth_m: &[f64], width: usize, height: usize, level: f64, rng: 
             let unit = (*v - lo) / range;
             *v = a * (lo + range * unit.powf(gamma)) + b + 0.01 * level * a * range * rng.normal();
         }
-        x = blur(&x, width, height, 0.7 * level);
+        x = blur(&x, width, height, blur_px * level);
     }
     let (lo, hi) = min_max(&x);
     let span = (hi - lo).max(1e-12);
@@ -73,6 +81,119 @@ fn blur(x: &[f64], width: usize, height: usize, sigma: f64) -> Vec<f64> {
         out
     };
     pass(&pass(x, true), false)
+}
+
+/// The `--hard` scenes' observation errors, on top of the default ones: what a detector and a
+/// depth network do on footage nobody tuned them for. Each is a function of the scene's seed and
+/// the frame, so frames can be made in any order.
+pub mod hard {
+    use super::super::rng::{Purpose, Rng};
+
+    /// Frames between the knots of a keypoint's wandering error.
+    const DRIFT_KNOT_FRAMES: usize = 10;
+    /// Frames between the knots of the disparity's error field.
+    const FIELD_KNOT_FRAMES: usize = 30;
+    /// Frames per window that may hold one burst of misses.
+    const BURST_WINDOW_FRAMES: usize = 30;
+
+    fn smoothstep(w: f64) -> f64 {
+        w * w * (3.0 - 2.0 * w)
+    }
+
+    /// A keypoint's slowly wandering error, in units of the person's image height: N(0, 1.5 %²)
+    /// per axis at knots 10 frames apart, smoothly interpolated between — an error that persists
+    /// for a third of a second, as a detector's does on a limb it reads wrong, so that averaging
+    /// neighbouring frames does not remove it.
+    pub fn drift(seed: u64, person: usize, keypoint: usize, t: usize) -> [f64; 2] {
+        let knot = |k: usize| {
+            let mut rng =
+                Rng::stream(seed, Purpose::KeypointDrift, &[person as u64, keypoint as u64, k as u64]);
+            [0.015 * rng.normal(), 0.015 * rng.normal()]
+        };
+        let k = t / DRIFT_KNOT_FRAMES;
+        let w = smoothstep((t % DRIFT_KNOT_FRAMES) as f64 / DRIFT_KNOT_FRAMES as f64);
+        let (a, b) = (knot(k), knot(k + 1));
+        [a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])]
+    }
+
+    /// Whether the detector misses the person in frame `t` as part of a burst: each 30-frame
+    /// window holds one burst with probability 0.3, of 4–15 frames from a uniform start (so a
+    /// burst may run into the next window).
+    pub fn in_miss_burst(seed: u64, person: usize, t: usize) -> bool {
+        let burst = |window: usize| {
+            let mut rng = Rng::stream(seed, Purpose::MissBurst, &[person as u64, window as u64]);
+            let happens = rng.chance(0.3);
+            let start = window * BURST_WINDOW_FRAMES + (rng.uniform() * BURST_WINDOW_FRAMES as f64) as usize;
+            let length = 4 + (rng.uniform() * 12.0) as usize;
+            happens.then_some(start..start + length)
+        };
+        let window = t / BURST_WINDOW_FRAMES;
+        let in_window = |w: usize| burst(w).is_some_and(|r| r.contains(&t));
+        in_window(window) || (window > 0 && in_window(window - 1))
+    }
+
+    /// The depth network's multiplicative error field for frame `t` on a `width`×`height` grid:
+    /// 1 + 0.05·g, g a sum of three plane waves of 0.5–1.5 cycles across the picture with
+    /// weights summing to 1 (|g| ≤ 1), drawn at knots 30 frames apart and blended between, so the
+    /// error is smooth in space and slow in time — the part of a monocular depth's error that
+    /// normalising per frame does not remove.
+    pub fn depth_field(seed: u64, t: usize, width: usize, height: usize) -> Vec<f64> {
+        type Wave = (f64, f64, f64, f64);
+        let waves = |k: usize| -> Vec<Wave> {
+            let mut rng = Rng::stream(seed, Purpose::DepthField, &[k as u64]);
+            let raw: Vec<Wave> = (0..3)
+                .map(|_| {
+                    let cycles = rng.range(0.5, 1.5);
+                    let angle = rng.range(0.0, std::f64::consts::TAU);
+                    (
+                        rng.uniform() + 0.2,
+                        cycles * angle.cos(),
+                        cycles * angle.sin(),
+                        rng.range(0.0, std::f64::consts::TAU),
+                    )
+                })
+                .collect();
+            let total: f64 = raw.iter().map(|w| w.0).sum();
+            raw.into_iter().map(|(a, fx, fy, phase)| (a / total, fx, fy, phase)).collect()
+        };
+        let k = t / FIELD_KNOT_FRAMES;
+        let w = smoothstep((t % FIELD_KNOT_FRAMES) as f64 / FIELD_KNOT_FRAMES as f64);
+        let (a, b) = (waves(k), waves(k + 1));
+        let g = |waves: &[Wave], u: f64, v: f64| -> f64 {
+            waves
+                .iter()
+                .map(|(amp, fx, fy, phase)| amp * (std::f64::consts::TAU * (fx * u + fy * v) + phase).cos())
+                .sum()
+        };
+        let mut field = Vec::with_capacity(width * height);
+        for r in 0..height {
+            for c in 0..width {
+                let (u, v) = (c as f64 / width as f64, r as f64 / height as f64);
+                field.push(1.0 + 0.05 * ((1.0 - w) * g(&a, u, v) + w * g(&b, u, v)));
+            }
+        }
+        field
+    }
+
+    /// A regressor from another shape space: the coefficients it reports are the person's (pulled
+    /// towards adults, as `regressor_betas` does) mixed by a fixed rotation, so that read as the
+    /// body model's β they describe somebody else — what an SMPL regressor's β are to the open
+    /// body.
+    pub fn foreign_betas(betas: &[f32]) -> Vec<f32> {
+        // A fixed rotation: Householder reflections of two fixed vectors (an orthogonal mix that
+        // keeps the coefficients' spread).
+        let n = betas.len();
+        let mut out: Vec<f64> = betas.iter().map(|&b| f64::from(b)).collect();
+        for (k, offset) in [(1.0, 0.3), (2.0, 1.1)] {
+            let v: Vec<f64> = (0..n).map(|i| (k * i as f64 + offset).sin()).collect();
+            let norm2: f64 = v.iter().map(|x| x * x).sum();
+            let dot: f64 = out.iter().zip(&v).map(|(x, y)| x * y).sum();
+            for (x, y) in out.iter_mut().zip(&v) {
+                *x -= 2.0 * dot / norm2 * y;
+            }
+        }
+        out.into_iter().map(|b| b as f32).collect()
+    }
 }
 
 /// Where a keypoint stands with respect to the camera and the scene.
@@ -355,9 +476,78 @@ mod tests {
     use super::*;
 
     #[test]
+    fn hard_keypoint_errors_wander_slowly_at_their_size() {
+        let series: Vec<Vec<f64>> =
+            (0..40).map(|j| (0..300).map(|t| hard::drift(3, 1, j, t)[0]).collect()).collect();
+        let all: Vec<f64> = series.iter().flatten().copied().collect();
+        let sd = (all.iter().map(|x| x * x).sum::<f64>() / all.len() as f64).sqrt();
+        // Smoothstep blending of independent knots shrinks the spread between them a little.
+        assert!((0.010..0.016).contains(&sd), "{sd}");
+        let correlation = |lag: usize| {
+            let (mut xy, mut xx) = (0.0, 0.0);
+            for s in &series {
+                for t in 0..s.len() - lag {
+                    xy += s[t] * s[t + lag];
+                    xx += s[t] * s[t];
+                }
+            }
+            xy / xx
+        };
+        assert!(correlation(1) > 0.9, "next frame {}", correlation(1));
+        assert!(correlation(30).abs() < 0.2, "a second later {}", correlation(30));
+        assert_eq!(hard::drift(3, 1, 5, 17), hard::drift(3, 1, 5, 17));
+        assert_ne!(hard::drift(3, 1, 5, 17), hard::drift(3, 2, 5, 17));
+    }
+
+    #[test]
+    fn hard_misses_come_in_bursts() {
+        let missed: Vec<bool> = (0..3000).map(|t| hard::in_miss_burst(9, 0, t)).collect();
+        let share = missed.iter().filter(|m| **m).count() as f64 / missed.len() as f64;
+        // 0.3 bursts of 9.5 frames on average per 30 frames.
+        assert!((0.06..0.14).contains(&share), "{share}");
+        let mut runs = Vec::new();
+        let mut run = 0;
+        for m in &missed {
+            if *m {
+                run += 1;
+            } else if run > 0 {
+                runs.push(run);
+                run = 0;
+            }
+        }
+        assert!(runs.len() > 10 && runs.iter().all(|&r| r >= 4), "{runs:?}");
+    }
+
+    #[test]
+    fn the_hard_depth_field_is_smooth_slow_and_within_five_per_cent() {
+        let (w, h) = (80, 45);
+        let a = hard::depth_field(4, 0, w, h);
+        let b = hard::depth_field(4, 1, w, h);
+        let later = hard::depth_field(4, 45, w, h);
+        let (lo, hi) = min_max(&a);
+        assert!(lo >= 0.95 && hi <= 1.05 && hi - lo > 0.02, "{lo} {hi}");
+        let step =
+            a.chunks(w).flat_map(|row| row.windows(2).map(|p| (p[1] - p[0]).abs())).fold(0.0, f64::max);
+        assert!(step < 0.01, "neighbouring pixels differ by {step}");
+        let frame_to_frame = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let over_time = a.iter().zip(&later).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(frame_to_frame < 0.005 && over_time > 0.01, "{frame_to_frame} {over_time}");
+    }
+
+    #[test]
+    fn foreign_betas_keep_their_size_and_mean_someone_else() {
+        let betas: Vec<f32> = (0..10).map(|i| (i as f32 * 0.7).cos()).collect();
+        let foreign = hard::foreign_betas(&betas);
+        let norm = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        let cos =
+            betas.iter().zip(&foreign).map(|(a, b)| a * b).sum::<f32>() / (norm(&betas) * norm(&foreign));
+        assert!((norm(&betas) - norm(&foreign)).abs() < 1e-4 && cos < 0.8, "cos {cos}");
+    }
+
+    #[test]
     fn exact_disparity_is_the_normalised_inverse_depth() {
         let depth = [1.0, 2.0, 4.0, 8.0];
-        let d = disparity(&depth, 2, 2, 0.0, &mut Rng::new(1, &[]));
+        let d = disparity(&depth, 2, 2, 0.0, 0.7, &mut Rng::new(1, &[]));
         // 1/z ∈ {1, .5, .25, .125} → min-max normalised.
         assert_eq!(d[[0, 0]], 1.0);
         assert_eq!(d[[1, 1]], 0.0);

@@ -25,6 +25,16 @@ pub enum Purpose {
     FalsePose = 4,
     /// The order of a frame's poses, bodies and mask instances (keys: frame).
     Order = 5,
+    /// Who is in a drawn scene, what they do and where (no keys).
+    Cast = 6,
+    /// A drawn camera: size (key 0), rig and lens (key 1).
+    View = 7,
+    /// A keypoint's slowly wandering error (keys: person, keypoint, knot).
+    KeypointDrift = 8,
+    /// A person's bursts of misses (keys: person, window).
+    MissBurst = 9,
+    /// The disparity's spatial error field (keys: frame knot).
+    DepthField = 10,
 }
 
 /// A stream of random numbers for one purpose (one person's keypoint noise in one frame, say).

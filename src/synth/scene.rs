@@ -5,6 +5,8 @@
 use glam::{DMat3, DVec3};
 
 use super::SynthError;
+use super::rng::{Purpose, Rng};
+use super::view::View;
 
 /// Where a person goes.
 #[derive(Debug, Clone)]
@@ -13,6 +15,9 @@ pub enum Path {
     Walk { waypoints: Vec<(f64, f64)>, speed: f64 },
     /// Stands at (x, z) facing `yaw` (radians about +y; 0 faces +z, π faces the camera).
     Stand { at: (f64, f64), yaw: f64 },
+    /// Performs a captured clip (a name in `assets/motions`), setting out facing `yaw` from
+    /// `time_offset_s` into it, the whole performance centred on (x, z).
+    Capture { clip: &'static str, at: (f64, f64), yaw: f64, time_offset_s: f64 },
 }
 
 #[derive(Debug, Clone)]
@@ -22,6 +27,9 @@ pub struct PersonSpec {
     pub path: Path,
     /// Frames into the walk at frame 0, so people are not in step.
     pub phase_offset_m: f64,
+    /// The person's standing height, when the scene sets it (the preset's, within ±3 %, when
+    /// not).
+    pub height_m: Option<f64>,
 }
 
 /// A static box-shaped piece of the room, world coordinates.
@@ -39,15 +47,17 @@ pub struct SceneSpec {
     pub blocks: Vec<Block>,
 }
 
-/// The camera rig: position in the world and a downward tilt; OpenCV axes in the camera frame.
-#[derive(Debug, Clone, Copy)]
+/// The camera rig: position in the world, a downward tilt and a roll about the optical axis;
+/// OpenCV axes in the camera frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rig {
     pub height_m: f64,
     pub tilt_deg: f64,
+    pub roll_deg: f64,
 }
 
 impl Rig {
-    pub const DEFAULT: Self = Self { height_m: 1.6, tilt_deg: 12.0 };
+    pub const DEFAULT: Self = Self { height_m: 1.6, tilt_deg: 12.0, roll_deg: 0.0 };
 
     pub fn position(&self) -> DVec3 {
         DVec3::new(0.0, self.height_m, 0.0)
@@ -60,7 +70,8 @@ impl Rig {
         let forward = DVec3::new(0.0, -t.sin(), t.cos());
         let down = DVec3::new(0.0, -t.cos(), -t.sin());
         let right = down.cross(forward);
-        DMat3::from_cols(right, down, forward).transpose()
+        let level = DMat3::from_cols(right, down, forward).transpose();
+        if self.roll_deg == 0.0 { level } else { DMat3::from_rotation_z(self.roll_deg.to_radians()) * level }
     }
 
     pub fn to_camera(&self, p: DVec3) -> DVec3 {
@@ -68,7 +79,7 @@ impl Rig {
     }
 }
 
-pub const SCENE_NAMES: [&str; 3] = ["family", "crowd", "static"];
+pub const SCENE_NAMES: [&str; 4] = ["family", "crowd", "static", "captured"];
 
 fn room() -> Vec<Block> {
     let wall = [200, 195, 185];
@@ -86,7 +97,9 @@ fn room() -> Vec<Block> {
     ]
 }
 
-pub fn scene(name: &str) -> Result<SceneSpec, SynthError> {
+/// The scene called `name`; "captured" draws its people from the seed and places them where
+/// `view` frames them whole.
+pub fn scene(name: &str, seed: u64, view: &View) -> Result<SceneSpec, SynthError> {
     let walk = |points: &[(f64, f64)], speed: f64| Path::Walk { waypoints: points.to_vec(), speed };
     let people = match name {
         // Two adults crossing behind a child who walks across in front of them.
@@ -95,16 +108,19 @@ pub fn scene(name: &str) -> Result<SceneSpec, SynthError> {
                 preset: "adult_male",
                 path: walk(&[(-2.0, 5.0), (2.0, 4.0)], 1.1),
                 phase_offset_m: 0.0,
+                height_m: None,
             },
             PersonSpec {
                 preset: "adult_female",
                 path: walk(&[(2.0, 5.2), (-2.0, 3.8)], 1.0),
                 phase_offset_m: 0.4,
+                height_m: None,
             },
             PersonSpec {
                 preset: "girl_6y",
                 path: walk(&[(-1.2, 2.7), (1.2, 3.0)], 0.7),
                 phase_offset_m: 0.8,
+                height_m: None,
             },
         ],
         // Five people of all sizes on crossing paths; the toddler stays near the front.
@@ -113,26 +129,31 @@ pub fn scene(name: &str) -> Result<SceneSpec, SynthError> {
                 preset: "adult_male",
                 path: walk(&[(-2.2, 5.6), (2.2, 6.0)], 1.2),
                 phase_offset_m: 0.0,
+                height_m: None,
             },
             PersonSpec {
                 preset: "adult_female",
                 path: walk(&[(2.0, 4.2), (-2.0, 5.2)], 1.0),
                 phase_offset_m: 1.0,
+                height_m: None,
             },
             PersonSpec {
                 preset: "boy_14y",
                 path: walk(&[(-1.5, 3.4), (1.6, 5.4)], 1.1),
                 phase_offset_m: 0.3,
+                height_m: None,
             },
             PersonSpec {
                 preset: "child_10y",
                 path: walk(&[(1.4, 2.9), (-1.4, 3.6)], 0.9),
                 phase_offset_m: 0.6,
+                height_m: None,
             },
             PersonSpec {
                 preset: "toddler_3y",
                 path: walk(&[(-0.7, 2.4), (0.6, 2.6)], 0.5),
                 phase_offset_m: 0.2,
+                height_m: None,
             },
         ],
         // People standing still at different depths, facing the camera.
@@ -141,18 +162,22 @@ pub fn scene(name: &str) -> Result<SceneSpec, SynthError> {
                 preset: "adult_female",
                 path: Path::Stand { at: (-1.0, 4.0), yaw: std::f64::consts::PI },
                 phase_offset_m: 0.0,
+                height_m: None,
             },
             PersonSpec {
                 preset: "boy_6y",
                 path: Path::Stand { at: (0.6, 3.0), yaw: std::f64::consts::PI * 0.9 },
                 phase_offset_m: 0.0,
+                height_m: None,
             },
             PersonSpec {
                 preset: "elder_male",
                 path: Path::Stand { at: (0.3, 5.6), yaw: std::f64::consts::PI * 1.1 },
                 phase_offset_m: 0.0,
+                height_m: None,
             },
         ],
+        "captured" => captured(seed, view),
         other => {
             return Err(SynthError::UnknownScene { name: other.to_owned(), known: SCENE_NAMES.join(", ") });
         }
@@ -162,6 +187,80 @@ pub fn scene(name: &str) -> Result<SceneSpec, SynthError> {
         people,
         blocks: room(),
     })
+}
+
+/// Who is in a "captured" scene: two adults and one to three others — always a child of
+/// 1.10–1.25 m or a toddler of 0.85–0.90 m, then children, toddlers, a teenager or an elder — each
+/// performing a captured clip (at most one runner; toddlers walk and turn), their performances
+/// centred on spots the view frames whole, at least 1.2 m apart. Walkers and the runner cross the
+/// view (heading across it ± 17°); the others face any way.
+fn captured(seed: u64, view: &View) -> Vec<PersonSpec> {
+    let mut rng = Rng::stream(seed, Purpose::Cast, &[]);
+    #[derive(Clone, Copy, PartialEq)]
+    enum Kind {
+        Man,
+        Woman,
+        Child,
+        Toddler,
+        Teenager,
+        Elder,
+    }
+    let count = 3 + (rng.uniform() * 3.0) as usize;
+    let mut cast = vec![Kind::Man, Kind::Woman, if rng.chance(0.5) { Kind::Child } else { Kind::Toddler }];
+    const OTHERS: [Kind; 5] = [Kind::Child, Kind::Toddler, Kind::Teenager, Kind::Elder, Kind::Woman];
+    while cast.len() < count {
+        cast.push(OTHERS[(rng.uniform() * OTHERS.len() as f64) as usize % OTHERS.len()]);
+    }
+    let (near, far) = view.framed_depths().unwrap_or((3.0, 7.0));
+    let (near, far) = (near + 0.3, (far - 0.3).max(near + 0.6));
+    let half_width = view.half_horizontal_fov().tan() * 0.6;
+    let mut spots: Vec<(f64, f64)> = Vec::new();
+    let mut runner = false;
+    cast.iter()
+        .map(|&kind| {
+            let (preset, height_m) = match kind {
+                Kind::Man => ("adult_male", None),
+                Kind::Woman => ("adult_female", None),
+                Kind::Child => {
+                    (if rng.chance(0.5) { "girl_6y" } else { "boy_6y" }, Some(rng.range(1.10, 1.25)))
+                }
+                Kind::Toddler => ("toddler_3y", Some(rng.range(0.85, 0.90))),
+                Kind::Teenager => ("boy_14y", None),
+                Kind::Elder => ("elder_male", None),
+            };
+            let clips: &[&'static str] = match kind {
+                Kind::Toddler => &["walk", "turn_left", "turn_right"],
+                Kind::Child => &["walk", "run", "jump", "turn_left", "turn_right"],
+                _ => &["walk", "run", "jump", "turn_left", "turn_right", "spin", "dance_a", "dance_b"],
+            };
+            let mut clip = clips[(rng.uniform() * clips.len() as f64) as usize % clips.len()];
+            if clip == "run" && std::mem::replace(&mut runner, true) {
+                clip = "walk";
+            }
+            // A spot at least 1.2 m from the others (the last of 50 tries if none is).
+            let mut spot = (0.0, 0.5 * (near + far));
+            for _ in 0..50 {
+                let z = rng.range(near, far);
+                spot = (rng.range(-1.0, 1.0) * half_width * z, z);
+                if spots.iter().all(|s| ((s.0 - spot.0).powi(2) + (s.1 - spot.1).powi(2)).sqrt() >= 1.2) {
+                    break;
+                }
+            }
+            spots.push(spot);
+            let across = if rng.chance(0.5) { 1.0 } else { -1.0 } * std::f64::consts::FRAC_PI_2;
+            let yaw = match clip {
+                "walk" | "run" => across + 0.3 * rng.normal(),
+                _ => rng.range(0.0, std::f64::consts::TAU),
+            };
+            let start = rng.range(0.0, 4.0);
+            PersonSpec {
+                preset,
+                path: Path::Capture { clip, at: spot, yaw, time_offset_s: start },
+                phase_offset_m: 0.0,
+                height_m,
+            }
+        })
+        .collect()
 }
 
 /// A block as 12 outward-facing triangles (counter-clockwise seen from outside).

@@ -22,6 +22,9 @@ pub struct Truth {
     /// The share of keypoints placed confidently wrong (`SynthConfig::outliers`).
     #[serde(default)]
     pub outliers: f64,
+    /// Built like the held-out benchmark (`SynthConfig::hard`).
+    #[serde(default)]
+    pub hard: bool,
     pub fps: f64,
     pub width: u32,
     pub height: u32,
@@ -37,6 +40,8 @@ pub struct Truth {
 pub struct CameraTruth {
     pub height_m: f64,
     pub tilt_deg: f64,
+    #[serde(default)]
+    pub roll_deg: f64,
     /// Rows: the camera's x, y, z axes in world coordinates (world: y up, floor y = 0).
     pub world_to_camera: [[f64; 3]; 3],
     pub position_world: [f64; 3],
@@ -123,6 +128,7 @@ impl Truth {
             seed: config.seed,
             noise: config.noise,
             outliers: config.outliers,
+            hard: config.hard,
             fps: config.fps,
             width: config.width,
             height: config.height,
@@ -130,6 +136,7 @@ impl Truth {
             camera: CameraTruth {
                 height_m: rig.height_m,
                 tilt_deg: rig.tilt_deg,
+                roll_deg: rig.roll_deg,
                 world_to_camera: [r.row(0).to_array(), r.row(1).to_array(), r.row(2).to_array()],
                 position_world: rig.position().to_array(),
             },
