@@ -456,6 +456,13 @@ pub struct BenchFitArgs {
     pub scenes: Vec<String>,
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
+    /// Seeds fitted after --seeds and reported apart, with their own means: the ones no
+    /// parameter was chosen on.
+    #[arg(long, value_delimiter = ',', value_name = "SEED[,SEED]")]
+    pub held_out: Vec<u64>,
+    /// Scenes built like the held-out benchmark (as `mocap synth --hard`).
+    #[arg(long)]
+    pub hard: bool,
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
     #[arg(long, default_value_t = 250)]

@@ -304,6 +304,11 @@ impl Config {
                 if args.seeds.is_empty() || args.frames < 2 {
                     bail!(UsageError("mocap bench fit needs a seed and at least 2 frames".into()));
                 }
+                if let Some(seed) = args.held_out.iter().find(|s| args.seeds.contains(s)) {
+                    bail!(UsageError(format!(
+                        "--held-out {seed} is also in --seeds: a held-out seed is one not chosen on"
+                    )));
+                }
                 // A start far from any body's size (1e300) once wrote a row of NaN.
                 if !(args.start_scale.is_finite() && args.start_scale > 0.0 && args.start_scale <= 10.0) {
                     bail!(UsageError(format!(
@@ -320,6 +325,8 @@ impl Config {
                     regressor_betas: args.regressor_betas.into(),
                     start_scale: args.start_scale,
                     device: args.device.fit_device.into(),
+                    hard: args.hard,
+                    held_out: args.held_out,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 // bench.json and a `<scene>-<seed>` directory per synthetic scene.

@@ -10,13 +10,15 @@ use super::Metrics;
 pub struct BenchRow {
     pub scene: String,
     pub seed: u64,
+    /// A seed no parameter was chosen on (`mocap bench fit --held-out`).
+    pub held_out: bool,
     pub variant: String,
     pub seconds: f64,
     pub metrics: Metrics,
 }
 
 /// The rows as a Markdown table: one line per scene, seed and variant, then the mean over seeds
-/// of each scene and variant.
+/// of each scene and variant — the held-out seeds' apart, as "held-out mean".
 pub fn markdown(rows: &[BenchRow]) -> String {
     let mut out = String::from(
         "| scene | seed | variant | MRPE mm | MPJPE mm | PCK abs % | root AP@25 % | recall@25 % | e_smooth mm | skating % | worst height err % | s |\n\
@@ -38,19 +40,24 @@ pub fn markdown(rows: &[BenchRow]) -> String {
         )
     };
     for r in rows {
-        out += &line(&r.scene, &r.seed.to_string(), &r.variant, &[r]);
+        let seed = if r.held_out { format!("{} (held out)", r.seed) } else { r.seed.to_string() };
+        out += &line(&r.scene, &seed, &r.variant, &[r]);
     }
-    let mut groups: Vec<(&str, &str)> = Vec::new();
+    let mut groups: Vec<(&str, &str, bool)> = Vec::new();
     for r in rows {
-        if !groups.contains(&(r.scene.as_str(), r.variant.as_str())) {
-            groups.push((&r.scene, &r.variant));
+        let key = (r.scene.as_str(), r.variant.as_str(), r.held_out);
+        if !groups.contains(&key) {
+            groups.push(key);
         }
     }
-    for (scene, variant) in groups {
-        let members: Vec<&BenchRow> =
-            rows.iter().filter(|r| r.scene == scene && r.variant == variant).collect();
+    groups.sort_by_key(|g| g.2);
+    for (scene, variant, held_out) in groups {
+        let members: Vec<&BenchRow> = rows
+            .iter()
+            .filter(|r| r.scene == scene && r.variant == variant && r.held_out == held_out)
+            .collect();
         if members.len() > 1 {
-            out += &line(scene, "mean", variant, &members);
+            out += &line(scene, if held_out { "held-out mean" } else { "mean" }, variant, &members);
         }
     }
     out
@@ -65,4 +72,40 @@ pub fn worst_height_error(metrics: &Metrics) -> f64 {
         .filter(|e| e.is_finite())
         .max_by(|a, b| a.abs().total_cmp(&b.abs()))
         .unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(seed: u64, held_out: bool, mrpe_mm: f64) -> BenchRow {
+        let metrics = Metrics {
+            mrpe_mm,
+            mpjpe_rel_mm: 0.0,
+            pck_rel_150: 0.0,
+            pck_abs_150: 0.0,
+            root_recall_25: 0.0,
+            root_precision_25: 0.0,
+            root_ap_25: 0.0,
+            e_smooth_mm: 0.0,
+            accel_mm: 0.0,
+            foot_skating: 0.0,
+            floor_penetration_mm: 0.0,
+            foot_floor_mm: 0.0,
+            coverage: 1.0,
+            people: Vec::new(),
+        };
+        BenchRow { scene: "captured".into(), seed, held_out, variant: "full".into(), seconds: 1.0, metrics }
+    }
+
+    #[test]
+    fn held_out_seeds_are_averaged_apart() {
+        let table =
+            markdown(&[row(1, false, 100.0), row(2, false, 200.0), row(7, true, 500.0), row(8, true, 700.0)]);
+        let line =
+            |label: &str| table.lines().find(|l| l.contains(&format!("| {label} |"))).unwrap().to_owned();
+        assert!(line("mean").contains("| 150 |"), "{table}");
+        assert!(line("held-out mean").contains("| 600 |"), "{table}");
+        assert!(line("7 (held out)").contains("| 500 |"), "{table}");
+    }
 }

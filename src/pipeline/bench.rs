@@ -102,6 +102,17 @@ pub struct BenchConfig {
     pub start_scale: f64,
     /// Where the full method's fits run.
     pub device: DeviceChoice,
+    /// Scenes built like the held-out benchmark (`SynthConfig::hard`).
+    pub hard: bool,
+    /// Seeds fitted after `seeds` and reported apart: the ones no parameter was chosen on.
+    pub held_out: Vec<u64>,
+}
+
+impl BenchConfig {
+    /// Every seed, the held-out ones last, with whether it is held out.
+    fn all_seeds(&self) -> impl Iterator<Item = (u64, bool)> + '_ {
+        self.seeds.iter().map(|s| (*s, false)).chain(self.held_out.iter().map(|s| (*s, true)))
+    }
 }
 
 /// Runs every scene × seed × variant, synthesising into `out` (one subdirectory per scene and
@@ -121,7 +132,7 @@ pub fn run(
     let mut names: Vec<String> = config
         .scenes
         .iter()
-        .flat_map(|scene| config.seeds.iter().map(move |seed| format!("{scene}-{seed}")))
+        .flat_map(|scene| config.all_seeds().map(move |(seed, _)| format!("{scene}-{seed}")))
         .collect();
     names.push("bench.json".into());
     staging.publish(&names).map_err(|(path, source)| write(&path, source))?;
@@ -136,10 +147,23 @@ fn run_in(
 ) -> Result<Vec<BenchRow>, PipelineError> {
     let mut rows = Vec::new();
     for scene in &config.scenes {
-        for &seed in &config.seeds {
+        for (seed, held_out) in config.all_seeds() {
             let dir = work.join(format!("{scene}-{seed}"));
-            let synth =
-                SynthConfig { scene: scene.clone(), frames: config.frames, seed, ..Default::default() };
+            let synth = if config.hard {
+                let (width, height) = crate::synth::View::drawn_size(seed);
+                SynthConfig {
+                    scene: scene.clone(),
+                    frames: config.frames,
+                    seed,
+                    hard: true,
+                    outliers: 0.05,
+                    width,
+                    height,
+                    ..Default::default()
+                }
+            } else {
+                SynthConfig { scene: scene.clone(), frames: config.frames, seed, ..Default::default() }
+            };
             synthesize(&dir, &synth, model)?;
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
             let truth = Truth::read(&dir.join("gt.json"))?;
@@ -164,6 +188,7 @@ fn run_in(
                 let row = BenchRow {
                     scene: scene.clone(),
                     seed,
+                    held_out,
                     variant: variant.name.clone(),
                     seconds: started.elapsed().as_secs_f64(),
                     metrics: evaluate(&result.result, &truth, model),
@@ -202,7 +227,11 @@ mod tests {
             regressor_betas: RegressorBetas::Ignore,
             start_scale: 1.25,
             device: DeviceChoice::Cpu,
+            hard: false,
+            held_out: vec![7, 8],
         };
+        let seeds: Vec<(u64, bool)> = bench.all_seeds().collect();
+        assert_eq!(seeds, [(1, false), (7, true), (8, true)]);
         let config = v.config(&bench);
         assert_eq!((config.optimize.iterations, config.optimize.start_scale), (10, 1.25));
         assert_eq!(config.regressor_betas, RegressorBetas::Ignore);
