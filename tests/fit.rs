@@ -215,24 +215,57 @@ fn energy_two_plants_the_feet_and_the_scene_has_the_true_floor() {
     }
 }
 
+fn mean_height_error(m: &Metrics) -> f64 {
+    m.people.iter().map(|p| p.height_error_pct).sum::<f64>() / m.people.len() as f64
+}
+
 #[test]
-fn the_scale_term_sets_the_metric_scale_from_a_start_of_the_wrong_size() {
-    // Without E_scale the metric scale is a gauge: all sizes, translations and depth ranges times
-    // k explain the keypoints, the masks and the disparity map as well as before. From a start
-    // 25 % too large (the same picture, everyone too big and too far), only the scale term pulls
-    // the people back towards their size.
+fn the_gauge_sets_the_metric_scale_from_a_start_of_the_wrong_size() {
+    // All sizes, translations and depth ranges times k explain the keypoints, the masks and the
+    // disparity map as well as before: the metric scale is a gauge. From a start 25 % too large
+    // (the same picture, everyone too big and too far) the gauge move (adults at the stature
+    // prior's mean) brings everyone back; with it and E_scale off the wrong size stays.
     let s = scene(20, 1);
     let mut config = FitConfig::default();
     config.optimize.iterations = 150;
     config.optimize.start_scale = 1.25;
-    let with = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
-    *config.optimize.weights.get_mut("scale").expect("a term") = 0.0;
-    let without = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
-    let mean_height_error =
-        |m: &Metrics| m.people.iter().map(|p| p.height_error_pct).sum::<f64>() / m.people.len() as f64;
+    let anchored = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
+    for term in ["stature", "scale"] {
+        *config.optimize.weights.get_mut(term).expect("a term") = 0.0;
+    }
+    let free = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
+    assert!(mean_height_error(&anchored).abs() < 4.0, "anchored:\n{anchored}");
+    assert!(mean_height_error(&free) > 10.0, "free:\n{free}");
+    assert!(anchored.mrpe_mm < free.mrpe_mm * 0.5, "anchored:\n{anchored}free:\n{free}");
+}
+
+#[test]
+fn no_weight_in_metres_changes_the_scenes_size() {
+    // The speed term is in metres per frame: scaled by 1/4 or 4 it once moved everyone's size
+    // (issue #14: without it, everyone 1.5 times too tall). With the gauge anchored, the
+    // heights hardly move.
+    let s = scene(20, 2);
+    let heights = |speed: f64, stature: f64| -> f64 {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 120;
+        *config.optimize.weights.get_mut("speed").expect("a term") *= speed;
+        *config.optimize.weights.get_mut("stature").expect("a term") *= stature;
+        let m = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
+        // The adults' mean (the child's size relative to them is the evidence's, and the speed
+        // term's weight may move it).
+        let adults: Vec<f64> = m
+            .people
+            .iter()
+            .zip(&s.truth.people)
+            .filter(|(_, t)| t.preset.starts_with("adult"))
+            .map(|(p, _)| p.height_error_pct)
+            .collect();
+        adults.iter().sum::<f64>() / adults.len() as f64
+    };
+    // Measured: adults +1.47 % at both weights (free: +3.6 % and +1.8 %).
+    let (weak, strong) = (heights(0.25, 1.0), heights(4.0, 1.0));
     assert!(
-        mean_height_error(&with) < mean_height_error(&without) - 4.0,
-        "with E_scale:\n{with}without:\n{without}"
+        (weak - strong).abs() < 0.5,
+        "adults' height error {weak:+.2} % at speed ×¼, {strong:+.2} % at ×4"
     );
-    assert!(with.mrpe_mm < without.mrpe_mm * 0.8, "with E_scale:\n{with}without:\n{without}");
 }

@@ -28,8 +28,10 @@ pub fn energy(heights_m: &[f64], weight: f64, d_heights: &mut [f64]) -> f64 {
     weight * r * r
 }
 
-/// The term in the fit's registry: the gauge without depth (a scene with depth takes its size
-/// from the depth), unless the user gave the camera's height. Weighted per person-frame.
+/// The term in the fit's registry: the gauge without depth, unless the user gave the camera's
+/// height. With depth the same prior sets the scale by gauge moves instead
+/// (`fit::optimize::gauge`), which this term's weight switches on and off. Weighted per
+/// person-frame.
 pub struct Stature;
 
 impl Term for Stature {
@@ -43,7 +45,10 @@ impl Term for Stature {
         Scope::Global(self)
     }
     fn deviations(&self) -> &'static [&'static str] {
-        &["without depth, E_stature sets the scene's metric scale from the adults' mean stature"]
+        &[
+            "without depth, E_stature sets the scene's metric scale from the adults' mean stature",
+            "with depth, gauge moves scale the whole scene so that the adults average 1.70 m, and the start's sizes come from the people's common floor",
+        ]
     }
 }
 

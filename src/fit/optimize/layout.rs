@@ -80,6 +80,14 @@ impl Layout {
         ((near, near + 1.0 + gap), (d_near, d_gap))
     }
 
+    /// Sets video frame t's range to (z_near, z_far); z_far is kept at least a millimetre beyond
+    /// z_near + 1 (the parametrisation's floor).
+    pub fn set_range(&self, x: &mut [f64], t: usize, z_near: f64, z_far: f64) {
+        let inverse_softplus = |y: f64| if y > 30.0 { y } else { y.max(1e-9).exp_m1().ln() };
+        x[self.range + 2 * t] = inverse_softplus(z_near);
+        x[self.range + 2 * t + 1] = inverse_softplus((z_far - z_near - 1.0).max(1e-3));
+    }
+
     /// Adds dE/d(z_near, z_far) per video frame into the gradient of (a, b): z_near = softplus(a),
     /// z_far = z_near + 1 + softplus(b).
     pub fn add_range_gradient(&self, x: &[f64], d_ranges: &[(f64, f64)], grad: &mut [f64]) {
