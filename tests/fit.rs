@@ -156,8 +156,12 @@ fn the_gradient_does_not_depend_on_the_chunking_or_the_threads() {
         let mut config = FitConfig::default();
         config.optimize.iterations = 8;
         config.optimize.chunk_frames = chunk;
-        // Energy II from the start, so every term is in the comparison.
+        // Energy II from the start, so every term is in the comparison. The scene is then built
+        // from the start's crude depth ranges, and after the gauge move (which reads only each
+        // person's size, whatever the chunks) no foot of this scene is within contact's 20 cm of
+        // it: the gauge is left out here so that contact takes part.
         config.optimize.scene_from = 1;
+        *config.optimize.weights.get_mut("stature").expect("a term") = 0.0;
         config.optimize.temporal_from = 2;
         config.optimize.temporal_every = 3;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();

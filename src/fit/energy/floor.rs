@@ -1,12 +1,10 @@
 //! E_floor = λ Σ_{t,n} ( [planted ∧ |h| < ζ] ρ(h) + κ [¬contact ∧ h < 0] ρ(h) ), h = n·v* + d: the lowest
 //! vertex v* of a body along gravity, against the floor plane found from the people's feet
-//! (`fit::floor`). A planted foot within ζ is pulled onto the plane from either side alike
-//! (contact); any other body below the floor pays κ times more (penetration). ρ is E_contact's
-//! Charbonnier penalty (smooth L1, ε = 1 cm), so both share their form with energy II against the
-//! scene cloud. With depth it runs beside E_contact: the cloud's contact reaches 20 cm, and a
-//! child the regressor made adult-sized and far has feet far below the floor, which only the
-//! people's common floor (ζ = 50 cm, refitted every 10 iterations) pulls back (issue #14: a
-//! toddler +66 % tall on a held-out scene, within 3 % with it). Metres.
+//! (`fit::floor`, caches without depth). A planted foot within ζ is pulled onto the plane from
+//! either side alike (contact); any other body below the floor pays κ times more (penetration). ρ is
+//! E_contact's Charbonnier penalty (smooth L1, ε = 1 cm), so both share their form with energy
+//! II against the scene cloud; with depth, E_contact does this job against the cloud instead.
+//! Metres.
 
 use glam::DVec3;
 
@@ -63,14 +61,14 @@ impl Term for Floor {
     }
     fn deviations(&self) -> &'static [&'static str] {
         &[
-            "E_floor pulls planted feet onto a floor found from the people's feet (without depth the paper has no scene; with depth it stands beside E_contact, whose 20 cm gate misses a person sized wrong)",
+            "without depth, E_floor pulls planted feet onto a floor found from the people's feet (the paper needs a depth model for its scene)",
         ]
     }
 }
 
 impl PersonFrameTerm for Floor {
     fn add(&self, at: &FrameAt<'_>, weight: f64, value: &mut f64, grad: &mut FrameGradient<'_>) {
-        let (Some(floor), Some(footing)) = (at.state.floor, at.footing) else {
+        let (None, Some(floor), Some(footing)) = (at.state.scene, at.state.floor, at.footing) else {
             return;
         };
         let mut d = DVec3::ZERO;

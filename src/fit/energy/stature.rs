@@ -47,7 +47,7 @@ impl Term for Stature {
     fn deviations(&self) -> &'static [&'static str] {
         &[
             "without depth, E_stature sets the scene's metric scale from the adults' mean stature",
-            "with depth, gauge moves scale the whole scene so that the adults average 1.70 m, and the start's sizes come from the people's common floor",
+            "with depth, gauge moves scale the whole scene so that the adults average 1.70 m (the paper leaves the scale to its terms)",
         ]
     }
 }

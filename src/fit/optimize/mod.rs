@@ -113,12 +113,7 @@ pub fn optimize(
     let anchored = obs.depth.is_some() && config.camera_height_m.is_none() && weight("stature") > 0.0;
     let gauge = config.camera_height_m.map_or(Gauge::Stature, Gauge::CameraHeight);
     let mut people_floor: Option<Plane> = None;
-    // The start's sizes from the floor the people stand on, with depth too: a regressor's camera
-    // puts a child adult-sized and far away, and the depth term alone does not always bring them
-    // back (a toddler is a few pixels wide on the depth map); that floor
-    // is refitted from the bodies, as without depth, and pulls their planted feet onto it
-    // (`floor`) beside the scene cloud's contact, whose 20 cm reach misses a child sized wrong.
-    if floor_wanted || anchored {
+    if floor_wanted {
         let clock = std::time::Instant::now();
         match size_from_floor(&problem.planted_feet(&x, DVec3::Y), gauge) {
             Some(sizing) => {
@@ -138,12 +133,9 @@ pub fn optimize(
                 }
                 people_floor = Some(sizing.floor);
             }
-            None if floor_wanted => log::warn!(
+            None => log::warn!(
                 "too few planted feet to find a floor (nobody walks, or the feet do not lie on one plane): \
                  the fit runs without a floor, everyone at the body model's mean size"
-            ),
-            None => log::debug!(
-                "too few planted feet to size the people from a floor: they start at the regressor's sizes"
             ),
         }
         times.scene += clock.elapsed().as_secs_f64();
@@ -170,7 +162,6 @@ pub fn optimize(
             |from: usize, every: usize| iteration >= from && (iteration - from).is_multiple_of(every.max(1));
         if anchored && iteration > 0 && due(config.scene_from, config.scene_every) {
             let k = gauge::anchor(&problem, &mut x);
-            people_floor = people_floor.map(|p| Plane { offset: k * p.offset, ..p });
             log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' mean stature");
         }
         if people_floor.is_some()
@@ -206,11 +197,8 @@ pub fn optimize(
     if anchored {
         // A last move: the picture terms cannot tell, and the adults then average the prior.
         let k = gauge::anchor(&problem, &mut x);
-        people_floor = people_floor.map(|p| Plane { offset: k * p.offset, ..p });
         log::debug!("the scene's scale at the end: ×{k:.4}");
     }
-    // With depth the floor of the output is the scene cloud's.
-    let people_floor = people_floor.filter(|_| obs.depth.is_none());
     let state =
         IterationState { scene: scene.as_ref(), floor: people_floor.as_ref(), targets: targets.as_deref() };
     let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default())?;
