@@ -255,6 +255,11 @@ fn help_and_version_succeed() {
 fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--scenes", "moon"]), 2, "the scenes are");
     assert_fails(&mocap(&["bench", "fit", "--variants", "no-colour"]), 2, "no term");
+    assert_fails(
+        &mocap(&["bench", "fit", "--seeds", "1,2", "--held-out", "2,9"]),
+        2,
+        "--held-out 2 is also in --seeds",
+    );
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "1e300"]), 2, "not a positive number up to 10");
@@ -450,6 +455,34 @@ fn synth_writes_a_scene_and_rejects_bad_options() {
     assert_eq!(truth["outliers"], 0.1);
     let meta: Value = serde_json::from_slice(&std::fs::read(out.join("obs/meta.json")).unwrap()).unwrap();
     assert_eq!(meta["synthetic"]["outliers"], 0.1);
+    // --hard draws the picture's size from the seed unless --size says, and 5 % outliers unless
+    // --outliers does.
+    let (w, h) = mocap::synth::View::drawn_size(4);
+    let hard =
+        mocap(&["synth", "-q", "--out", o, "--frames", "2", "--scene", "captured", "--hard", "--seed", "4"]);
+    assert!(hard.status.success(), "{}", stderr(&hard));
+    let truth: Value = serde_json::from_slice(&std::fs::read(out.join("gt.json")).unwrap()).unwrap();
+    assert_eq!(
+        (truth["hard"].clone(), truth["outliers"].clone()),
+        (Value::Bool(true), serde_json::json!(0.05))
+    );
+    assert_eq!((truth["width"].as_u64(), truth["height"].as_u64()), (Some(u64::from(w)), Some(u64::from(h))));
+    let sized = mocap(&[
+        "synth",
+        "-q",
+        "--out",
+        o,
+        "--frames",
+        "2",
+        "--hard",
+        "--size",
+        "320x180",
+        "--outliers",
+        "0",
+    ]);
+    assert!(sized.status.success(), "{}", stderr(&sized));
+    let truth: Value = serde_json::from_slice(&std::fs::read(out.join("gt.json")).unwrap()).unwrap();
+    assert_eq!((truth["width"].as_u64(), truth["outliers"].as_f64()), (Some(320), Some(0.0)));
     assert_fails(&mocap(&["synth", "--out", o, "--frames", "0"]), 2, "frame");
     assert_fails(
         &mocap(&["synth", "--out", o, "--body-model", "missing.npz"]),
