@@ -257,7 +257,7 @@ fn every_scene_generates_a_valid_cache_and_the_video_decodes() {
 /// A `--hard` scene of captured motion is what the held-out benchmark describes: a drawn camera
 /// in its range, three to five people with a child or toddler of the stated sizes, bodies on the
 /// floor and never in it, detections whose errors wander from frame to frame and that miss people
-/// in bursts, and a regressor from another shape space.
+/// in bursts, and a regressor from another shape space (one no body model has).
 #[test]
 fn a_hard_captured_scene_is_seen_like_the_benchmark() {
     let dir = tempfile::tempdir().unwrap();
@@ -296,7 +296,7 @@ fn a_hard_captured_scene_is_seen_like_the_benchmark() {
     );
     assert_eq!(
         obs.meta.models.regressor.as_ref().and_then(|r| r.shape_space.as_deref()),
-        Some(mocap::observe::SMPL_SHAPE_SPACE)
+        Some("mocap-synth-foreign")
     );
 
     // On the floor: nobody below it, each person's lowest point at it most of the time.

@@ -192,7 +192,8 @@ impl Clip {
     }
 }
 
-fn rotate(v: DVec2, yaw: f64) -> DVec2 {
+/// A ground point (x, z) turned by `yaw` about +y.
+pub fn rotate(v: DVec2, yaw: f64) -> DVec2 {
     // A rotation by `yaw` about +y takes (x, z) to (x cos + z sin, −x sin + z cos).
     let (s, c) = yaw.sin_cos();
     DVec2::new(v.x * c + v.y * s, -v.x * s + v.y * c)

@@ -297,8 +297,9 @@ pub fn synthesize(dir: &Path, config: &SynthConfig, model: &BodyModel) -> Result
     };
     models.depth = (!config.no_depth).then(|| synthetic("disparity"));
     models.pose2d = Some(synthetic("pose2d"));
-    // The regressor's β are the scene model's own β (with noise), or a foreign space's.
-    let shape_space = if config.hard { crate::observe::SMPL_SHAPE_SPACE } else { model.shape_space() };
+    // The regressor's β are the scene model's own β (with noise), or, with --hard, a foreign
+    // space's: named as no body model's, so that the fit never reads them as its own.
+    let shape_space = if config.hard { noise::hard::FOREIGN_SHAPE_SPACE } else { model.shape_space() };
     models.regressor = Some(ModelRecord {
         shape_space: Some(shape_space.to_owned()),
         ..synthetic(&format!("regressor, {shape_space} shape space"))

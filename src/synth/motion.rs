@@ -100,11 +100,7 @@ pub fn person_state(spec: &PersonSpec, cycle_m: f64, leg_m: f64, t_s: f64) -> Pe
             let clip = capture::clip(clip).expect("scenes name clips that exist");
             let k = leg_m / clip.leg_m;
             let sample = clip.sample(time_offset_s + t_s / k.sqrt());
-            let (s, c) = yaw.sin_cos();
-            let ground = DVec2::new(
-                k * (sample.ground.x * c + sample.ground.y * s),
-                k * (-sample.ground.x * s + sample.ground.y * c),
-            );
+            let ground = k * capture::rotate(sample.ground, *yaw);
             let mut local_pose = sample.pose;
             let lean = crate::body::rotation::rodrigues(glam::DVec3::from_slice(&local_pose[..3]));
             local_pose[..3].fill(0.0);

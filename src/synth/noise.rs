@@ -175,6 +175,9 @@ pub mod hard {
         field
     }
 
+    /// The shape space `foreign_betas` are recorded in (meta.json's regressor record).
+    pub const FOREIGN_SHAPE_SPACE: &str = "mocap-synth-foreign";
+
     /// A regressor from another shape space: the coefficients it reports are the person's (pulled
     /// towards adults, as `regressor_betas` does) mixed by a fixed rotation, so that read as the
     /// body model's β they describe somebody else — what an SMPL regressor's β are to the open
