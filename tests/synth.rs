@@ -38,24 +38,23 @@ fn the_same_seed_gives_the_same_scene() {
     );
 }
 
+/// A person's true vertices in frame t, camera frame, from gt.json alone.
+fn true_vertices(model: &BodyModel, p: &mocap::synth::PersonTruth, t: usize) -> Vec<DVec3> {
+    let params = BodyParams {
+        betas: &p.betas,
+        pose: &p.pose[t],
+        scale: p.scale,
+        transl: DVec3::from_array(p.transl[t]),
+    };
+    model.forward(&params, Vertices::All).vertices
+}
+
 /// Renders the people of frame t from gt.json alone at the cache's mask resolution.
 fn render_people(model: &BodyModel, truth: &Truth, t: usize, width: usize, height: usize) -> Raster {
     let k = truth
         .intrinsics
         .scaled(width as f64 / f64::from(truth.width), height as f64 / f64::from(truth.height));
-    let bodies: Vec<Vec<DVec3>> = truth
-        .people
-        .iter()
-        .map(|p| {
-            let params = BodyParams {
-                betas: &p.betas,
-                pose: &p.pose[t],
-                scale: p.scale,
-                transl: DVec3::from_array(p.transl[t]),
-            };
-            model.forward(&params, Vertices::All).vertices
-        })
-        .collect();
+    let bodies: Vec<Vec<DVec3>> = truth.people.iter().map(|p| true_vertices(model, p, t)).collect();
     let meshes: Vec<Mesh> = bodies
         .iter()
         .enumerate()
@@ -303,16 +302,7 @@ fn a_hard_captured_scene_is_seen_like_the_benchmark() {
     let (n, d) = (DVec3::from_array(truth.floor.normal), truth.floor.offset);
     for p in &truth.people {
         let mut lowest: Vec<f64> = (0..config.frames)
-            .map(|t| {
-                let params = BodyParams {
-                    betas: &p.betas,
-                    pose: &p.pose[t],
-                    scale: p.scale,
-                    transl: DVec3::from_array(p.transl[t]),
-                };
-                let v = model.forward(&params, Vertices::All).vertices;
-                v.iter().map(|v| n.dot(*v) + d).fold(f64::INFINITY, f64::min)
-            })
+            .map(|t| true_vertices(&model, p, t).iter().map(|v| n.dot(*v) + d).fold(f64::INFINITY, f64::min))
             .collect();
         lowest.sort_by(f64::total_cmp);
         assert!(lowest[0] > -1e-6, "{}: {} m into the floor", p.preset, lowest[0]);
