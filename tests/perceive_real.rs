@@ -101,7 +101,7 @@ fn nanodet_golden_tensor_decodes_to_the_recorded_people() {
     let mut model = load(Kind::Detector);
     let input = read_bin(&expected.join("in_input_1_0.bin"));
     let outputs = model.run(0, TensorBatch::from_values(vec![1, 3, 416, 416], input)).unwrap();
-    let Family::Nanodet { strides, bins, class, min_score, iou } = &model.spec.family else { panic!() };
+    let Family::Nanodet { strides, bins, class, min_score, iou, .. } = &model.spec.family else { panic!() };
     let names: Vec<String> = model.roles.iter().map(|(r, _)| r.clone()).collect();
     let params = detector::NanodetParams {
         strides,
@@ -289,4 +289,103 @@ fn nanodet_boxes_and_blazepose_landmarks_give_top_down_poses() {
             assert!(x > x0 && x < x1 && y > y0 && y < y1, "{k:?} outside the crop of {:?}", person.bbox);
         }
     }
+}
+
+/// The default models keep the people MoveNet drops, on frames 100–109 of the shared street clip
+/// (tests/fixtures/video/street-pair.mp4: seven pedestrians, two of them a couple at the top right
+/// 50–60 px tall, one a far walker of 30 px). MoveNet poses a different subset on each frame (two
+/// on one, six on the next); NanoDet (every 5th frame) boxes the people no pose accounts for, and
+/// everyone posed in a frame is looked for again in the next by a BlazePose crop — in the run that
+/// gives the masks and 3D starts — and posed from BlazePose's own landmarks when MoveNet dropped them.
+#[test]
+fn the_default_models_keep_the_people_movenet_drops_from_frame_to_frame() {
+    let video = repo().join("tests/fixtures/video/street-pair.mp4");
+    let default = Manifest::load(&repo().join("models/default/manifest.toml")).unwrap();
+    let config = PerceiveConfig {
+        body_model: Some(repo().join("models/body/open-body.npz")),
+        ..PerceiveConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let summary = perceive(&video, &default, &dir.path().join("all"), &config).unwrap();
+    eprintln!("{summary}");
+    let mut movenet_only = default.clone();
+    movenet_only.models.retain(|m| m.kind == Kind::Pose2d);
+    perceive(&video, &movenet_only, &dir.path().join("movenet"), &config).unwrap();
+    let all = mocap::observe::read_cache(&dir.path().join("all")).unwrap();
+    let movenet = mocap::observe::read_cache(&dir.path().join("movenet")).unwrap();
+    assert_eq!(all.detections.len(), 10);
+
+    let iou = |a: [f32; 4], b: [f32; 4]| mocap::perceive::nms::iou(&a.map(f64::from), &b.map(f64::from));
+    for (t, (frame, alone)) in all.detections.iter().zip(&movenet.detections).enumerate() {
+        // MoveNet's poses come first, unchanged; the people it dropped after them.
+        let n = alone.poses.len();
+        assert!(frame.poses.len() >= n, "frame {t}");
+        for (a, b) in frame.poses.iter().zip(&alone.poses) {
+            assert_eq!(a.bbox, b.bbox, "frame {t}");
+        }
+        let extras = &frame.poses[n..];
+        for pose in extras {
+            let seen = pose.keypoints.iter().filter(|k| k[2] >= 0.5).count();
+            assert!(seen >= 8, "frame {t}: a dropped person posed from {seen} keypoints");
+            // Upright and person-sized, not a cone's collapsed landmarks.
+            let [x0, y0, x1, y1] = pose.bbox;
+            assert!(
+                y1 - y0 >= 20.0 && y1 - y0 >= 1.2 * (x1 - x0),
+                "frame {t}: {:?} is no standing person",
+                pose.bbox
+            );
+            // Not a second box on someone MoveNet posed. (Boxes may overlap much: on frame 4 a
+            // woman walks in front of a man, and MoveNet's one box spans both.)
+            for other in &frame.poses[..n] {
+                assert!(
+                    iou(pose.bbox, other.bbox) < 0.8,
+                    "frame {t}: {:?} repeats a MoveNet pose",
+                    pose.bbox
+                );
+            }
+        }
+        // Everyone, dropped or not, has a 3D start named by its pose, and a mask unless someone
+        // in front hides every cell of it on the 1/8 grid (the painter drops such instances).
+        assert!(frame.instances.len() <= frame.poses.len(), "frame {t}");
+        for k in n..frame.poses.len() {
+            assert!(
+                frame.bodies.iter().any(|b| b.pose_index == Some(k)),
+                "frame {t}: pose {k} has no 3D start"
+            );
+        }
+    }
+    // Continuity: of the people posed in a frame, the share posed again in the next (a pose
+    // centred inside their box: an overlap test would miss the far walker, 10 px wide).
+    let continuity = |cache: &mocap::observe::Observations| {
+        let (mut kept, mut total) = (0, 0);
+        for pair in cache.detections.windows(2) {
+            for p in &pair[0].poses {
+                let [x0, y0, x1, y1] = p.bbox;
+                let inside = |q: &mocap::observe::Pose2d| {
+                    let (cx, cy) = ((q.bbox[0] + q.bbox[2]) / 2.0, (q.bbox[1] + q.bbox[3]) / 2.0);
+                    (x0..=x1).contains(&cx) && (y0..=y1).contains(&cy)
+                };
+                total += 1;
+                kept += usize::from(pair[1].poses.iter().any(inside));
+            }
+        }
+        kept as f64 / total.max(1) as f64
+    };
+    let poses: usize = all.detections.iter().map(|f| f.poses.len()).sum();
+    let instances: usize = all.detections.iter().map(|f| f.instances.len()).sum();
+    assert!(instances as f64 >= 0.9 * poses as f64, "{instances} masks for {poses} poses");
+    let (with, without) = (continuity(&all), continuity(&movenet));
+    let count = |cache: &mocap::observe::Observations| {
+        cache.detections.iter().map(|f| f.poses.len()).collect::<Vec<_>>()
+    };
+    eprintln!(
+        "poses per frame {:?} (MoveNet alone {:?}); continuity {with:.2} ({without:.2})",
+        count(&all),
+        count(&movenet)
+    );
+    // Measured 0.94 against 0.74; the rest are a 10 px walker whose next box is centred a pixel
+    // outside this one's, and MoveNet's one box over a woman passing in front of a man.
+    assert!(with >= 0.9 && with > without + 0.1, "continuity {with:.2} against MoveNet's {without:.2}");
+    let movenet_poses: usize = movenet.detections.iter().map(|f| f.poses.len()).sum();
+    assert!(poses as f64 >= 1.25 * movenet_poses as f64, "{poses} poses against MoveNet's {movenet_poses}");
 }

@@ -80,8 +80,17 @@ fn needs(family: &Family) -> Vec<Need> {
             Need { last: Some(195), ..need("landmarks", &named(landmarks), &[], &[2]) },
             need("presence", &named(presence), &[], &[2]),
         ],
-        Family::SegmentTopdown { output, .. } => {
-            vec![need("mask", output, &["activation_segmentation", "Identity_2", "mask"], &[3, 4])]
+        Family::SegmentTopdown { output, missed, .. } => {
+            let mut needs =
+                vec![need("mask", output, &["activation_segmentation", "Identity_2", "mask"], &[3, 4])];
+            if let Some(missed) = missed {
+                needs.push(Need {
+                    last: Some(195),
+                    ..need("landmarks", &named(&missed.landmarks), &[], &[2])
+                });
+                needs.push(need("presence", &named(&missed.presence), &[], &[2]));
+            }
+            needs
         }
         Family::YoloSeg { output, protos, .. } => {
             vec![need("predictions", &named(output), &[], &[3]), need("protos", &named(protos), &[], &[4])]

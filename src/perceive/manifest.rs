@@ -65,6 +65,10 @@ impl fmt::Display for Kind {
 pub enum BoxSource {
     Pose2d,
     Detector,
+    /// The 2D poses' boxes, then the detector's boxes that no pose accounts for — the people the
+    /// pose model missed (behind a post, merged with a neighbour), followed between the
+    /// detector's frames by their own landmarks ([`crate::perceive::families::missed`]).
+    PosesAndDetector,
 }
 
 /// How to turn a raw depth map into normalised disparity.
@@ -94,6 +98,16 @@ pub enum KeypointFormat {
     Heatmaps,
 }
 
+/// What a `topdown-mask` model that also poses the people the 2D pose model missed reads: BlazePose's
+/// `ld_3d` landmarks and its person-present flag (a crop with a flag below `min_score` holds nobody:
+/// the detector boxed a sign or a shadow).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissedOutputs {
+    pub landmarks: String,
+    pub presence: String,
+    pub min_score: f32,
+}
+
 /// Each family's decoding parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Family {
@@ -111,8 +125,8 @@ pub enum Family {
         expand: f64,
         min_score: f32,
     },
-    /// NanoDet (GFL head) person boxes for the top-down models.
-    Nanodet { strides: Vec<u32>, bins: usize, class: usize, min_score: f32, iou: f32 },
+    /// NanoDet (GFL head) person boxes for the top-down models, on every `every`-th frame.
+    Nanodet { strides: Vec<u32>, bins: usize, class: usize, min_score: f32, iou: f32, every: usize },
     /// HMR-style regressor on person crops.
     RegressorCrop {
         rotation: Rotation,
@@ -137,8 +151,17 @@ pub enum Family {
     },
     /// ROMP/BEV-style whole-image person slots.
     RegressorSlots { pose: String, betas: String, camera: String, score: String, min_score: f32 },
-    /// BlazePose-style per-person masks on person crops.
-    SegmentTopdown { output: Option<String>, boxes: BoxSource, expand: f64, threshold: f32, logits: bool },
+    /// BlazePose-style per-person masks on person crops. With `boxes = "pose2d+detector"` it
+    /// also gives the 2D poses of the people the pose model missed, from the same run: BlazePose's
+    /// own landmarks (`missed`).
+    SegmentTopdown {
+        output: Option<String>,
+        boxes: BoxSource,
+        expand: f64,
+        threshold: f32,
+        logits: bool,
+        missed: Option<MissedOutputs>,
+    },
     /// YOLOv8/11-seg: boxes + coefficients, prototypes.
     YoloSeg { output: String, protos: String, classes: usize, min_score: f32, iou: f32, threshold: f32 },
     /// A whole-image instance label map (0 = background, k = instance k).
@@ -284,23 +307,71 @@ impl Manifest {
     }
 
     fn check_box_sources(&self) -> Result<(), PerceiveError> {
+        // A detector that skips frames leaves a model on its boxes alone nobody to look at there.
+        if let Some(detector) = self.get(Kind::Detector)
+            && let Family::Nanodet { every, .. } = detector.family
+            && every > 1
+            && let Some(model) =
+                self.models.iter().find(|m| m.family.box_source() == Some(BoxSource::Detector))
+        {
+            return Err(PerceiveError::Manifest {
+                path: self.path.clone(),
+                line: detector.line,
+                key: "detector.every".into(),
+                reason: format!(
+                    "is {every}, but [{}] takes its boxes from the detector alone: it would see nobody on the \
+                     frames between (use every = 1, or boxes = \"pose2d+detector\")",
+                    model.kind
+                ),
+            });
+        }
         for model in &self.models {
             let Some(source) = model.family.box_source() else { continue };
-            let (needed, name) = match source {
-                BoxSource::Pose2d => (Kind::Pose2d, "pose2d"),
-                BoxSource::Detector => (Kind::Detector, "detector"),
+            let needed: &[(Kind, &str)] = match source {
+                BoxSource::Pose2d => &[(Kind::Pose2d, "pose2d")],
+                BoxSource::Detector => &[(Kind::Detector, "detector")],
+                BoxSource::PosesAndDetector => &[(Kind::Pose2d, "pose2d"), (Kind::Detector, "detector")],
             };
-            let ok = match self.get(needed) {
-                None => false,
-                // A top-down pose model cannot take its boxes from itself.
-                Some(m) => m.kind != model.kind,
+            for &(kind, name) in needed {
+                let ok = match self.get(kind) {
+                    None => false,
+                    // A top-down pose model cannot take its boxes from itself.
+                    Some(m) => m.kind != model.kind,
+                };
+                if !ok {
+                    return Err(PerceiveError::Manifest {
+                        path: self.path.clone(),
+                        line: model.line,
+                        key: format!("{}.boxes", model.kind),
+                        reason: format!(
+                            "takes person boxes from [{name}], which this manifest does not define"
+                        ),
+                    });
+                }
+            }
+            // Only the segment model poses the missed people; a lifter on the same boxes must ride
+            // on its runs (the same file, crops and input), or it would lift people nobody posed.
+            let rides_on_segment = || {
+                self.get(Kind::Segment).is_some_and(|segment| {
+                    segment.family.box_source() == Some(source)
+                        && segment.file == model.file
+                        && segment.input.size == model.input.size
+                })
+            };
+            let ok = match (&model.family, source) {
+                (_, BoxSource::Pose2d | BoxSource::Detector) => true,
+                (Family::SegmentTopdown { .. }, _) => true,
+                (Family::RegressorBlazepose { .. }, _) => rides_on_segment(),
+                _ => false,
             };
             if !ok {
                 return Err(PerceiveError::Manifest {
                     path: self.path.clone(),
                     line: model.line,
                     key: format!("{}.boxes", model.kind),
-                    reason: format!("takes person boxes from [{name}], which this manifest does not define"),
+                    reason: "\"pose2d+detector\" is for a topdown-mask model (it poses the missed people) \
+                             and a blazepose regressor on the same file and input"
+                        .into(),
                 });
             }
         }
@@ -359,10 +430,11 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
             None => Ok(default),
             Some("pose2d") => Ok(BoxSource::Pose2d),
             Some("detector") => Ok(BoxSource::Detector),
+            Some("pose2d+detector") => Ok(BoxSource::PosesAndDetector),
             Some(other) => Err(s.ctx.error(
                 s.line_of_key("boxes"),
                 &s.child_key("boxes"),
-                &format!("{other:?}: expected \"pose2d\" or \"detector\""),
+                &format!("{other:?}: expected \"pose2d\", \"detector\" or \"pose2d+detector\""),
             )),
         }
     };
@@ -426,6 +498,17 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
             class: s.usize("class")?.unwrap_or(0),
             min_score: s.f32("min_score")?.unwrap_or(0.35),
             iou: s.f32("iou")?.unwrap_or(0.5),
+            every: match s.usize("every")? {
+                None => 1,
+                Some(0) => {
+                    return Err(s.ctx.error(
+                        s.line_of_key("every"),
+                        &s.child_key("every"),
+                        "must be at least 1",
+                    ));
+                }
+                Some(n) => n,
+            },
         },
         "crop-regressor" => {
             let rotation = match s.str("rotation")?.as_deref() {
@@ -465,13 +548,44 @@ fn model_spec(kind: Kind, s: Section<'_>, base: &Path) -> Result<ModelSpec, Perc
             score: required_out("score")?,
             min_score: s.f32("min_score")?.unwrap_or(0.3),
         },
-        "topdown-mask" => Family::SegmentTopdown {
-            output: out("mask")?,
-            boxes: boxes(BoxSource::Pose2d)?,
-            expand: s.f64("expand")?.unwrap_or(1.25),
-            threshold: s.f32("threshold")?.unwrap_or(0.5),
-            logits: s.bool("logits")?.unwrap_or(false),
-        },
+        "topdown-mask" => {
+            let boxes = boxes(BoxSource::Pose2d)?;
+            let min_score = s.f32("min_score")?;
+            let (landmarks, presence) = (out("landmarks")?, out("presence")?);
+            let missed = if boxes == BoxSource::PosesAndDetector {
+                let required = |name: Option<String>, key: &str| {
+                    name.ok_or_else(|| {
+                        s.ctx.error(
+                            s.line_of_key("boxes"),
+                            &format!("{}.outputs.{key}", s.key),
+                            "is required with boxes = \"pose2d+detector\" (the landmarks that pose the missed people)",
+                        )
+                    })
+                };
+                Some(MissedOutputs {
+                    landmarks: required(landmarks, "landmarks")?,
+                    presence: required(presence, "presence")?,
+                    min_score: min_score.unwrap_or(0.5),
+                })
+            } else {
+                if landmarks.is_some() || presence.is_some() || min_score.is_some() {
+                    return Err(s.ctx.error(
+                        s.line_of_key("boxes"),
+                        &s.child_key("boxes"),
+                        "landmarks, presence and min_score are read only with boxes = \"pose2d+detector\"",
+                    ));
+                }
+                None
+            };
+            Family::SegmentTopdown {
+                output: out("mask")?,
+                boxes,
+                expand: s.f64("expand")?.unwrap_or(1.25),
+                threshold: s.f32("threshold")?.unwrap_or(0.5),
+                logits: s.bool("logits")?.unwrap_or(false),
+                missed,
+            }
+        }
         "yolo-seg" => Family::YoloSeg {
             output: required_out("predictions")?,
             protos: required_out("protos")?,
@@ -915,5 +1029,91 @@ size = [256, 256]
 "#;
         let e = parse(text).unwrap_err().to_string();
         assert!(e.contains(":2: segment.boxes: takes person boxes from [detector]"), "{e}");
+    }
+
+    /// MoveNet, NanoDet on every 5th frame, BlazePose masks on the poses' and the detector's boxes.
+    fn missed_people_manifest() -> String {
+        format!(
+            r#"{MOVENET}
+[detector]
+family = "nanodet"
+file = "nanodet.onnx"
+every = 5
+[detector.input]
+size = [416, 416]
+
+[segment]
+family = "topdown-mask"
+file = "blazepose.onnx"
+boxes = "pose2d+detector"
+[segment.input]
+size = [256, 256]
+[segment.outputs]
+mask = "activation_segmentation"
+landmarks = "ld_3d"
+presence = "output_poseflag"
+"#
+        )
+    }
+
+    #[test]
+    fn the_segment_model_can_pose_the_people_the_pose_model_missed() {
+        let m = parse(&missed_people_manifest()).unwrap();
+        let Family::Nanodet { every, .. } = m.get(Kind::Detector).unwrap().family else { panic!() };
+        assert_eq!(every, 5);
+        let Family::SegmentTopdown { boxes, missed, .. } = &m.get(Kind::Segment).unwrap().family else {
+            panic!()
+        };
+        assert_eq!(*boxes, BoxSource::PosesAndDetector);
+        let missed = missed.as_ref().unwrap();
+        assert_eq!(
+            (missed.landmarks.as_str(), missed.presence.as_str(), missed.min_score),
+            ("ld_3d", "output_poseflag", 0.5)
+        );
+
+        // The landmarks are required; without the detector there is nothing to add.
+        let e =
+            parse(&missed_people_manifest().replace("landmarks = \"ld_3d\"\n", "")).unwrap_err().to_string();
+        assert!(e.contains("segment.outputs.landmarks: is required with boxes = \"pose2d+detector\""), "{e}");
+        let no_detector = missed_people_manifest().replace("[detector]", "[unused]");
+        assert!(parse(&no_detector).is_err());
+        // Landmarks on pose boxes only are refused rather than ignored.
+        let e = parse(&missed_people_manifest().replace("\"pose2d+detector\"", "\"pose2d\""))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("landmarks, presence and min_score are read only with boxes = \"pose2d+detector\""),
+            "{e}"
+        );
+        // every = 0 is no schedule.
+        let e = parse(&missed_people_manifest().replace("every = 5", "every = 0")).unwrap_err().to_string();
+        assert!(e.contains("detector.every: must be at least 1"), "{e}");
+    }
+
+    #[test]
+    fn a_detector_that_skips_frames_cannot_feed_a_model_on_its_boxes_alone() {
+        let text = missed_people_manifest().replace("\"pose2d+detector\"", "\"detector\"").replace(
+            "[segment.outputs]\nmask = \"activation_segmentation\"\nlandmarks = \"ld_3d\"\npresence = \"output_poseflag\"\n",
+            "",
+        );
+        let e = parse(&text).unwrap_err().to_string();
+        assert!(
+            e.contains("detector.every: is 5, but [segment] takes its boxes from the detector alone"),
+            "{e}"
+        );
+        assert!(parse(&text.replace("every = 5", "every = 1")).is_ok());
+    }
+
+    #[test]
+    fn only_a_lifter_riding_on_the_segment_run_may_take_the_missed_people() {
+        let lifter = |file: &str| {
+            format!(
+                "{}\n[regressor]\nfamily = \"blazepose\"\nfile = \"{file}\"\nboxes = \"pose2d+detector\"\n[regressor.input]\nsize = [256, 256]\n",
+                missed_people_manifest()
+            )
+        };
+        assert!(parse(&lifter("blazepose.onnx")).is_ok());
+        let e = parse(&lifter("other.onnx")).unwrap_err().to_string();
+        assert!(e.contains("regressor.boxes: \"pose2d+detector\" is for a topdown-mask model"), "{e}");
     }
 }

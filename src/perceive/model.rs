@@ -9,6 +9,7 @@ use ort::session::SessionInputValue;
 use ort::value::{Tensor, TensorElementType};
 
 use super::check::{ContractReport, contract};
+use super::families::missed::MissedPeople;
 use super::manifest::ModelSpec;
 use super::preprocess::{DType, TensorBatch, TensorData};
 use super::runtime::{LoadedSession, RuntimeOptions, TensorInfo, load_session};
@@ -50,6 +51,28 @@ impl Outputs {
         PerceiveError::Output { model: self.model.clone(), frame: self.frame, output, reason: reason.into() }
     }
 
+    /// The same outputs for the batch items `items` only (in that order), for decoders that read
+    /// item i of every output as person i.
+    pub fn select(&self, items: &[usize]) -> Result<Self, PerceiveError> {
+        let mut by_role = HashMap::with_capacity(self.by_role.len());
+        for (role, (name, t)) in &self.by_role {
+            let Some((&n, rest)) = t.shape.split_first() else {
+                return Err(self.error(role, "has no batch axis"));
+            };
+            let per_item = rest.iter().product::<usize>();
+            if items.iter().any(|&i| i >= n) || t.data.len() != n * per_item {
+                return Err(self.error(role, format!("has shape {:?}; items {items:?} asked for", t.shape)));
+            }
+            let data = items
+                .iter()
+                .flat_map(|&i| t.data[i * per_item..(i + 1) * per_item].iter().copied())
+                .collect();
+            let shape = std::iter::once(items.len()).chain(rest.iter().copied()).collect();
+            by_role.insert(role.clone(), (name.clone(), OutputTensor { shape, data }));
+        }
+        Ok(Self { model: self.model.clone(), frame: self.frame, by_role })
+    }
+
     /// Test helper and golden-data entry point: outputs from known tensors.
     pub fn from_tensors(model: &str, frame: usize, tensors: Vec<(&str, OutputTensor)>) -> Self {
         let by_role = tensors.into_iter().map(|(role, t)| (role.to_owned(), (role.to_owned(), t))).collect();
@@ -69,6 +92,9 @@ pub struct Model {
     /// The manifest's `blazepose` regressor reads this (segment) model's runs: same file, same
     /// boxes, so the network runs once per person crop for the mask and the 3D start.
     pub lifts_too: bool,
+    /// For a segment model on `pose2d+detector` boxes: the missed people it follows from frame
+    /// to frame.
+    pub missed: MissedPeople,
     session: ort::session::Session,
 }
 
@@ -131,6 +157,7 @@ impl Model {
             provider,
             times: StageTimes::default(),
             lifts_too: companion.is_some(),
+            missed: MissedPeople::default(),
             session,
         })
     }
@@ -201,5 +228,27 @@ fn to_f32(value: &ort::value::DynValue) -> Result<OutputTensor, String> {
         TensorElementType::Int32 => copy!(i32),
         TensorElementType::Uint8 => copy!(u8),
         other => Err(format!("has element type {other:?}; expected float32 (or an integer type)")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_keeps_the_asked_batch_items_of_every_output_in_order() {
+        let t = |shape: Vec<usize>| {
+            let n = shape.iter().product::<usize>();
+            OutputTensor { shape, data: (0..n).map(|v| v as f32).collect() }
+        };
+        let outputs = Outputs::from_tensors("m", 3, vec![("a", t(vec![3, 2])), ("b", t(vec![3, 1, 2, 1]))]);
+        let picked = outputs.select(&[2, 0]).unwrap();
+        let (_, a) = picked.get("a").unwrap();
+        assert_eq!((a.shape.clone(), a.data.clone()), (vec![2, 2], vec![4.0, 5.0, 0.0, 1.0]));
+        let (_, b) = picked.get("b").unwrap();
+        assert_eq!((b.shape.clone(), b.data.clone()), (vec![2, 1, 2, 1], vec![4.0, 5.0, 0.0, 1.0]));
+        assert_eq!(outputs.select(&[]).unwrap().get("a").unwrap().1.shape, vec![0, 2]);
+        let e = outputs.select(&[3]).err().unwrap().to_string();
+        assert!(e.contains("items [3]"), "{e}");
     }
 }

@@ -5,6 +5,7 @@
 pub mod depth;
 pub mod detector;
 pub mod lift;
+pub mod missed;
 pub mod pose;
 pub mod regressor;
 pub mod segment;
@@ -81,6 +82,8 @@ impl FrameInput<'_> {
 pub struct FrameState {
     /// Detector boxes, best first.
     pub boxes: Vec<PersonBox>,
+    /// Whether the detector ran on this frame (it may run on every n-th only).
+    pub detector_ran: bool,
     pub detections: FrameDetections,
     pub depth: Option<Array2<f32>>,
     pub masks: Option<Array2<u8>>,
@@ -90,7 +93,7 @@ impl FrameState {
     fn boxes_from(&self, source: BoxSource) -> Vec<PersonBox> {
         match source {
             BoxSource::Detector => self.boxes.clone(),
-            BoxSource::Pose2d => self
+            BoxSource::Pose2d | BoxSource::PosesAndDetector => self
                 .detections
                 .poses
                 .iter()
@@ -132,6 +135,11 @@ pub fn run_model(
     if model.spec.family.box_source().is_some() {
         return run_top_down(model, frame, state);
     }
+    if let Family::Nanodet { every, .. } = model.spec.family
+        && !frame.index.is_multiple_of(every)
+    {
+        return Ok(()); // a frame between the detector's: the missed people are followed instead
+    }
     let pre = Instant::now();
     let input = &model.spec.input;
     let (tensor, affine) = plan_frame(frame.image.width(), frame.image.height(), input.size, input.resize);
@@ -157,7 +165,7 @@ pub fn run_model(
             poses.truncate(max_people);
             state.detections.poses = poses;
         }
-        Family::Nanodet { strides, bins, class, min_score, iou } => {
+        Family::Nanodet { strides, bins, class, min_score, iou, .. } => {
             let names: Vec<String> = model.roles.iter().map(|(role, _)| role.clone()).collect();
             let params = detector::NanodetParams {
                 strides,
@@ -170,6 +178,7 @@ pub fn run_model(
             let mut boxes = detector::decode_nanodet(&outputs, &params, tensor, &to_video)?;
             boxes.truncate(max_people);
             state.boxes = boxes;
+            state.detector_ran = true;
         }
         Family::DepthMap { metric, normalise, .. } => {
             state.depth =
@@ -211,13 +220,14 @@ pub fn run_model(
     Ok(())
 }
 
-/// Top-down families: one crop per person box, batched up to the model's `max_batch`.
+/// Top-down families: one crop per person box, batched up to the model's `max_batch`. A segment
+/// model on `pose2d+detector` boxes then runs on the missed people too ([`missed`]).
 fn run_top_down(
     model: &mut Model,
     frame: &FrameInput<'_>,
     state: &mut FrameState,
 ) -> Result<(), PerceiveError> {
-    let (family, input) = (model.spec.family.clone(), model.spec.input.clone());
+    let family = model.spec.family.clone();
     let (source, expand) = match &family {
         Family::TopdownKeypoints { boxes, expand, .. }
         | Family::RegressorCrop { boxes, expand, .. }
@@ -227,13 +237,6 @@ fn run_top_down(
     };
     let mut people = state.boxes_from(source);
     people.truncate(frame.max_people);
-    let super::preprocess::InputSize::Fixed(tw, th) = input.size else {
-        unreachable!("the manifest gives top-down models a fixed size")
-    };
-    let (kx, ky) = frame.to_video_scale();
-    let mut painter = segment::LabelPainter::new(&frame.grid);
-    let mut poses = Vec::new();
-    let mut bodies = Vec::new();
     // The lifting family decodes this model's run, whether it is the regressor itself or the
     // segment model whose network (BlazePose) it shares.
     let lifts = matches!(family, Family::RegressorBlazepose { .. }) || model.lifts_too;
@@ -246,50 +249,120 @@ fn run_top_down(
             ));
         }
     };
-    for chunk in people.chunks(input.max_batch.max(1)) {
-        let pre = Instant::now();
-        let mut batch = TensorBatch::new(chunk.len(), tw, th, input.format.layout);
-        let mut regions = Vec::with_capacity(chunk.len());
-        let mut crops = Vec::with_capacity(chunk.len());
-        for (i, person) in chunk.iter().enumerate() {
-            let region = square_around(person.bbox, expand);
-            let in_decoded = [region[0] / kx, region[1] / ky, region[2] / kx, region[3] / ky];
-            let affine: Affine = fit_region(in_decoded, tw, th, input.resize);
-            batch.fill(i, frame.image, &affine, &input.format);
-            regions.push(region);
-            crops.push(affine.then_scale(kx, ky));
-        }
-        model.times.pre += pre.elapsed();
-        let outputs = model.run(frame.index, batch)?;
-        model.times.runs += 1;
+    let mut found =
+        Found { painter: segment::LabelPainter::new(&frame.grid), poses: Vec::new(), bodies: Vec::new() };
+    for chunk in people.chunks(model.spec.input.max_batch.max(1)) {
+        let run = run_crops(model, frame, chunk, expand)?;
         let post = Instant::now();
-        match &family {
+        found.decode(&family, &run, chunk, frame, lifter)?;
+        model.times.post += post.elapsed();
+    }
+    if let Family::SegmentTopdown { missed: Some(outputs), .. } = &family {
+        find_missed(model, frame, state, outputs, &mut found, expand, lifter)?;
+    }
+    let post = Instant::now();
+    match family {
+        Family::TopdownKeypoints { .. } => state.detections.poses = found.poses,
+        Family::RegressorCrop { .. } | Family::RegressorBlazepose { .. } => {
+            state.detections.bodies = found.bodies
+        }
+        _ => {
+            let (labels, instances) = found.painter.finish();
+            state.masks = Some(labels);
+            state.detections.instances = instances;
+            if lifts {
+                state.detections.bodies = found.bodies;
+            }
+        }
+    }
+    model.times.post += post.elapsed();
+    Ok(())
+}
+
+/// What a top-down model's crops have given so far in a frame.
+struct Found {
+    painter: segment::LabelPainter,
+    poses: Vec<crate::observe::Pose2d>,
+    bodies: Vec<crate::observe::BodyEstimate>,
+}
+
+/// One batch of person crops through a top-down model: its outputs, and per crop the square region
+/// (video pixels) and the map from tensor to video pixels.
+struct CropRun {
+    outputs: super::model::Outputs,
+    regions: Vec<[f64; 4]>,
+    crops: Vec<Affine>,
+    /// The model's input size.
+    tensor: (u32, u32),
+}
+
+fn run_crops(
+    model: &mut Model,
+    frame: &FrameInput<'_>,
+    people: &[PersonBox],
+    expand: f64,
+) -> Result<CropRun, PerceiveError> {
+    let pre = Instant::now();
+    let input = &model.spec.input;
+    let super::preprocess::InputSize::Fixed(tw, th) = input.size else {
+        unreachable!("the manifest gives top-down models a fixed size")
+    };
+    let (kx, ky) = frame.to_video_scale();
+    let mut batch = TensorBatch::new(people.len(), tw, th, input.format.layout);
+    let mut regions = Vec::with_capacity(people.len());
+    let mut crops = Vec::with_capacity(people.len());
+    for (i, person) in people.iter().enumerate() {
+        let region = square_around(person.bbox, expand);
+        let in_decoded = [region[0] / kx, region[1] / ky, region[2] / kx, region[3] / ky];
+        let affine: Affine = fit_region(in_decoded, tw, th, input.resize);
+        batch.fill(i, frame.image, &affine, &input.format);
+        regions.push(region);
+        crops.push(affine.then_scale(kx, ky));
+    }
+    model.times.pre += pre.elapsed();
+    let outputs = model.run(frame.index, batch)?;
+    model.times.runs += 1;
+    Ok(CropRun { outputs, regions, crops, tensor: (tw, th) })
+}
+
+impl Found {
+    /// Decodes one run's crops of `people` as `family` reads them.
+    fn decode(
+        &mut self,
+        family: &Family,
+        run: &CropRun,
+        people: &[PersonBox],
+        frame: &FrameInput<'_>,
+        lifter: Option<&lift::Lifter>,
+    ) -> Result<(), PerceiveError> {
+        let CropRun { outputs, regions, crops, tensor } = run;
+        match family {
             Family::TopdownKeypoints { format: KeypointFormat::Blazepose33, min_score, .. } => {
-                let decoded = pose::decode_topdown_blazepose(&outputs, chunk, &crops)?;
-                poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
+                let decoded = pose::decode_topdown_blazepose(outputs, "keypoints", people, crops)?;
+                self.poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
             }
             Family::TopdownKeypoints { format: KeypointFormat::Heatmaps, min_score, .. } => {
-                let decoded = pose::decode_topdown_heatmaps(&outputs, chunk, &crops, (tw, th))?;
-                poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
+                let decoded = pose::decode_topdown_heatmaps(outputs, people, crops, *tensor)?;
+                self.poses.extend(decoded.into_iter().filter(|p| mean_confidence(p) >= *min_score));
             }
             Family::RegressorCrop { rotation, global_orient, .. } => {
-                bodies.extend(regressor::decode_crop_regressor(
-                    &outputs,
+                self.bodies.extend(regressor::decode_crop_regressor(
+                    outputs,
                     *rotation,
                     global_orient.is_some(),
-                    chunk,
-                    &regions,
+                    people,
+                    regions,
                 )?);
             }
             Family::RegressorBlazepose { .. } => {}
             Family::SegmentTopdown { threshold, logits, .. } => {
                 segment::paint_topdown_masks(
-                    &mut painter,
-                    &outputs,
-                    chunk,
-                    &crops,
-                    &regions,
-                    (tw, th),
+                    &mut self.painter,
+                    outputs,
+                    people,
+                    crops,
+                    regions,
+                    *tensor,
                     &frame.grid,
                     *threshold,
                     *logits,
@@ -298,24 +371,67 @@ fn run_top_down(
             _ => unreachable!("only top-down families reach here"),
         }
         if let Some(lifter) = lifter {
-            bodies.extend(lifter.decode(&outputs, chunk, &crops)?);
+            self.bodies.extend(lifter.decode(outputs, people, crops)?);
         }
+        Ok(())
+    }
+}
+
+/// The people the 2D pose model missed ([`missed`]): the candidates' crops through the segment
+/// model, each one admitted posed by its own landmarks, then masked and lifted like the others.
+/// Their poses are appended to the frame's, and their crops name them (`pose_index`).
+fn find_missed(
+    model: &mut Model,
+    frame: &FrameInput<'_>,
+    state: &mut FrameState,
+    outputs: &crate::perceive::manifest::MissedOutputs,
+    found: &mut Found,
+    expand: f64,
+    lifter: Option<&lift::Lifter>,
+) -> Result<(), PerceiveError> {
+    let detected = state.detector_ran.then_some(state.boxes.as_slice());
+    let mut candidates = model.missed.candidates(&state.detections.poses, detected);
+    candidates.truncate(frame.max_people.saturating_sub(state.detections.poses.len()));
+    let family = model.spec.family.clone();
+    let posed = state.detections.poses.len();
+    let mut followed = Vec::new();
+    for chunk in candidates.chunks(model.spec.input.max_batch.max(1)) {
+        let people: Vec<PersonBox> = chunk.iter().map(|c| c.person.clone()).collect();
+        let run = run_crops(model, frame, &people, expand)?;
+        let post = Instant::now();
+        let decoded = pose::decode_topdown_blazepose(&run.outputs, "landmarks", &people, &run.crops)?;
+        let (_, presence) = run.outputs.get("presence")?;
+        if presence.data.len() < chunk.len() {
+            return Err(run
+                .outputs
+                .error("presence", format!("has shape {:?} for {} crops", presence.shape, chunk.len())));
+        }
+        let present: Vec<bool> =
+            presence.data.iter().take(chunk.len()).map(|&p| p >= outputs.min_score).collect();
+        let admitted = missed::admit(chunk, &decoded, &present, &state.detections.poses);
+        let mut named = Vec::with_capacity(admitted.len());
+        for &i in &admitted {
+            let mut pose = decoded[i].clone();
+            // Its box is its landmarks' (the candidate's may be a frame old), and that is where
+            // it is looked for next.
+            if let Some(bbox) = missed::follow_box(&pose) {
+                pose.bbox = f32_box(bbox);
+                let person = PersonBox { bbox, ..people[i].clone() };
+                followed.push(missed::Candidate { person, unconfirmed: chunk[i].unconfirmed });
+            }
+            named.push(PersonBox { pose_index: Some(state.detections.poses.len()), ..people[i].clone() });
+            state.detections.poses.push(pose);
+        }
+        let run = CropRun {
+            outputs: run.outputs.select(&admitted)?,
+            regions: admitted.iter().map(|&i| run.regions[i]).collect(),
+            crops: admitted.iter().map(|&i| run.crops[i]).collect(),
+            tensor: run.tensor,
+        };
+        found.decode(&family, &run, &named, frame, lifter)?;
         model.times.post += post.elapsed();
     }
-    let post = Instant::now();
-    match family {
-        Family::TopdownKeypoints { .. } => state.detections.poses = poses,
-        Family::RegressorCrop { .. } | Family::RegressorBlazepose { .. } => state.detections.bodies = bodies,
-        _ => {
-            let (labels, instances) = painter.finish();
-            state.masks = Some(labels);
-            state.detections.instances = instances;
-            if lifts {
-                state.detections.bodies = bodies;
-            }
-        }
-    }
-    model.times.post += post.elapsed();
+    model.missed.follow(&state.detections.poses[..posed], followed);
     Ok(())
 }
 

@@ -105,15 +105,14 @@ pub const BLAZEPOSE_TO_COCO: [usize; NUM_KEYPOINTS] =
 /// `crops[i]` (tensor → video).
 pub fn decode_topdown_blazepose(
     outputs: &Outputs,
+    role: &str,
     boxes: &[PersonBox],
     crops: &[Affine],
 ) -> Result<Vec<Pose2d>, PerceiveError> {
-    let (_, t) = outputs.get("keypoints")?;
+    let (_, t) = outputs.get(role)?;
     let per_item = 195;
     if t.shape.len() != 2 || t.shape[1] != per_item || t.shape[0] < boxes.len() {
-        return Err(
-            outputs.error("keypoints", format!("has shape {:?}; expected [{}, 195]", t.shape, boxes.len()))
-        );
+        return Err(outputs.error(role, format!("has shape {:?}; expected [{}, 195]", t.shape, boxes.len())));
     }
     Ok(boxes
         .iter()
