@@ -71,6 +71,8 @@ pub struct PerceiveSummary {
     pub fps: f64,
     /// Per model, mean ms per frame.
     pub models: Vec<ModelTiming>,
+    /// People the pose model missed (`pose2d+detector` boxes): `(crops tried, people posed)`.
+    pub missed: Option<(usize, usize)>,
     /// Time the inference loop waited for decoded frames, ms per frame.
     pub decode_wait_ms: f64,
     /// `(cols, rows)` of the depth/mask grid.
@@ -89,6 +91,12 @@ impl fmt::Display for PerceiveSummary {
         )?;
         for model in &self.models {
             writeln!(f, "  {model}")?;
+        }
+        if let Some((tried, posed)) = self.missed {
+            writeln!(
+                f,
+                "  people the pose model missed: {posed} person-frames posed from {tried} crops tried"
+            )?;
         }
         write!(
             f,
@@ -277,6 +285,7 @@ pub fn perceive(
         seconds,
         fps: frames as f64 / seconds.max(1e-9),
         models: timings,
+        missed: models.iter().find(|m| m.missed.tried > 0).map(|m| (m.missed.tried, m.missed.posed)),
         decode_wait_ms: waited.as_secs_f64() * 1e3 / frames.max(1) as f64,
         grid: (grid.cols, grid.rows),
     };
@@ -290,6 +299,7 @@ pub fn perceive(
         "fps": summary.fps,
         "decode_wait_ms": summary.decode_wait_ms,
         "timings_ms_per_frame": summary.models,
+        "missed_people": summary.missed.map(|(tried, posed)| json!({ "crops_tried": tried, "posed": posed })),
     });
     add_to_meta(&summary.out, "perception", perception)?;
     Ok(summary)

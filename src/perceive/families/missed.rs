@@ -63,26 +63,36 @@ pub struct Candidate {
 #[derive(Debug, Default)]
 pub struct MissedPeople {
     followed: Vec<Candidate>,
+    /// Over the run: crops tried, and people posed from them.
+    pub tried: usize,
+    pub posed: usize,
 }
 
 impl MissedPeople {
     /// The boxes to try on this frame: where the detector ran (`detected` is its boxes), those no
-    /// pose accounts for; then the people followed from the frame before that no pose and no
+    /// pose accounts for and at least `min_height` tall (smaller ones would give poses association
+    /// drops: they are the street's traffic cones); then the people followed from the frame before that no pose and no
     /// box already tried accounts for. A followed person accounted for only by a neighbour's
     /// overlapping box stays a candidate: one whose pose is now the neighbour's is caught by its
     /// keypoints in [`admit`].
-    pub fn candidates(&self, poses: &[Pose2d], detected: Option<&[PersonBox]>) -> Vec<Candidate> {
+    pub fn candidates(
+        &self,
+        poses: &[Pose2d],
+        detected: Option<&[PersonBox]>,
+        min_height: f64,
+    ) -> Vec<Candidate> {
         let pose_boxes: Vec<[f64; 4]> = poses.iter().map(|p| p.bbox.map(f64::from)).collect();
         let detected = detected.unwrap_or(&[]);
         let mut out: Vec<Candidate> = unaccounted(detected, &pose_boxes)
             .into_iter()
+            .filter(|person| person.bbox[3] - person.bbox[1] >= min_height)
             .map(|person| Candidate { person, unconfirmed: 0 })
             .collect();
         for followed in &self.followed {
             let taken = pose_boxes
                 .iter()
                 .chain(out.iter().map(|c| &c.person.bbox))
-                .any(|b| iou(&followed.person.bbox, b) >= SAME_BOX_IOU);
+                .any(|b| one_box(&followed.person.bbox, b));
             let confirmed = detected.iter().any(|d| iou(&followed.person.bbox, &d.bbox) >= MATCH_IOU);
             let unconfirmed = if confirmed { 0 } else { followed.unconfirmed + 1 };
             if !taken && unconfirmed <= MAX_UNCONFIRMED {
@@ -171,9 +181,6 @@ fn unaccounted(boxes: &[PersonBox], pose_boxes: &[[f64; 4]]) -> Vec<PersonBox> {
 fn same_person(a: &Pose2d, b: &Pose2d) -> bool {
     let (ba, bb) = (a.bbox.map(f64::from), b.bbox.map(f64::from));
     let height = (ba[3] - ba[1]).max(bb[3] - bb[1]).max(1.0);
-    let one_box = iou(&ba, &bb) >= DUPLICATE_IOU
-        && (ba[1] - bb[1]).abs() < SAME_EDGE * height
-        && (ba[3] - bb[3]).abs() < SAME_EDGE * height;
     let shared: Vec<f64> = a
         .keypoints
         .iter()
@@ -183,7 +190,16 @@ fn same_person(a: &Pose2d, b: &Pose2d) -> bool {
         .collect();
     let close = shared.len() >= MIN_SHARED
         && shared.iter().sum::<f64>() / (shared.len() as f64) < SAME_PERSON_DISTANCE * height;
-    one_box || close
+    one_box(&ba, &bb) || close
+}
+
+/// Whether two boxes are one person's: overlapping by [`DUPLICATE_IOU`], with tops and bottoms
+/// within [`SAME_EDGE`] of the height of each other.
+fn one_box(a: &[f64; 4], b: &[f64; 4]) -> bool {
+    let height = (a[3] - a[1]).max(b[3] - b[1]).max(1.0);
+    iou(a, b) >= DUPLICATE_IOU
+        && (a[1] - b[1]).abs() < SAME_EDGE * height
+        && (a[3] - b[3]).abs() < SAME_EDGE * height
 }
 
 /// The box a person is looked for in the next frame: the extent of their seen keypoints with a
@@ -304,15 +320,20 @@ mod tests {
         // A pose of this frame and an admitted missed person.
         missed.follow(&[figure([100.0, 100.0, 140.0, 200.0])], vec![candidate([300.0, 100.0, 340.0, 200.0])]);
         // Next frame, nobody posed, no detector: both are tried, one frame unconfirmed.
-        let tried = missed.candidates(&[], None);
+        let tried = missed.candidates(&[], None, 0.0);
         assert_eq!(tried.len(), 2);
         assert!(tried.iter().all(|c| c.unconfirmed == 1));
         // A pose with their box accounts for them; a neighbour's overlapping box does not.
-        assert_eq!(missed.candidates(&[figure([301.0, 100.0, 341.0, 200.0])], None).len(), 1);
-        assert_eq!(missed.candidates(&[figure([280.0, 100.0, 330.0, 200.0])], None).len(), 2);
+        assert_eq!(missed.candidates(&[figure([301.0, 100.0, 341.0, 200.0])], None, 0.0).len(), 1);
+        assert_eq!(missed.candidates(&[figure([270.0, 100.0, 320.0, 200.0])], None, 0.0).len(), 2);
         // A detector box on them confirms them; one no pose accounts for is tried too.
         let boxes = [person([304.0, 102.0, 344.0, 202.0]), person([500.0, 100.0, 540.0, 200.0])];
-        let tried = missed.candidates(&[figure([100.0, 100.0, 140.0, 200.0])], Some(&boxes));
+        let tried = missed.candidates(&[figure([100.0, 100.0, 140.0, 200.0])], Some(&boxes), 0.0);
+        assert_eq!(
+            missed.candidates(&[figure([100.0, 100.0, 140.0, 200.0])], Some(&boxes), 120.0).len(),
+            1,
+            "too small to try"
+        );
         let found: Vec<([f64; 4], usize)> = tried.iter().map(|c| (c.person.bbox, c.unconfirmed)).collect();
         assert_eq!(
             found,
@@ -325,7 +346,7 @@ mod tests {
         let mut missed = MissedPeople::default();
         missed.follow(&[], vec![candidate([300.0, 100.0, 340.0, 200.0])]);
         for frame in 1..=MAX_UNCONFIRMED + 1 {
-            let tried = missed.candidates(&[], None);
+            let tried = missed.candidates(&[], None, 0.0);
             if frame <= MAX_UNCONFIRMED {
                 assert_eq!(tried.len(), 1, "frame {frame}");
                 assert_eq!(tried[0].unconfirmed, frame);

@@ -390,7 +390,9 @@ fn find_missed(
     lifter: Option<&lift::Lifter>,
 ) -> Result<(), PerceiveError> {
     let detected = state.detector_ran.then_some(state.boxes.as_slice());
-    let mut candidates = model.missed.candidates(&state.detections.poses, detected);
+    // The association's least pose extent for MoveNet (4 % of the short side, `pose_calibration`).
+    let min_height = 0.04 * f64::from(frame.video.0.min(frame.video.1));
+    let mut candidates = model.missed.candidates(&state.detections.poses, detected, min_height);
     candidates.truncate(frame.max_people.saturating_sub(state.detections.poses.len()));
     let family = model.spec.family.clone();
     let posed = state.detections.poses.len();
@@ -409,6 +411,8 @@ fn find_missed(
         let present: Vec<bool> =
             presence.data.iter().take(chunk.len()).map(|&p| p >= outputs.min_score).collect();
         let admitted = missed::admit(chunk, &decoded, &present, &state.detections.poses);
+        model.missed.tried += chunk.len();
+        model.missed.posed += admitted.len();
         let mut named = Vec::with_capacity(admitted.len());
         for &i in &admitted {
             let mut pose = decoded[i].clone();
