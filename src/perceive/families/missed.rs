@@ -74,7 +74,7 @@ impl MissedPeople {
     /// drops: they are the street's traffic cones); then the people followed from the frame before that no pose and no
     /// box already tried accounts for. A followed person accounted for only by a neighbour's
     /// overlapping box stays a candidate: one whose pose is now the neighbour's is caught by its
-    /// keypoints in [`admit`].
+    /// keypoints in [`verdicts`].
     pub fn candidates(
         &self,
         poses: &[Pose2d],
@@ -116,20 +116,47 @@ impl MissedPeople {
     }
 }
 
-/// After a run on the candidates: which of them hold a new person, by index. A candidate is
-/// admitted when the network saw a person in its crop (`present`), its pose (`decoded`) is where
-/// the candidate's box is — not a neighbour the crop locked onto, nor a few landmarks collapsed on
-/// a sign ([`FIT_HEIGHT`]) — and it is not one already in `poses`, nor one admitted before it.
-pub fn admit(candidates: &[Candidate], decoded: &[Pose2d], present: &[bool], poses: &[Pose2d]) -> Vec<usize> {
+/// What became of a candidate's crop (printed with `-vv`, counted in the summary).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// A new person, posed from the crop.
+    Admitted,
+    /// The network saw nobody in the crop (presence below the model's `min_score`).
+    Absent,
+    /// The pose found is not where the candidate's box is: a neighbour the crop locked onto, or
+    /// a few landmarks collapsed on a sign ([`FIT_HEIGHT`]).
+    Elsewhere,
+    /// The pose found is a person already posed in this frame.
+    Known,
+}
+
+/// After a run on the candidates: what each of them holds. A candidate is admitted when the
+/// network saw a person in its crop (`present`), its pose (`decoded`) is where the candidate's box
+/// is, and it is not one already in `poses`, nor one admitted before it.
+pub fn verdicts(
+    candidates: &[Candidate],
+    decoded: &[Pose2d],
+    present: &[bool],
+    poses: &[Pose2d],
+) -> Vec<Verdict> {
     let mut admitted: Vec<usize> = Vec::new();
+    let mut out = Vec::with_capacity(decoded.len());
     for (i, pose) in decoded.iter().enumerate() {
         let fits = follow_box(pose).is_some_and(|b| fits_box(&b, &candidates[i].person.bbox));
         let mut known = poses.iter().chain(admitted.iter().map(|&k| &decoded[k]));
-        if present[i] && fits && !known.any(|other| same_person(pose, other)) {
+        let verdict = if !present[i] {
+            Verdict::Absent
+        } else if !fits {
+            Verdict::Elsewhere
+        } else if known.any(|other| same_person(pose, other)) {
+            Verdict::Known
+        } else {
             admitted.push(i);
-        }
+            Verdict::Admitted
+        };
+        out.push(verdict);
     }
-    admitted
+    out
 }
 
 /// Whether a pose's box `pose` is where the candidate's box `candidate` is (see [`FIT_HEIGHT`]).
@@ -288,10 +315,14 @@ mod tests {
             figure([101.0, 101.0, 140.0, 200.0]),
             figure([618.0, 148.0, 622.0, 152.0]),
         ];
-        assert_eq!(admit(&candidates, &decoded, &[true, true, false, true, true, true], &known), vec![0]);
+        use Verdict::*;
+        assert_eq!(
+            verdicts(&candidates, &decoded, &[true, true, false, true, true, true], &known),
+            [Admitted, Known, Absent, Known, Elsewhere, Elsewhere]
+        );
         // Even with nobody posed, the box beside the person is not admitted: its landmarks are
         // where the person is, not where the box is.
-        assert_eq!(admit(&candidates[4..5], &decoded[4..5], &[true], &[]), vec![] as Vec<usize>);
+        assert_eq!(verdicts(&candidates[4..5], &decoded[4..5], &[true], &[]), [Elsewhere]);
         // A pose whose keypoints are the known person's is theirs, whatever its box.
         let mut wide = figure([101.0, 100.0, 141.0, 201.0]);
         wide.bbox = [60.0, 100.0, 141.0, 201.0];

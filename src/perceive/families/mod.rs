@@ -410,7 +410,21 @@ fn find_missed(
         }
         let present: Vec<bool> =
             presence.data.iter().take(chunk.len()).map(|&p| p >= outputs.min_score).collect();
-        let admitted = missed::admit(chunk, &decoded, &present, &state.detections.poses);
+        let verdicts = missed::verdicts(chunk, &decoded, &present, &state.detections.poses);
+        for ((candidate, verdict), p) in chunk.iter().zip(&verdicts).zip(&presence.data) {
+            let b = candidate.person.bbox;
+            log::debug!(
+                "frame {}: missed-person crop [{:.0}, {:.0}, {:.0}, {:.0}], {} frames unconfirmed, presence {p:.2}: {verdict:?}",
+                frame.index,
+                b[0],
+                b[1],
+                b[2],
+                b[3],
+                candidate.unconfirmed,
+            );
+        }
+        let admitted: Vec<usize> =
+            (0..verdicts.len()).filter(|&i| verdicts[i] == missed::Verdict::Admitted).collect();
         model.missed.tried += chunk.len();
         model.missed.posed += admitted.len();
         let mut named = Vec::with_capacity(admitted.len());
