@@ -41,6 +41,7 @@ fn as_result(truth: &Truth, model: &BodyModel, edit: impl Fn(usize, usize, &mut 
             transl,
             joints,
             scores: Vec::new(),
+            observed: Vec::new(),
         });
     }
     result
@@ -313,4 +314,21 @@ fn bad_scores_are_refused() {
     broken.people[1].scores = vec![f64::NAN; frames];
     broken.write(&path).unwrap();
     assert!(matches!(CaptureResult::read(&path), Err(ResultError::Malformed { .. })));
+}
+
+#[test]
+fn person_frames_that_match_nobody_are_counted_as_observed_or_filled() {
+    let (truth, model, _dir) = scene();
+    assert_eq!(evaluate(&as_result(&truth, &model, |_, _, _| {}), &truth, &model).phantom_observed, 0);
+    // Person 0 one metre off in frames 0–4: five person-frames that match no true person; the
+    // result flags frames 0–1 as filled.
+    let mut result = as_result(&truth, &model, |n, t, p| {
+        if n == 0 && t < 5 {
+            p[0] += 1.0
+        }
+    });
+    let frames = result.people[0].frames.len();
+    result.people[0].observed = (0..frames).map(|t| t >= 2).collect();
+    let m = evaluate(&result, &truth, &model);
+    assert_eq!((m.phantom_observed, m.phantom_filled), (3, 2), "{m}");
 }

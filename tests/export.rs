@@ -48,6 +48,8 @@ fn capture_npz_poses_the_same_bodies_in_the_world_frame() {
         let count = person.frames.len();
         assert_eq!((poses.dim(), trans.dim(), joints.dim()), ((count, 72), (count, 3), (count, 24, 3)));
         assert_eq!(frames.to_vec(), person.frames.iter().map(|&t| t as i64).collect::<Vec<_>>());
+        let observed: Array1<bool> = npz.by_name(&name("observed")).unwrap();
+        assert_eq!(observed.to_vec(), person.observed, "the fit flags every frame");
         assert_eq!(betas.to_vec(), person.betas);
         for i in 0..count {
             let pose = poses.row(i).to_vec();

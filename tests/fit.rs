@@ -273,3 +273,69 @@ fn no_weight_in_metres_changes_the_scenes_size() {
         "adults' height error {weak:+.2} % at speed ×¼, {strong:+.2} % at ×4"
     );
 }
+
+#[test]
+fn frames_filled_between_sightings_are_flagged_and_score_below_every_observed_one() {
+    let mut s = scene(24, 1);
+    // Hide the first person's poses in frames 8–11: unconfident keypoints, so association
+    // sees nobody there and bridges the gap (the indices of bodies and masks stay valid).
+    let person = &s.tracks.people[0];
+    let hidden = 8..12;
+    for t in hidden.clone() {
+        let detection = person.frames[t].detection.expect("the synthetic person is seen in every frame");
+        s.obs.detections[t].poses[detection].keypoints.iter_mut().for_each(|k| k[2] = 0.0);
+    }
+    let tracks = associate(&s.obs, &s.model, &AssociateConfig::default()).unwrap();
+    let mut config = FitConfig::default();
+    config.optimize.iterations = 10;
+    let result = fit(&s.obs, &tracks, &s.model, &config).unwrap().result;
+    let mut filled = Vec::new();
+    for p in &result.people {
+        assert_eq!(p.observed.len(), p.frames.len(), "person {}: one flag per frame", p.id);
+        let track = &tracks.people[p.id];
+        let lowest_observed = p
+            .observed
+            .iter()
+            .zip(&p.scores)
+            .filter(|(o, _)| **o)
+            .map(|(_, s)| *s)
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest_observed > 0.0);
+        for (i, &t) in p.frames.iter().enumerate() {
+            assert_eq!(p.observed[i], track.frames[t].valid, "person {} frame {t}", p.id);
+            if !p.observed[i] {
+                filled.push((p.id, t));
+                assert!(
+                    p.scores[i] < lowest_observed,
+                    "person {} frame {t}: a fill scores {}",
+                    p.id,
+                    p.scores[i]
+                );
+            }
+        }
+    }
+    // Exactly the hidden frames are filled, besides the gaps the scene has of itself (someone
+    // walking behind someone else).
+    let mut expected: Vec<(usize, usize)> = hidden.map(|t| (0, t)).collect();
+    for (id, p) in s.tracks.people.iter().enumerate() {
+        let seen: Vec<usize> = (0..p.frames.len()).filter(|&t| p.frames[t].valid).collect();
+        let (first, last) = (seen[0], *seen.last().unwrap());
+        expected.extend((first..=last).filter(|&t| !p.frames[t].valid).map(|t| (id, t)));
+    }
+    expected.sort();
+    filled.sort();
+    assert_eq!(filled, expected);
+    // Written and read back, the flags survive; a file whose flags do not cover its frames is refused.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("result.json");
+    result.write(&path).unwrap();
+    let read = mocap::export::CaptureResult::read(&path).unwrap();
+    let flags =
+        |r: &mocap::export::CaptureResult| r.people.iter().map(|p| p.observed.clone()).collect::<Vec<_>>();
+    assert_eq!(flags(&read), flags(&result));
+    let mut broken = result.clone();
+    broken.people[0].observed.pop();
+    broken.write(&path).unwrap();
+    let error = mocap::export::CaptureResult::read(&path).unwrap_err().to_string();
+    assert!(error.contains("observed flags"), "{error}");
+}

@@ -93,6 +93,8 @@ mod tests {
             floor_penetration_mm: 0.0,
             foot_floor_mm: 0.0,
             coverage: 1.0,
+            phantom_observed: 0,
+            phantom_filled: 0,
             people: Vec::new(),
         };
         BenchRow { scene: "captured".into(), seed, held_out, variant: "full".into(), seconds: 1.0, metrics }

@@ -72,6 +72,11 @@ pub struct Metrics {
     pub foot_floor_mm: f64,
     /// Ground-truth person-frames that have a matched prediction.
     pub coverage: f64,
+    /// Predicted person-frames that match no visible true person (no root within 25 cm left to
+    /// them in the frame-by-frame matching of `root_recall_25`): those the result says were
+    /// observed, and those it flags as filled between sightings (`observed` false in result.json).
+    pub phantom_observed: usize,
+    pub phantom_filled: usize,
     pub people: Vec<PersonMetrics>,
 }
 
@@ -163,10 +168,15 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
 
     // Root detection at 25 cm, frame by frame, greedily nearest first.
     let (mut tp, mut predictions) = (0usize, 0usize);
+    let (mut phantom_observed, mut phantom_filled) = (0usize, 0usize);
     for t in 0..truth.frames.len() {
         let gts: Vec<DVec3> = (0..n_gt).filter(|&n| gt_valid(n, t)).map(|n| gt_joint(n, t, 0)).collect();
-        let preds: Vec<DVec3> =
-            (0..n_pred).filter_map(|m| pred_frames[m].get(&t).map(|&i| pred_joint(m, i, 0))).collect();
+        let (preds, observed): (Vec<DVec3>, Vec<bool>) = (0..n_pred)
+            .filter_map(|m| {
+                let observed = |i: usize| result.people[m].observed.get(i).copied().unwrap_or(true);
+                pred_frames[m].get(&t).map(|&i| (pred_joint(m, i, 0), observed(i)))
+            })
+            .unzip();
         predictions += preds.len();
         let mut pairs: Vec<(f64, usize, usize)> = gts
             .iter()
@@ -180,6 +190,13 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
                 used_gt[a] = true;
                 used_pred[b] = true;
                 tp += 1;
+            }
+        }
+        for (used, observed) in used_pred.iter().zip(&observed) {
+            match (used, observed) {
+                (false, true) => phantom_observed += 1,
+                (false, false) => phantom_filled += 1,
+                _ => {}
             }
         }
     }
@@ -216,6 +233,8 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         floor_penetration_mm,
         foot_floor_mm,
         coverage: ratio(root_errors.len(), gt_frames),
+        phantom_observed,
+        phantom_filled,
         people,
     }
 }
@@ -403,6 +422,8 @@ impl fmt::Display for Metrics {
         writeln!(f, "{:<22}{:>10.1}", "floor penetration (mm)", self.floor_penetration_mm)?;
         writeln!(f, "{:<22}{:>10.1}", "foot above floor (mm)", self.foot_floor_mm)?;
         writeln!(f, "{:<22}{:>10.1}", "coverage (%)", 100.0 * self.coverage)?;
+        writeln!(f, "{:<22}{:>10}", "phantom, observed", self.phantom_observed)?;
+        writeln!(f, "{:<22}{:>10}", "phantom, filled", self.phantom_filled)?;
         for p in &self.people {
             writeln!(
                 f,

@@ -62,6 +62,10 @@ pub fn write_npz(path: &Path, result: &CaptureResult, model: &BodyModel) -> Resu
         npz.add_array(name("scale"), &Array0::from_elem((), person.scale)).map_err(npz_error)?;
         let indices: Array1<i64> = person.frames.iter().map(|&t| t as i64).collect();
         npz.add_array(name("frames"), &indices).map_err(npz_error)?;
+        // Results written before the flags were recorded count as observed everywhere.
+        let observed: Array1<bool> =
+            (0..frames).map(|i| person.observed.get(i).copied().unwrap_or(true)).collect();
+        npz.add_array(name("observed"), &observed).map_err(npz_error)?;
         npz.add_array(name("joints"), &joints).map_err(npz_error)?;
     }
     let ids: Array1<i64> = result.people.iter().map(|p| p.id as i64).collect();

@@ -111,6 +111,12 @@ pub struct PersonResult {
     /// which the metrics read as 1 everywhere.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub scores: Vec<f64>,
+    /// [F] whether the person was seen in each frame (a 2D pose of theirs was matched); `false`
+    /// marks a frame the fit filled in between sightings (a bridged gap), whose score is 0, below
+    /// every observed frame's. Empty (and left out of the file) when unknown, which readers take
+    /// as observed everywhere.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub observed: Vec<bool>,
 }
 
 impl CaptureResult {
@@ -194,6 +200,13 @@ impl CaptureResult {
             }
             if let Some((i, s)) = p.scores.iter().enumerate().find(|(_, s)| !(0.0..=1.0).contains(*s)) {
                 return bad_scores(format!("{s} at frame {} is not a confidence in [0, 1]", p.frames[i]));
+            }
+            if !p.observed.is_empty() && p.observed.len() != n {
+                return malformed(format!(
+                    "person {}: {} observed flags for {n} frames",
+                    p.id,
+                    p.observed.len()
+                ));
             }
         }
         Ok(result)

@@ -309,6 +309,7 @@ pub fn fit_with_progress(
             transl: p.transl.iter().map(|t| t.to_array()).collect(),
             joints: Vec::new(),
             scores: p.frames.iter().map(|&t| frame_score(&tracks.people[p.id].frames[t])).collect(),
+            observed: p.frames.iter().map(|&t| tracks.people[p.id].frames[t].valid).collect(),
         };
         for (pose, transl) in p.pose.iter().zip(&p.transl) {
             let params = BodyParams { betas: &p.betas, pose, scale: p.scale, transl: *transl };
@@ -519,6 +520,7 @@ mod tests {
             transl: z.iter().map(|&z| [0.0, 0.0, z]).collect(),
             joints: Vec::new(),
             scores: vec![1.0; frames.len()],
+            observed: vec![true; frames.len()],
             frames,
         };
         // People in frames 2 and 3 (and a second person in 3) of six.

@@ -119,6 +119,7 @@ mod tests {
             transl: vec![transl.to_array(); frames],
             joints: Vec::new(),
             scores: vec![1.0; frames],
+            observed: vec![true; frames],
         };
         let posed =
             model.forward(&BodyParams { betas: &[0.0; 10], pose: &pose, scale: 1.0, transl }, Vertices::All);

@@ -44,6 +44,9 @@ pub fn with_gap(mut result: CaptureResult, index: usize, gap: std::ops::Range<us
     p.transl = keep.iter().map(|&i| p.transl[i]).collect();
     p.joints = keep.iter().map(|&i| p.joints[i].clone()).collect();
     p.scores.clear();
+    if !p.observed.is_empty() {
+        p.observed = keep.iter().map(|&i| p.observed[i]).collect();
+    }
     result
 }
 
