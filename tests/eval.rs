@@ -332,3 +332,22 @@ fn person_frames_that_match_nobody_are_counted_as_observed_or_filled() {
     let m = evaluate(&result, &truth, &model);
     assert_eq!((m.phantom_observed, m.phantom_filled), (3, 2), "{m}");
 }
+
+#[test]
+fn two_people_trading_identities_halfway_are_two_switches() {
+    let (truth, model, _dir) = scene();
+    let perfect = as_result(&truth, &model, |_, _, _| {});
+    assert_eq!(evaluate(&perfect, &truth, &model).identity_switches, 0);
+    // From frame 10 on, predicted people 0 and 1 follow each other's truth.
+    let mut swapped = perfect.clone();
+    let (a, b) = (&perfect.people[0], &perfect.people[1]);
+    for t in 10..a.frames.len() {
+        swapped.people[0].joints[t] = b.joints[t].clone();
+        swapped.people[0].transl[t] = b.transl[t];
+        swapped.people[1].joints[t] = a.joints[t].clone();
+        swapped.people[1].transl[t] = a.transl[t];
+    }
+    let m = evaluate(&swapped, &truth, &model);
+    assert_eq!(m.identity_switches, 2, "{m}");
+    assert_eq!(m.root_recall_25, 1.0, "every root is still found: {m}");
+}

@@ -21,13 +21,13 @@ pub struct BenchRow {
 /// of each scene and variant — the held-out seeds' apart, as "held-out mean".
 pub fn markdown(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "| scene | seed | variant | MRPE mm | MPJPE mm | PCK abs % | root AP@25 % | recall@25 % | e_smooth mm | skating % | worst height err % | s |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | seed | variant | MRPE mm | MPJPE mm | PCK abs % | root AP@25 % | recall@25 % | e_smooth mm | skating % | worst height err % | missed % | ID switches | s |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let line = |scene: &str, seed: &str, variant: &str, rows: &[&BenchRow]| {
         let mean = |f: &dyn Fn(&BenchRow) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
         format!(
-            "| {scene} | {seed} | {variant} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} | {:.1} |\n",
+            "| {scene} | {seed} | {variant} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} | {:.1} | {:.1} | {:.1} |\n",
             mean(&|r| r.metrics.mrpe_mm),
             mean(&|r| r.metrics.mpjpe_rel_mm),
             mean(&|r| 100.0 * r.metrics.pck_abs_150),
@@ -36,6 +36,8 @@ pub fn markdown(rows: &[BenchRow]) -> String {
             mean(&|r| r.metrics.e_smooth_mm),
             mean(&|r| 100.0 * r.metrics.foot_skating),
             mean(&|r| worst_height_error(&r.metrics)),
+            mean(&|r| 100.0 * (1.0 - r.metrics.coverage)),
+            mean(&|r| r.metrics.identity_switches as f64),
             mean(&|r| r.seconds),
         )
     };
@@ -95,6 +97,7 @@ mod tests {
             coverage: 1.0,
             phantom_observed: 0,
             phantom_filled: 0,
+            identity_switches: 0,
             people: Vec::new(),
         };
         BenchRow { scene: "captured".into(), seed, held_out, variant: "full".into(), seconds: 1.0, metrics }

@@ -77,6 +77,9 @@ pub struct Metrics {
     /// observed, and those it flags as filled between sightings (`observed` false in result.json).
     pub phantom_observed: usize,
     pub phantom_filled: usize,
+    /// Identity switches (CLEAR-MOT's IDSW): times a true person, matched in the frame-by-frame
+    /// matching of `root_recall_25`, is matched to another predicted person than the last time.
+    pub identity_switches: usize,
     pub people: Vec<PersonMetrics>,
 }
 
@@ -169,12 +172,17 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
     // Root detection at 25 cm, frame by frame, greedily nearest first.
     let (mut tp, mut predictions) = (0usize, 0usize);
     let (mut phantom_observed, mut phantom_filled) = (0usize, 0usize);
+    let mut last_match: Vec<Option<usize>> = vec![None; n_gt];
+    let mut identity_switches = 0usize;
     for t in 0..truth.frames.len() {
-        let gts: Vec<DVec3> = (0..n_gt).filter(|&n| gt_valid(n, t)).map(|n| gt_joint(n, t, 0)).collect();
-        let (preds, observed): (Vec<DVec3>, Vec<bool>) = (0..n_pred)
-            .filter_map(|m| {
-                let observed = |i: usize| result.people[m].observed.get(i).copied().unwrap_or(true);
-                pred_frames[m].get(&t).map(|&i| (pred_joint(m, i, 0), observed(i)))
+        let gt_ids: Vec<usize> = (0..n_gt).filter(|&n| gt_valid(n, t)).collect();
+        let gts: Vec<DVec3> = gt_ids.iter().map(|&n| gt_joint(n, t, 0)).collect();
+        let pred_ids: Vec<usize> = (0..n_pred).filter(|&m| pred_frames[m].contains_key(&t)).collect();
+        let (preds, observed): (Vec<DVec3>, Vec<bool>) = pred_ids
+            .iter()
+            .map(|&m| {
+                let i = pred_frames[m][&t];
+                (pred_joint(m, i, 0), result.people[m].observed.get(i).copied().unwrap_or(true))
             })
             .unzip();
         predictions += preds.len();
@@ -190,6 +198,9 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
                 used_gt[a] = true;
                 used_pred[b] = true;
                 tp += 1;
+                let (n, m) = (gt_ids[a], pred_ids[b]);
+                identity_switches += usize::from(last_match[n].is_some_and(|last| last != m));
+                last_match[n] = Some(m);
             }
         }
         for (used, observed) in used_pred.iter().zip(&observed) {
@@ -235,6 +246,7 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         coverage: ratio(root_errors.len(), gt_frames),
         phantom_observed,
         phantom_filled,
+        identity_switches,
         people,
     }
 }
@@ -424,6 +436,7 @@ impl fmt::Display for Metrics {
         writeln!(f, "{:<22}{:>10.1}", "coverage (%)", 100.0 * self.coverage)?;
         writeln!(f, "{:<22}{:>10}", "phantom, observed", self.phantom_observed)?;
         writeln!(f, "{:<22}{:>10}", "phantom, filled", self.phantom_filled)?;
+        writeln!(f, "{:<22}{:>10}", "identity switches", self.identity_switches)?;
         for p in &self.people {
             writeln!(
                 f,
