@@ -53,6 +53,10 @@ pub struct AssociateConfig {
     /// Tracks observed in fewer than this fraction of the video's frames are dropped (false
     /// detections, passers-by). Reference: 1/8.
     pub min_track_fraction: f64,
+    /// ... or in fewer than this many seconds' worth of frames, whichever is fewer: in a long
+    /// video 1/8 of it is far more than the few seconds a pedestrian takes to walk through (a
+    /// minute at 30 fps would drop everyone seen for under 7.5 s). Ours: 2 s.
+    pub min_track_seconds: f64,
 
     // ---- Regressor bodies ↔ people ----
     /// A body matches a person only if the mean distance between the body's projected COCO
@@ -124,6 +128,7 @@ impl Default for AssociateConfig {
             stitch_tolerance_growth: 0.1,
             unswap_left_right: true,
             min_track_fraction: 1.0 / 8.0,
+            min_track_seconds: 2.0,
             max_body_distance: 0.3,
             betas_max_distance: 0.15,
             min_shared_joints: 4,

@@ -46,6 +46,15 @@ use crate::observe::Observations;
 use bodies::Observed;
 use poses::extent;
 
+/// The fewest frames a track must be observed in to be kept: `min_track_fraction` of the video
+/// or `min_track_seconds` of it (at `fps`, which the cache check keeps positive), whichever is
+/// fewer, and at least one.
+fn min_track_frames(config: &AssociateConfig, num_frames: usize, fps: f64) -> usize {
+    let of_video = (config.min_track_fraction * num_frames as f64).ceil();
+    let of_seconds = (config.min_track_seconds * fps).ceil();
+    (of_video.min(of_seconds) as usize).max(1)
+}
+
 /// Tracks the people of a video and gives each, per frame, 2D keypoints, a regressor body and
 /// mask instances. Bodies and masks may be absent from the cache; 2D poses may not.
 pub fn associate(
@@ -64,7 +73,7 @@ pub fn associate(
     let (candidates, poses_rejected) = poses::candidates(obs, config)?;
     let tracking = tracker::track(&candidates, config);
     let (all_tracks, poses_rejected) = (tracking.tracks, poses_rejected + tracking.duplicates);
-    let min_frames = ((config.min_track_fraction * num_frames as f64).ceil() as usize).max(1);
+    let min_frames = min_track_frames(config, num_frames, obs.meta.fps);
     let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);
     let observed: Vec<Observed> = kept
         .iter()
@@ -218,4 +227,21 @@ fn check_cache(obs: &Observations) -> Result<(), AssociateError> {
         return Err(AssociateError::MaskFrames { expected, found: masks.dim().0 });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_track_is_kept_from_an_eighth_of_the_video_or_two_seconds_whichever_is_fewer() {
+        let config = AssociateConfig::default();
+        // The street clip: 400 frames at 10 fps — an eighth would be 50 frames (5 s).
+        assert_eq!(min_track_frames(&config, 400, 10.0), 20);
+        // A short synthetic scene: an eighth, as the reference.
+        assert_eq!(min_track_frames(&config, 24, 30.0), 3);
+        // A minute at 30 fps: two seconds, not 7.5.
+        assert_eq!(min_track_frames(&config, 1800, 30.0), 60);
+        assert_eq!(min_track_frames(&config, 1, 30.0), 1);
+    }
 }
