@@ -19,6 +19,14 @@ fn model() -> BodyModel {
 }
 
 fn fit_scene(seed: u64, camera_height_m: Option<f64>) -> (mocap::fit::Fitted, Truth, BodyModel) {
+    fit_scene_for(seed, camera_height_m, FitConfig::default().optimize.iterations)
+}
+
+fn fit_scene_for(
+    seed: u64,
+    camera_height_m: Option<f64>,
+    iterations: usize,
+) -> (mocap::fit::Fitted, Truth, BodyModel) {
     let model = model();
     let dir = tempfile::tempdir().unwrap();
     let synth = SynthConfig { frames: 90, seed, no_depth: true, ..SynthConfig::default() };
@@ -29,6 +37,7 @@ fn fit_scene(seed: u64, camera_height_m: Option<f64>) -> (mocap::fit::Fitted, Tr
     let tracks = associate(&obs, &model, &AssociateConfig::for_cache(&obs.meta)).unwrap();
     let mut config = FitConfig::default();
     config.optimize.camera_height_m = camera_height_m;
+    config.optimize.iterations = iterations;
     (fit(&obs, &tracks, &model, &config).unwrap(), truth, model)
 }
 
@@ -95,7 +104,8 @@ fn a_known_camera_height_sets_the_scale_and_a_contradicting_one_is_reported() {
         assert!(p.height_error_pct.abs() < 10.0, "{m}");
     }
     assert!(fitted.result.provenance.get("camera_height_disagreement").is_none());
-    // Twice the true height: everyone would be twice as large; the fit obeys but says so.
-    let (fitted, _, _) = fit_scene(4, Some(3.2));
+    // Twice the true height: everyone would be twice as large; the fit obeys but says so (a
+    // contradiction this large shows from the first iterations: 30 keep the test quick).
+    let (fitted, _, _) = fit_scene_for(4, Some(3.2), 30);
     assert!(fitted.result.provenance.get("camera_height_disagreement").is_some());
 }
