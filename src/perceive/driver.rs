@@ -13,6 +13,7 @@ use serde_json::json;
 
 use super::PerceiveError;
 use super::families::lift::Lifter;
+use super::families::missed::MissedPeople;
 use super::families::{FrameInput, FrameState, Grid, run_model};
 use super::manifest::{Family, Kind, Manifest};
 use super::model::Model;
@@ -147,6 +148,12 @@ pub fn perceive(
         }
         let companion = shared.filter(|_| spec.kind == Kind::Segment);
         let mut model = Model::load_sharing(spec, companion, &runtime_options)?;
+        // The missed people's crops skip boxes smaller than association keeps poses.
+        let min_extent = manifest
+            .get(Kind::Pose2d)
+            .and_then(|m| m.calibration.as_ref())
+            .map_or(crate::associate::AssociateConfig::default().min_pose_extent, |c| c.min_pose_extent);
+        model.missed = MissedPeople::new(f64::from(min_extent));
         let (w, h) = match spec.input.size {
             InputSize::Fixed(w, h) => (w, h),
             size @ InputSize::LongSide { .. } => {

@@ -63,12 +63,21 @@ pub struct Candidate {
 #[derive(Debug, Default)]
 pub struct MissedPeople {
     followed: Vec<Candidate>,
+    /// Least height of a detector box worth a crop, as a fraction of min(W, H): the association's
+    /// least pose extent for the 2D pose family (`min_pose_extent`), below which its pose would be
+    /// dropped anyway (on the street clip: the traffic cones NanoDet boxes).
+    pub min_extent: f64,
     /// Over the run: crops tried, and people posed from them.
     pub tried: usize,
     pub posed: usize,
 }
 
 impl MissedPeople {
+    /// No one followed yet; detector boxes under `min_extent` of the short side are not tried.
+    pub fn new(min_extent: f64) -> Self {
+        Self { min_extent, ..Self::default() }
+    }
+
     /// The boxes to try on this frame: where the detector ran (`detected` is its boxes), those no
     /// pose accounts for and at least `min_height` tall (smaller ones would give poses association
     /// drops: they are the street's traffic cones); then the people followed from the frame before that no pose and no

@@ -390,8 +390,7 @@ fn find_missed(
     lifter: Option<&lift::Lifter>,
 ) -> Result<(), PerceiveError> {
     let detected = state.detector_ran.then_some(state.boxes.as_slice());
-    // The association's least pose extent for MoveNet (4 % of the short side, `pose_calibration`).
-    let min_height = 0.04 * f64::from(frame.video.0.min(frame.video.1));
+    let min_height = model.missed.min_extent * f64::from(frame.video.0.min(frame.video.1));
     let mut candidates = model.missed.candidates(&state.detections.poses, detected, min_height);
     candidates.truncate(frame.max_people.saturating_sub(state.detections.poses.len()));
     let family = model.spec.family.clone();
