@@ -106,7 +106,6 @@ struct Lines {
     hi: DVec2,
     centre: DVec2,
     face: u32,
-    corners: [u32; 3],
     cells: [u32; 4],
     edges: [(DVec2, DVec2, f64, End); 3],
 }
@@ -213,6 +212,7 @@ impl Outline {
     }
 
     /// The window pixels touched by the box [lo, hi] (clamped to the window), inclusive.
+    #[inline(always)]
     fn cells(&self, lo: DVec2, hi: DVec2) -> [u32; 4] {
         let clamp =
             |v: f64, origin: usize, n: usize| floor_i(v - origin as f64).clamp(0, n as i64 - 1) as u32;
@@ -347,7 +347,7 @@ impl Outline {
                 }
             }
             let centre = (v[0] + v[1] + v[2]) / 3.0;
-            active.push(Lines { lo, hi, centre, face: f as u32, corners, cells: face.cells, edges });
+            active.push(Lines { lo, hi, centre, face: f as u32, cells: face.cells, edges });
         }
         for i in 1..start.len() {
             start[i] += start[i - 1];
@@ -414,10 +414,11 @@ impl Outline {
             open.push((0.0, 1.0));
             for &m in &hits[..n] {
                 let face = &active[m as usize];
-                // An edge of this face (one branch for both tests: most candidates fail one).
-                let own = face.corners.contains(&rim.i) & face.corners.contains(&rim.j);
+                // A face the rim edge is an edge of needs no test of its own: its canonical line
+                // through the rim edge is exactly 0 at both ends (a − vᵢ is 0 or the line's own
+                // direction), so the edge lies "outside" it.
                 let (g, outside) = edge_values(&face.edges, a, b);
-                if own | outside {
+                if outside {
                     continue;
                 }
                 let (cut, true) = cut_of(&g, &face.edges, r as u32) else {
