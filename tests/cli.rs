@@ -263,6 +263,8 @@ fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "0"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "NaN"]), 2, "not a positive number");
     assert_fails(&mocap(&["bench", "fit", "--start-scale", "1e300"]), 2, "not a positive number up to 10");
+    assert_fails(&mocap(&["bench", "fit", "--outliers", "0.9"]), 2, "--outliers 0.9 is not a share");
+    assert_fails(&mocap(&["bench", "fit", "--outliers", "NaN"]), 2, "is not a share");
     assert_fails(&mocap(&["fit", "obs", "--out", "x", "--camera-height", "0.01"]), 2, "not a camera height");
     assert_fails(&mocap(&["bench", "speed", "--scene", "moon"]), 2, "the scenes are");
     assert_fails(&mocap(&["bench", "speed", "--people", "0"]), 2, "at least 2 frames and 1 person");
@@ -778,6 +780,19 @@ fn fit_takes_its_shape_start_from_the_command_line() {
             serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
         assert_eq!(result["provenance"]["regressor_betas_used"], Value::Bool(used));
         assert!(out.join("scene.ply").exists());
+    }
+    // The 2D term's loss: the reference's square unless --robust-2d.
+    for (flag, loss) in [(None, "squared"), (Some("--robust-2d"), "Geman-McClure")] {
+        let out = dir.path().join(format!("loss-{loss}"));
+        let mut args =
+            vec!["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iterations", "2"];
+        args.extend(flag);
+        let run = mocap(&args);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let result: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
+        let named = result["provenance"]["joints_loss"].as_str().unwrap();
+        assert!(named.starts_with(loss), "{named}");
     }
     let bad = mocap(&["fit", obs.to_str().unwrap(), "--out", "x", "--regressor-betas", "maybe"]);
     assert_eq!(bad.status.code(), Some(2));

@@ -339,3 +339,29 @@ fn frames_filled_between_sightings_are_flagged_and_score_below_every_observed_on
     let error = mocap::export::CaptureResult::read(&path).unwrap_err().to_string();
     assert!(error.contains("observed flags"), "{error}");
 }
+
+#[test]
+fn the_robust_2d_loss_is_dragged_less_by_keypoints_placed_wrong() {
+    // Exact keypoints but a fifth of them 10–30 % of the person's height off, confidently: under
+    // the plain square they pull the limbs after them, under Geman-McClure (`--robust-2d`) much
+    // less (seeds 5–8: MPJPE 6–15 % lower).
+    let s = synthesized(&SynthConfig {
+        frames: 30,
+        seed: 5,
+        noise: 0.0,
+        outliers: 0.2,
+        ..SynthConfig::default()
+    });
+    let mpjpe = |robust: Option<f64>| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 120;
+        config.optimize.joints_robust_scale = robust;
+        let fitted = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+        let provenance = fitted.result.provenance["joints_loss"].as_str().unwrap().to_owned();
+        (evaluate(&fitted.result, &s.truth, &s.model).mpjpe_rel_mm, provenance)
+    };
+    let (square, square_loss) = mpjpe(None);
+    let (robust, robust_loss) = mpjpe(Some(mocap::fit::energy::joints::ROBUST_SCALE));
+    assert!(square_loss.starts_with("squared") && robust_loss.starts_with("Geman-McClure"));
+    assert!(robust < 0.95 * square, "MPJPE robust {robust:.1} mm vs squared {square:.1} mm");
+}

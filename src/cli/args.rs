@@ -157,6 +157,10 @@ pub struct RunArgs {
     /// it sets the scene's scale instead of the adults' average stature).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
+    /// The 2D keypoint term under a robust (Geman-McClure) loss: for footage whose pose model
+    /// often swaps limbs or puts keypoints on the wrong person (see README "Robust 2D term").
+    #[arg(long)]
+    pub robust_2d: bool,
     #[command(flatten)]
     pub device: FitDeviceArg,
 }
@@ -333,6 +337,10 @@ pub struct FitArgs {
     /// sets the scene's scale instead of the adults' average stature).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
+    /// The 2D keypoint term under a robust (Geman-McClure) loss: for keypoints with many swaps
+    /// and wild ones (see README "Robust 2D term").
+    #[arg(long)]
+    pub robust_2d: bool,
     #[command(flatten)]
     pub body: BodyModelArg,
     #[command(flatten)]
@@ -463,13 +471,17 @@ pub struct BenchFitArgs {
     /// Scenes built like the held-out benchmark (as `mocap synth --hard`).
     #[arg(long)]
     pub hard: bool,
+    /// The share of visible keypoints placed confidently wrong in every scene, as `mocap synth
+    /// --outliers` (default 0, with --hard 0.05): how far swaps and wild keypoints drag a body.
+    #[arg(long, value_name = "SHARE")]
+    pub outliers: Option<f64>,
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
     #[arg(long, default_value_t = 250)]
     pub iterations: usize,
     /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
-    /// user without a depth model has it), or no-TERM[+TERM] for the full method without those
-    /// terms.
+    /// user without a depth model has it), robust-2d (the 2D term under the robust loss, as --robust-2d),
+    /// or no-TERM[+TERM] for the full method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

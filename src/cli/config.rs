@@ -137,7 +137,8 @@ impl Config {
             || run.out.is_some()
             || run.camera.focal.is_some()
             || run.camera.intrinsics.is_some()
-            || run.camera_height.is_some();
+            || run.camera_height.is_some()
+            || run.robust_2d;
         if cli.command.is_some() && run_flags_given {
             bail!(UsageError(
                 "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand"
@@ -171,6 +172,7 @@ impl Config {
                     };
                     let mut fit = mocap::fit::FitConfig::default();
                     fit.optimize.camera_height_m = check_camera_height(cli.run.camera_height)?;
+                    fit.optimize.joints_robust_scale = robust_scale(cli.run.robust_2d);
                     fit.device = cli.run.device.fit_device.into();
                     Job::Capture {
                         video,
@@ -234,6 +236,7 @@ impl Config {
                 config.device = args.device.fit_device.into();
                 config.regressor_betas = args.regressor_betas.into();
                 config.optimize.camera_height_m = check_camera_height(args.camera_height)?;
+                config.optimize.joints_robust_scale = robust_scale(args.robust_2d);
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,
@@ -316,6 +319,9 @@ impl Config {
                         args.start_scale
                     )));
                 }
+                if let Some(share) = args.outliers.filter(|s| !(s.is_finite() && (0.0..=0.5).contains(s))) {
+                    bail!(UsageError(format!("--outliers {share} is not a share from 0 to 0.5")));
+                }
                 let config = mocap::pipeline::bench::BenchConfig {
                     scenes: args.scenes,
                     seeds: args.seeds,
@@ -326,6 +332,7 @@ impl Config {
                     start_scale: args.start_scale,
                     device: args.device.fit_device.into(),
                     hard: args.hard,
+                    outliers: args.outliers,
                     held_out: args.held_out,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
@@ -456,6 +463,11 @@ fn check_iterations(iterations: usize) -> Result<usize> {
 }
 
 /// `--camera-height`: metres, within what a camera above a floor can be.
+/// E_joints' robust scale for `--robust-2d`.
+fn robust_scale(robust_2d: bool) -> Option<f64> {
+    robust_2d.then_some(mocap::fit::energy::joints::ROBUST_SCALE)
+}
+
 fn check_camera_height(height: Option<f64>) -> Result<Option<f64>> {
     match height {
         Some(h) if !(h.is_finite() && (0.1..=1000.0).contains(&h)) => {

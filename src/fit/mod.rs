@@ -217,6 +217,11 @@ pub fn fit_with_progress(
                 w.iter().map(|(name, weight)| (name.to_owned(), serde_json::json!(weight))).collect();
             result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
+            let joints_loss = match config.optimize.joints_robust_scale {
+                None => "squared (the reference's)".to_string(),
+                Some(scale) => format!("Geman-McClure, sigma {scale} of the person's size in the image"),
+            };
+            result.provenance.insert("joints_loss".into(), serde_json::json!(joints_loss));
             if obs.depth.is_none() {
                 let silhouette =
                     if obs.masks.is_some() { "the silhouette on the masks' grid" } else { "no silhouette" };

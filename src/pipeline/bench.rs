@@ -30,28 +30,33 @@ pub struct Variant {
     /// floor and the sizes from the people, the scale from the stature prior), unlike `no-depth`,
     /// which drops the depth term but keeps the scene the depth gives.
     pub without_depth: bool,
+    /// E_joints under the robust loss instead of the reference's plain square.
+    pub robust_2d: bool,
 }
 
 /// The variant that fits the cache without its depth.
 pub const NO_DEPTH_MODEL: &str = "no-depth-model";
+/// The full method with E_joints under the robust loss (`--robust-2d`).
+pub const ROBUST_2D: &str = "robust-2d";
 
 impl Variant {
-    /// `baseline`, `full`, `no-depth-model` (the cache without depth), or `no-TERM[+TERM]` (the
-    /// full method without those terms).
+    /// `baseline`, `full`, `no-depth-model` (the cache without depth), `robust-2d` (E_joints
+    /// under the robust loss), or `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
             name: name.to_owned(),
             baseline,
             disabled,
             without_depth: name == NO_DEPTH_MODEL,
+            robust_2d: name == ROBUST_2D,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL => Ok(variant(false, Vec::new())),
+            "full" | NO_DEPTH_MODEL | ROBUST_2D => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -78,6 +83,9 @@ impl Variant {
         };
         config.optimize.iterations = bench.iterations;
         config.optimize.start_scale = bench.start_scale;
+        if self.robust_2d {
+            config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
+        }
         for term in &self.disabled {
             if let Some(w) = config.optimize.weights.get_mut(term) {
                 *w = 0.0;
@@ -104,6 +112,9 @@ pub struct BenchConfig {
     pub device: DeviceChoice,
     /// Scenes built like the held-out benchmark (`SynthConfig::hard`).
     pub hard: bool,
+    /// The share of keypoints placed confidently wrong (`SynthConfig::outliers`); `None`: the
+    /// scene's default (0, or 0.05 with `hard`).
+    pub outliers: Option<f64>,
     /// Seeds fitted after `seeds` and reported apart: the ones no parameter was chosen on.
     pub held_out: Vec<u64>,
 }
@@ -156,13 +167,19 @@ fn run_in(
                     frames: config.frames,
                     seed,
                     hard: true,
-                    outliers: 0.05,
+                    outliers: config.outliers.unwrap_or(0.05),
                     width,
                     height,
                     ..Default::default()
                 }
             } else {
-                SynthConfig { scene: scene.clone(), frames: config.frames, seed, ..Default::default() }
+                SynthConfig {
+                    scene: scene.clone(),
+                    frames: config.frames,
+                    seed,
+                    outliers: config.outliers.unwrap_or(0.0),
+                    ..Default::default()
+                }
             };
             synthesize(&dir, &synth, model)?;
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
@@ -228,6 +245,7 @@ mod tests {
             start_scale: 1.25,
             device: DeviceChoice::Cpu,
             hard: false,
+            outliers: None,
             held_out: vec![7, 8],
         };
         let seeds: Vec<(u64, bool)> = bench.all_seeds().collect();
@@ -242,6 +260,13 @@ mod tests {
         let depthless = Variant::parse(NO_DEPTH_MODEL).unwrap();
         assert!(depthless.without_depth && depthless.disabled.is_empty() && !depthless.baseline);
         assert!(!Variant::parse("no-depth").unwrap().without_depth);
+        let robust = Variant::parse(ROBUST_2D).unwrap();
+        assert!(robust.robust_2d && robust.disabled.is_empty() && !robust.baseline);
+        assert_eq!(
+            robust.config(&bench).optimize.joints_robust_scale,
+            Some(crate::fit::energy::joints::ROBUST_SCALE)
+        );
+        assert_eq!(Variant::parse("full").unwrap().config(&bench).optimize.joints_robust_scale, None);
         assert!(Variant::parse("fast").is_err());
     }
 }

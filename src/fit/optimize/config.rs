@@ -17,6 +17,10 @@ pub struct OptimizeConfig {
     /// the planted-foot detection (the reference: 0.5); a cache whose meta.json has a pose
     /// calibration (README "Association") replaces it with that.
     pub min_confidence: f32,
+    /// σ of E_joints' robust loss as a fraction of the person's size in the image
+    /// (`energy::joints`, `--robust-2d` sets [`super::super::energy::joints::ROBUST_SCALE`]);
+    /// `None`: the reference's plain square, the default (see `energy::joints` for why).
+    pub joints_robust_scale: Option<f64>,
     /// Erosion of the person masks before the depth term, mask pixels (the reference: 2).
     pub mask_erode_px: i32,
     /// Re-rasterise the bodies for the depth term every this many iterations; in between the
@@ -82,6 +86,7 @@ impl Default for OptimizeConfig {
             decay: 0.99,
             weights: Weights::default(),
             min_confidence: 0.5,
+            joints_robust_scale: None,
             mask_erode_px: 2,
             raster_every: 5,
             chunk_frames: 16,

@@ -19,6 +19,9 @@ pub struct PersonData {
     pub pose_hat: Vec<Vec<f64>>,
     pub matched: Vec<bool>,
     pub keypoints: Vec<[[f32; 3]; 17]>,
+    /// Per frame: the person's size in the image, pixels (`energy::joints::person_sizes`), the
+    /// scale of E_joints' robust loss.
+    pub sizes_px: Vec<f64>,
     pub masks: Vec<Option<BitMask>>,
     pub silhouettes: Vec<Option<BitMask>>,
     pub betas_hat: Vec<f64>,
@@ -57,6 +60,7 @@ impl PersonData {
         let planted =
             crate::fit::floor::planted_frames(&keypoints, &frames, obs.meta.fps, config.min_confidence);
         let axis_planes = crate::fit::floor::axis_planes(&keypoints, &planted, k, config.min_confidence);
+        let sizes_px = crate::fit::energy::joints::person_sizes(&keypoints, config.min_confidence);
         // The eroded masks feed only the depth term.
         let depth = obs.depth.is_some();
         Self {
@@ -67,6 +71,7 @@ impl PersonData {
                 .map(|&t| person.frames[t].valid && !person.frames[t].body_filled)
                 .collect(),
             keypoints,
+            sizes_px,
             masks: frames
                 .iter()
                 .map(|&t| if depth { mask_at(t, config.mask_erode_px) } else { None })
