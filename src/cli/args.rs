@@ -480,8 +480,8 @@ pub struct BenchFitArgs {
     #[arg(long, default_value_t = 250)]
     pub iterations: usize,
     /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
-    /// user without a depth model has it), robust-2d (the 2D term under the robust loss, as --robust-2d),
-    /// or no-TERM[+TERM] for the full method without those terms.
+    /// user without a depth model has it), robust-2d (the full method with --robust-2d), or
+    /// no-TERM[+TERM] for the full method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -268,7 +268,11 @@ impl Config {
                     noise: args.noise,
                     video: args.video,
                     no_depth: args.no_depth,
-                    outliers: args.outliers.unwrap_or(if args.hard { 0.05 } else { 0.0 }),
+                    outliers: args.outliers.unwrap_or(if args.hard {
+                        mocap::synth::HARD_OUTLIERS
+                    } else {
+                        0.0
+                    }),
                     hard: args.hard,
                     width: size.0,
                     height: size.1,
@@ -462,12 +466,12 @@ fn check_iterations(iterations: usize) -> Result<usize> {
     Ok(iterations)
 }
 
-/// `--camera-height`: metres, within what a camera above a floor can be.
 /// E_joints' robust scale for `--robust-2d`.
 fn robust_scale(robust_2d: bool) -> Option<f64> {
     robust_2d.then_some(mocap::fit::energy::joints::ROBUST_SCALE)
 }
 
+/// `--camera-height`: metres, within what a camera above a floor can be.
 fn check_camera_height(height: Option<f64>) -> Result<Option<f64>> {
     match height {
         Some(h) if !(h.is_finite() && (0.1..=1000.0).contains(&h)) => {

@@ -113,7 +113,7 @@ pub struct BenchConfig {
     /// Scenes built like the held-out benchmark (`SynthConfig::hard`).
     pub hard: bool,
     /// The share of keypoints placed confidently wrong (`SynthConfig::outliers`); `None`: the
-    /// scene's default (0, or 0.05 with `hard`).
+    /// scene's default (0, or `synth::HARD_OUTLIERS` with `hard`).
     pub outliers: Option<f64>,
     /// Seeds fitted after `seeds` and reported apart: the ones no parameter was chosen on.
     pub held_out: Vec<u64>,
@@ -167,7 +167,7 @@ fn run_in(
                     frames: config.frames,
                     seed,
                     hard: true,
-                    outliers: config.outliers.unwrap_or(0.05),
+                    outliers: config.outliers.unwrap_or(crate::synth::HARD_OUTLIERS),
                     width,
                     height,
                     ..Default::default()

@@ -77,6 +77,9 @@ pub enum SynthError {
     Video(String),
 }
 
+/// The share of keypoints placed wrong in a `--hard` scene unless `--outliers` says otherwise.
+pub const HARD_OUTLIERS: f64 = 0.05;
+
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SynthConfig {
@@ -96,7 +99,8 @@ pub struct SynthConfig {
     /// Write no disparity (the cache of a user without a depth model).
     pub no_depth: bool,
     /// The share of visible keypoints the 2D detector puts, as confident as ever, somewhere else
-    /// (heavy tails: see `noise::pose`). 0, the default, leaves the default noise model as it is.
+    /// (heavy tails: see `noise::pose`). 0, the default, leaves the default noise model as it is;
+    /// `mocap synth --hard` and `mocap bench fit --hard` take [`HARD_OUTLIERS`] unless told.
     pub outliers: f64,
     /// A scene built like the held-out benchmark's: the camera's height, tilt, roll and lens drawn
     /// from the seed ([`View::drawn`]); keypoint errors that wander and bursts of misses, a
