@@ -46,6 +46,11 @@ pub struct AssociateConfig {
     /// the two tracks: smaller than `gap_tolerance_growth`, as both sides' velocities are known
     /// from several frames. Ours: 0.1.
     pub stitch_tolerance_growth: f64,
+    /// A track whose end shows a pose cut short (a person walking behind a post or a sign) is
+    /// also stitched to a track starting at most this many frames later on the line of its
+    /// feet, at its speed and height (`walk_through`); 0 turns the rule off. Ours: 15 (half a
+    /// second at 30 fps; a walker is behind a thin post for about 0.4 s).
+    pub walk_through_max_gap_frames: usize,
     /// Poses matched to a track left/right mirrored (the detector swapped the sides: the mirrored
     /// pose is clearly more like the track's prediction than the pose as detected) are given to
     /// the person mirrored back, so left is left throughout. Ours: true.
@@ -126,6 +131,7 @@ impl Default for AssociateConfig {
             duplicate_similarity: 0.7,
             max_stitch_gap_frames: 60,
             stitch_tolerance_growth: 0.1,
+            walk_through_max_gap_frames: 15,
             unswap_left_right: true,
             min_track_fraction: 1.0 / 8.0,
             min_track_seconds: 2.0,

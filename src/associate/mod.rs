@@ -12,6 +12,8 @@
 //! * `poses`: which 2D poses count (confident keypoints, size);
 //! * `tracker`: the tracker (tracker ids, swap-tolerant OKS + constant velocity + Hungarian, gaps,
 //!   duplicates), then stitching of tracks whose end and start agree;
+//! * `walk_through`: the stitch for someone who walked behind a post (an end cut short, the
+//!   feet on one line at one speed);
 //! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
 //! * `masks`: instance max-vote and mask morphology;
 //! * `refine`: smoothing, filling frames without observations, β̂;
@@ -33,6 +35,7 @@ pub mod poses;
 mod refine;
 mod tracker;
 mod tracks;
+mod walk_through;
 
 pub use bodies::{BodyProjector, ProjectedKeypoints};
 pub use config::AssociateConfig;

@@ -38,6 +38,7 @@ use std::collections::HashMap;
 use super::AssociateConfig;
 use super::assign::assign;
 use super::poses::{Candidate, Keypoints, extent_area};
+use super::walk_through::{self, Stride};
 
 /// COCO's per-keypoint sigmas (the spread of human annotators), COCO-17 order.
 const COCO_SIGMAS: [f64; 17] = [
@@ -300,6 +301,8 @@ struct End {
     /// Whether the velocity is measured over a few frames at least.
     moving: bool,
     area: f64,
+    /// How the person walks at this end, for the walk-through rule ([`walk_through`]).
+    stride: Option<Stride>,
 }
 
 /// The first (`first`) or last detections' pose, velocity and scale.
@@ -320,7 +323,7 @@ fn end_of(record: &TrackRecord, first: bool, config: &AssociateConfig) -> End {
     let velocity = if steps > 0.0 { motion.map(|m| m / steps) } else { [0.0; 2] };
     let frame = record.detections[if first { 0 } else { n - 1 }].0;
     // Nearest the end first, so the first confident observation of a keypoint is the one kept.
-    let order: Vec<usize> = if first { range.collect() } else { range.rev().collect() };
+    let order: Vec<usize> = if first { range.clone().collect() } else { range.clone().rev().collect() };
     let mut keypoints = [[0.0f32; 3]; 17];
     for &i in &order {
         let steps = frame as f64 - record.detections[i].0 as f64;
@@ -332,7 +335,10 @@ fn end_of(record: &TrackRecord, first: bool, config: &AssociateConfig) -> End {
         }
     }
     let area = extent_area(&keypoints, config.joint_confidence);
-    End { frame, keypoints, velocity, moving: steps >= 3.0, area }
+    let window_frames: Vec<usize> = record.detections[range.clone()].iter().map(|d| d.0).collect();
+    let stride =
+        walk_through::stride(&window_frames, &record.keypoints[range], config.joint_confidence, !first);
+    End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride }
 }
 
 /// The offline pass of the module documentation: joins tracks whose end and start agree.
@@ -368,7 +374,15 @@ fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig) -> Vec<TrackRecor
                     } else {
                         1.0
                     };
-                    let s = s * agreement;
+                    let mut s = s * agreement;
+                    // Someone who walked behind a post: see `walk_through`.
+                    let unseen = start.frame - end.frame - 1;
+                    if config.walk_through_max_gap_frames > 0
+                        && unseen <= config.walk_through_max_gap_frames
+                        && let (Some(a), Some(b)) = (&end.stride, &start.stride)
+                    {
+                        s = s.max(walk_through::similarity(a, b));
+                    }
                     (if s >= config.min_similarity { s / (tolerance * tolerance) } else { 0.0 }, mirror)
                 })
                 .collect()
@@ -616,5 +630,42 @@ mod tests {
             })
             .collect();
         assert_eq!(track(&frames, &AssociateConfig::default()).tracks.len(), 2);
+    }
+
+    /// Frames 0–19 a walker (2.5 px a frame), his last three poses cut short by a post (the
+    /// detector's head 10, 25, 40 px low), hidden for frames 20–23; from frame 24 a walker at
+    /// `speed` on the same line (the same man when `speed` is his).
+    fn behind_a_post(speed: f32) -> Vec<Vec<Candidate>> {
+        use super::super::walk_through::tests::walker;
+        (0..45)
+            .map(|t| {
+                let cut = match t {
+                    17 => 10.0,
+                    18 => 25.0,
+                    19 => 40.0,
+                    _ => 0.0,
+                };
+                let x = if t < 20 { 100.0 + 2.5 * t as f32 } else { 150.0 + speed * (t as f32 - 20.0) };
+                let pose = Candidate { index: 0, keypoints: walker(x, 300.0, 70.0, cut), source_track: None };
+                if (20..24).contains(&t) { vec![] } else { vec![pose] }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_walker_cut_short_by_a_post_is_one_track_and_a_walker_coming_back_is_another() {
+        let c = AssociateConfig::default();
+        let tracks = track(&behind_a_post(2.5), &c).tracks;
+        assert_eq!(tracks.len(), 1, "{:?}", tracks.iter().map(|t| t.detections.len()).collect::<Vec<_>>());
+        assert_eq!(tracks[0].detections.len(), 41);
+        // Without the walk-through rule the keypoint similarity alone does not join him.
+        let off = AssociateConfig { walk_through_max_gap_frames: 0, ..c.clone() };
+        assert_eq!(track(&behind_a_post(2.5), &off).tracks.len(), 2);
+        // Someone walking the other way, or three times as fast, from where he would be.
+        assert_eq!(track(&behind_a_post(-2.5), &c).tracks.len(), 2);
+        assert_eq!(track(&behind_a_post(7.5), &c).tracks.len(), 2);
+        // A gap longer than the rule's.
+        let far = AssociateConfig { walk_through_max_gap_frames: 3, ..c };
+        assert_eq!(track(&behind_a_post(2.5), &far).tracks.len(), 2);
     }
 }
