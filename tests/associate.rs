@@ -98,7 +98,7 @@ fn pose2d(keypoints: Vec<[f32; 3]>, track: Option<u64>) -> Pose2d {
     for k in &keypoints {
         (x0, y0, x1, y1) = (x0.min(k[0]), y0.min(k[1]), x1.max(k[0]), y1.max(k[1]));
     }
-    Pose2d { keypoints, bbox: [x0, y0, x1, y1], score: 0.9, track }
+    Pose2d { keypoints, bbox: [x0, y0, x1, y1], score: 0.9, track, appearance: None }
 }
 
 /// A synthetic cache and, per frame and pose, which true person (None = false detection).

@@ -34,6 +34,8 @@ fn sample() -> Observations {
                 bbox: [8.0 + 20.0 * i as f32, 4.0, 30.0 + 20.0 * i as f32, 40.0],
                 score: 0.8,
                 track: Some(i as u64),
+                // Half the poses carry colours (the others as synthetic caches do).
+                appearance: i.is_multiple_of(2).then(|| vec![1.0 / 24.0; 24]),
             };
             let body = |i: usize| BodyEstimate {
                 pose: (0..72).map(|j| 0.01 * j as f32 - 0.2).collect(),
@@ -370,6 +372,23 @@ fn keypoint_confidence_out_of_range() {
     });
     assert!(matches!(error, CacheError::OutOfRange { frame: 0, .. }), "{error}");
     assert!(error.to_string().contains("keypoint 4 confidence"), "{error}");
+}
+
+#[test]
+fn appearance_length_and_range() {
+    // Pose 0 of every frame carries colours (the fixture's even poses).
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| {
+            d["frames"][2]["poses"][0]["appearance"].as_array_mut().unwrap().pop();
+        })
+    });
+    assert!(matches!(error, CacheError::MalformedFrame { frame: 2, .. }), "{error}");
+    assert!(error.to_string().contains("appearance has 23 values"), "{error}");
+    let error = damaged(|p| {
+        edit_json(&p.join("detections.json"), |d| d["frames"][1]["poses"][0]["appearance"][7] = json!(-0.5))
+    });
+    assert!(matches!(error, CacheError::OutOfRange { frame: 1, .. }), "{error}");
+    assert!(error.to_string().contains("appearance bin 7"), "{error}");
 }
 
 #[test]

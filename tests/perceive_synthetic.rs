@@ -40,7 +40,7 @@ fn run(
 }
 
 fn pose_with_box(bbox: [f32; 4]) -> Pose2d {
-    Pose2d { keypoints: vec![[0.0, 0.0, 1.0]; 17], bbox, score: 0.9, track: None }
+    Pose2d { keypoints: vec![[0.0, 0.0, 1.0]; 17], bbox, score: 0.9, track: None, appearance: None }
 }
 
 /// 64x48, grey levels 4·x.

@@ -51,6 +51,14 @@ pub struct AssociateConfig {
     /// feet, at its speed and height (`walk_through`); 0 turns the rule off. Ours: 15 (half a
     /// second at 30 fps; a walker is behind a thin post for about 0.4 s).
     pub walk_through_max_gap_frames: usize,
+    /// A track whose colours (`appearance`: the medians of `appearance_window_seconds` of
+    /// descriptors on either side) change by more than this distance is split there — the
+    /// online pass went on with someone else — and two tracks whose ends' colours differ by more
+    /// are not stitched. Used only where perception described the poses. Ours: 0.25 (on the
+    /// street clip one person's medians lie 0.01–0.1 apart, people in other clothes 0.2–0.6).
+    pub appearance_change: f64,
+    /// The window of those medians, in seconds. Ours: 0.8.
+    pub appearance_window_seconds: f64,
     /// Poses matched to a track left/right mirrored (the detector swapped the sides: the mirrored
     /// pose is clearly more like the track's prediction than the pose as detected) are given to
     /// the person mirrored back, so left is left throughout. Ours: true.
@@ -132,6 +140,8 @@ impl Default for AssociateConfig {
             max_stitch_gap_frames: 60,
             stitch_tolerance_growth: 0.1,
             walk_through_max_gap_frames: 15,
+            appearance_change: 0.25,
+            appearance_window_seconds: 0.8,
             unswap_left_right: true,
             min_track_fraction: 1.0 / 8.0,
             min_track_seconds: 2.0,

@@ -12,6 +12,8 @@
 //! * `poses`: which 2D poses count (confident keypoints, size);
 //! * `tracker`: the tracker (tracker ids, swap-tolerant OKS + constant velocity + Hungarian, gaps,
 //!   duplicates), then stitching of tracks whose end and start agree;
+//! * `appearance`: people's colours (from perception), which split a track where they change for
+//!   good and veto stitches between unlike ends;
 //! * `walk_through`: the stitch for someone who walked behind a post (an end cut short, the
 //!   feet on one line at one speed);
 //! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
@@ -26,6 +28,7 @@
 //! similarity gate instead of accepting a match only below 3·Δt·|velocity| (which never accepts
 //! a still person); bodies are matched with a distance gate instead of always.
 
+mod appearance;
 mod assign;
 pub mod bodies;
 mod config;
@@ -74,7 +77,7 @@ pub fn associate(
 
     // 1. Track; keep the tracks seen often enough.
     let (candidates, poses_rejected) = poses::candidates(obs, config)?;
-    let tracking = tracker::track(&candidates, config);
+    let tracking = tracker::track(&candidates, config, obs.meta.fps);
     let (all_tracks, poses_rejected) = (tracking.tracks, poses_rejected + tracking.duplicates);
     let min_frames = min_track_frames(config, num_frames, obs.meta.fps);
     let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);

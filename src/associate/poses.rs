@@ -4,6 +4,7 @@
 
 use crate::observe::{NUM_KEYPOINTS, Observations};
 
+use super::appearance::Appearance;
 use super::{AssociateConfig, AssociateError};
 
 /// COCO-17 keypoints `[x, y, confidence]`, original video pixels.
@@ -17,6 +18,8 @@ pub(crate) struct Candidate {
     pub keypoints: Keypoints,
     /// The pose model's tracker id, when it gave one.
     pub source_track: Option<u64>,
+    /// The pose's colours, when perception described them.
+    pub appearance: Option<Appearance>,
 }
 
 /// Per frame, the poses worth tracking; also the number set aside.
@@ -43,7 +46,8 @@ pub(crate) fn candidates(
             let big_enough = extent(&keypoints, config.joint_confidence)
                 .is_some_and(|[x0, y0, x1, y1]| (x1 - x0).max(y1 - y0) >= min_extent);
             if confident >= config.min_confident_joints.max(1) && big_enough {
-                kept.push(Candidate { index, keypoints, source_track: pose.track });
+                let appearance = pose.appearance.as_deref().and_then(|a| Appearance::try_from(a).ok());
+                kept.push(Candidate { index, keypoints, source_track: pose.track, appearance });
             } else {
                 rejected += 1;
             }

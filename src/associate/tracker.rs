@@ -36,6 +36,7 @@
 use std::collections::HashMap;
 
 use super::AssociateConfig;
+use super::appearance::{self, Appearance};
 use super::assign::assign;
 use super::poses::{Candidate, Keypoints, extent_area};
 use super::walk_through::{self, Stride};
@@ -69,6 +70,8 @@ pub(crate) struct TrackRecord {
     pub keypoints: Vec<Keypoints>,
     /// Per detection: whether the pose was mirrored (a left/right swap of the detector).
     pub mirrored: Vec<bool>,
+    /// Per detection: the pose's colours, when perception described them.
+    pub appearances: Vec<Option<Appearance>>,
     /// The pose model's tracker ids seen on this track, in order of first appearance.
     pub source_tracks: Vec<u64>,
     /// How often the track was re-joined after frames unseen.
@@ -99,6 +102,7 @@ impl Track {
                 detections: Vec::new(),
                 keypoints: Vec::new(),
                 mirrored: Vec::new(),
+                appearances: Vec::new(),
                 source_tracks: Vec::new(),
                 gaps_bridged: 0,
             },
@@ -170,6 +174,7 @@ impl Track {
         self.record.detections.push((frame, candidate.index));
         self.record.keypoints.push(oriented(&candidate.keypoints, mirror));
         self.record.mirrored.push(mirror);
+        self.record.appearances.push(candidate.appearance);
         if let Some(id) = candidate.source_track
             && !self.record.source_tracks.contains(&id)
         {
@@ -178,8 +183,9 @@ impl Track {
     }
 }
 
-/// Tracks the candidate poses of every frame (`frames[t]`): the online pass, then stitching.
-pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Tracking {
+/// Tracks the candidate poses of every frame (`frames[t]`, at `fps`): the online pass, the
+/// splits where a track's colours change, then stitching.
+pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f64) -> Tracking {
     let mut tracks: Vec<Track> = Vec::new();
     let mut by_source: HashMap<u64, usize> = HashMap::new();
     let mut duplicates = 0;
@@ -286,8 +292,41 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig) -> Trac
             tracks.push(Track::start(frame, candidate, config));
         }
     }
-    let records: Vec<TrackRecord> = tracks.into_iter().map(|t| t.record).collect();
-    Tracking { tracks: stitch(records, config), duplicates }
+    let window = ((config.appearance_window_seconds * fps).round() as usize).max(appearance::MIN_WINDOW);
+    let records: Vec<TrackRecord> =
+        tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
+    Tracking { tracks: stitch(records, config, window), duplicates }
+}
+
+/// The track in pieces at the detections where its colours change for good
+/// ([`appearance::change_points`]): the online pass went on with someone else there.
+fn split_where_colours_change(
+    record: TrackRecord,
+    window: usize,
+    config: &AssociateConfig,
+) -> Vec<TrackRecord> {
+    let points = appearance::change_points(&record.appearances, window, config.appearance_change);
+    if points.is_empty() {
+        return vec![record];
+    }
+    let bounds: Vec<usize> =
+        std::iter::once(0).chain(points).chain(std::iter::once(record.detections.len())).collect();
+    bounds
+        .windows(2)
+        .map(|w| {
+            let range = w[0]..w[1];
+            let detections = record.detections[range.clone()].to_vec();
+            let gaps_bridged = detections.windows(2).filter(|d| d[1].0 - d[0].0 > 1).count();
+            TrackRecord {
+                detections,
+                keypoints: record.keypoints[range.clone()].to_vec(),
+                mirrored: record.mirrored[range.clone()].to_vec(),
+                appearances: record.appearances[range].to_vec(),
+                source_tracks: record.source_tracks.clone(),
+                gaps_bridged,
+            }
+        })
+        .collect()
 }
 
 /// One end of a track, as stitching sees it.
@@ -303,10 +342,12 @@ struct End {
     area: f64,
     /// How the person walks at this end, for the walk-through rule ([`walk_through`]).
     stride: Option<Stride>,
+    /// The median colours of the (at most a colour window of) described poses nearest the end.
+    appearance: Option<Appearance>,
 }
 
 /// The first (`first`) or last detections' pose, velocity and scale.
-fn end_of(record: &TrackRecord, first: bool, config: &AssociateConfig) -> End {
+fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &AssociateConfig) -> End {
     let n = record.detections.len();
     let window = VELOCITY_WINDOW.min(n);
     let range = if first { 0..window } else { n - window..n };
@@ -338,13 +379,20 @@ fn end_of(record: &TrackRecord, first: bool, config: &AssociateConfig) -> End {
     let window_frames: Vec<usize> = record.detections[range.clone()].iter().map(|d| d.0).collect();
     let stride =
         walk_through::stride(&window_frames, &record.keypoints[range], config.joint_confidence, !first);
-    End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride }
+    let described: Vec<&Appearance> = if first {
+        record.appearances.iter().flatten().take(colour_window).collect()
+    } else {
+        record.appearances.iter().rev().flatten().take(colour_window).collect()
+    };
+    let appearance =
+        if described.len() >= appearance::MIN_WINDOW { appearance::median(&described) } else { None };
+    End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride, appearance }
 }
 
 /// The offline pass of the module documentation: joins tracks whose end and start agree.
-fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig) -> Vec<TrackRecord> {
-    let ends: Vec<End> = records.iter().map(|r| end_of(r, false, config)).collect();
-    let starts: Vec<End> = records.iter().map(|r| end_of(r, true, config)).collect();
+fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig, window: usize) -> Vec<TrackRecord> {
+    let ends: Vec<End> = records.iter().map(|r| end_of(r, false, window, config)).collect();
+    let starts: Vec<End> = records.iter().map(|r| end_of(r, true, window, config)).collect();
     // weights[i][j]: track i's end followed by track j's start; and whether j is mirrored to i.
     let scored: Vec<Vec<(f64, bool)>> = ends
         .iter()
@@ -355,6 +403,11 @@ fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig) -> Vec<TrackRecor
                     if start.frame <= end.frame || start.frame - end.frame - 1 > config.max_stitch_gap_frames
                     {
                         return (0.0, false);
+                    }
+                    if let (Some(a), Some(b)) = (&end.appearance, &start.appearance)
+                        && appearance::distance(a, b) > config.appearance_change
+                    {
+                        return (0.0, false); // other clothes: someone else
                     }
                     let steps = (start.frame - end.frame) as f64;
                     let tolerance = 1.0 + config.stitch_tolerance_growth * (steps - 1.0);
@@ -414,6 +467,7 @@ fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig) -> Vec<TrackRecor
             joined.detections.extend(part.detections);
             joined.keypoints.extend(part.keypoints.iter().map(|k| oriented(k, flip)));
             joined.mirrored.extend(part.mirrored.iter().map(|&m| m ^ flip));
+            joined.appearances.extend(part.appearances);
             for id in part.source_tracks {
                 if !joined.source_tracks.contains(&id) {
                     joined.source_tracks.push(id);
@@ -503,12 +557,14 @@ fn mean_displacement(from: &Keypoints, to: &Keypoints, threshold: f32) -> Option
 mod tests {
     use super::*;
 
+    const FPS: f64 = 30.0;
+
     fn pose_at(x: f32, y: f32) -> Keypoints {
         std::array::from_fn(|j| [x + 3.0 * j as f32, y + 10.0 * j as f32, 0.9])
     }
 
     fn candidate(index: usize, x: f32, source: Option<u64>) -> Candidate {
-        Candidate { index, keypoints: pose_at(x, 100.0), source_track: source }
+        Candidate { index, keypoints: pose_at(x, 100.0), source_track: source, appearance: None }
     }
 
     #[test]
@@ -538,7 +594,7 @@ mod tests {
                 vec![candidate(0, 100.0 + t as f32, Some(id)), candidate(1, 600.0, Some(3))]
             })
             .collect();
-        let tracks = track(&frames, &c).tracks;
+        let tracks = track(&frames, &c, FPS).tracks;
         assert_eq!(tracks.len(), 2);
         assert_eq!(tracks[0].source_tracks, vec![7, 8]);
         assert_eq!(tracks[0].detections.len(), 10);
@@ -552,7 +608,7 @@ mod tests {
             (0..6).map(|t| vec![candidate(0, 100.0 + t as f32, Some(7))]).collect();
         // Frame 2: a ghost far away carries the same id, listed first.
         frames[2] = vec![candidate(0, 900.0, Some(7)), candidate(1, 102.0, Some(7))];
-        let tracks = track(&frames, &c).tracks;
+        let tracks = track(&frames, &c, FPS).tracks;
         assert_eq!(tracks.len(), 2);
         assert_eq!(tracks[0].detections, vec![(0, 0), (1, 0), (2, 1), (3, 0), (4, 0), (5, 0)]);
         assert_eq!(tracks[1].detections, vec![(2, 0)]);
@@ -583,10 +639,10 @@ mod tests {
             .map(|t| {
                 let k = facing(100.0 + t as f32);
                 let k = if t == 4 { mirrored(&k) } else { k };
-                vec![Candidate { index: 0, keypoints: k, source_track: None }]
+                vec![Candidate { index: 0, keypoints: k, source_track: None, appearance: None }]
             })
             .collect();
-        let tracks = track(&frames, &c).tracks;
+        let tracks = track(&frames, &c, FPS).tracks;
         assert_eq!(tracks.len(), 1);
         assert_eq!(tracks[0].mirrored, vec![false, false, false, false, true, false, false, false]);
         assert_eq!(tracks[0].keypoints[4], facing(104.0));
@@ -607,7 +663,7 @@ mod tests {
                 }
             })
             .collect();
-        let tracking = track(&frames, &c);
+        let tracking = track(&frames, &c, FPS);
         assert_eq!(tracking.tracks.len(), 1);
         assert_eq!(tracking.duplicates, 1);
         assert_eq!(tracking.tracks[0].detections.len(), 37);
@@ -618,7 +674,7 @@ mod tests {
                 if (20..20 + gap).contains(&t) { vec![] } else { vec![candidate(0, 100.0 + t as f32, None)] }
             })
             .collect();
-        let tracks = track(&frames, &AssociateConfig::default()).tracks;
+        let tracks = track(&frames, &AssociateConfig::default(), FPS).tracks;
         assert_eq!(tracks.len(), 1);
         assert_eq!(tracks[0].gaps_bridged, 1);
         // Not when the two ends disagree.
@@ -629,7 +685,7 @@ mod tests {
                 _ => vec![candidate(0, 700.0, None)],
             })
             .collect();
-        assert_eq!(track(&frames, &AssociateConfig::default()).tracks.len(), 2);
+        assert_eq!(track(&frames, &AssociateConfig::default(), FPS).tracks.len(), 2);
     }
 
     /// Frames 0–19 a walker (2.5 px a frame), his last three poses cut short by a post (the
@@ -646,7 +702,12 @@ mod tests {
                     _ => 0.0,
                 };
                 let x = if t < 20 { 100.0 + 2.5 * t as f32 } else { 150.0 + speed * (t as f32 - 20.0) };
-                let pose = Candidate { index: 0, keypoints: walker(x, 300.0, 70.0, cut), source_track: None };
+                let pose = Candidate {
+                    index: 0,
+                    keypoints: walker(x, 300.0, 70.0, cut),
+                    source_track: None,
+                    appearance: None,
+                };
                 if (20..24).contains(&t) { vec![] } else { vec![pose] }
             })
             .collect()
@@ -655,17 +716,68 @@ mod tests {
     #[test]
     fn a_walker_cut_short_by_a_post_is_one_track_and_a_walker_coming_back_is_another() {
         let c = AssociateConfig::default();
-        let tracks = track(&behind_a_post(2.5), &c).tracks;
+        let tracks = track(&behind_a_post(2.5), &c, FPS).tracks;
         assert_eq!(tracks.len(), 1, "{:?}", tracks.iter().map(|t| t.detections.len()).collect::<Vec<_>>());
         assert_eq!(tracks[0].detections.len(), 41);
         // Without the walk-through rule the keypoint similarity alone does not join him.
         let off = AssociateConfig { walk_through_max_gap_frames: 0, ..c.clone() };
-        assert_eq!(track(&behind_a_post(2.5), &off).tracks.len(), 2);
+        assert_eq!(track(&behind_a_post(2.5), &off, FPS).tracks.len(), 2);
         // Someone walking the other way, or three times as fast, from where he would be.
-        assert_eq!(track(&behind_a_post(-2.5), &c).tracks.len(), 2);
-        assert_eq!(track(&behind_a_post(7.5), &c).tracks.len(), 2);
+        assert_eq!(track(&behind_a_post(-2.5), &c, FPS).tracks.len(), 2);
+        assert_eq!(track(&behind_a_post(7.5), &c, FPS).tracks.len(), 2);
         // A gap longer than the rule's.
         let far = AssociateConfig { walk_through_max_gap_frames: 3, ..c };
-        assert_eq!(track(&behind_a_post(2.5), &far).tracks.len(), 2);
+        assert_eq!(track(&behind_a_post(2.5), &far, FPS).tracks.len(), 2);
+    }
+
+    /// One walker along x = 100 + 2t, with the colours `colours(t)` (`None`: not described).
+    fn walker_in(
+        frames: std::ops::Range<usize>,
+        colours: impl Fn(usize) -> Option<Appearance>,
+    ) -> Vec<Vec<Candidate>> {
+        (0..frames.end)
+            .map(|t| {
+                if !frames.contains(&t) {
+                    return vec![];
+                }
+                let mut c = candidate(0, 100.0 + 2.0 * t as f32, None);
+                c.appearance = colours(t);
+                vec![c]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_track_whose_colours_change_for_good_is_two_people() {
+        use super::super::appearance::tests::dressed;
+        let c = AssociateConfig::default();
+        // Someone in red walks on in blue from frame 40 on: the one track becomes two, at 40.
+        let (red, blue) = (dressed(0, 5), dressed(9, 9));
+        let changing = walker_in(0..80, |t| Some(if t < 40 { red } else { blue }));
+        let tracks = track(&changing, &c, FPS).tracks;
+        assert_eq!(tracks.len(), 2);
+        assert_eq!(tracks[1].detections[0].0, 40);
+        // Without colours, or with the same colours throughout, or a few frames spoiled by an
+        // occluder's: one track.
+        assert_eq!(track(&walker_in(0..80, |_| None), &c, FPS).tracks.len(), 1);
+        assert_eq!(track(&walker_in(0..80, |_| Some(red)), &c, FPS).tracks.len(), 1);
+        let spoiled = walker_in(0..80, |t| Some(if (30..34).contains(&t) { blue } else { red }));
+        assert_eq!(track(&spoiled, &c, FPS).tracks.len(), 1);
+    }
+
+    #[test]
+    fn tracks_in_other_clothes_are_not_stitched() {
+        use super::super::appearance::tests::dressed;
+        let c = AssociateConfig::default();
+        let (red, blue) = (dressed(0, 5), dressed(9, 9));
+        // Unseen for 40 frames (beyond the online pass's gap), then on along the same line.
+        let gap = |colours: &dyn Fn(usize) -> Option<Appearance>| -> Vec<Vec<Candidate>> {
+            let mut frames = walker_in(0..110, colours);
+            frames[30..70].iter_mut().for_each(|f| f.clear());
+            frames
+        };
+        assert_eq!(track(&gap(&|_| Some(red)), &c, FPS).tracks.len(), 1);
+        assert_eq!(track(&gap(&|_| None), &c, FPS).tracks.len(), 1);
+        assert_eq!(track(&gap(&|t| Some(if t < 30 { red } else { blue })), &c, FPS).tracks.len(), 2);
     }
 }

@@ -24,9 +24,9 @@ pub use error::CacheError;
 pub use frames::{Disparity, Frames};
 pub use reader::read_cache;
 pub use types::{
-    BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS, Meta, ModelRecord,
-    ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations, POSE_CALIBRATION_KEY, Pose2d,
-    PoseCalibration, RegressorBetas, SMPL_SHAPE_SPACE, VERSION,
+    APPEARANCE_BINS, BodyCamera, BodyEstimate, CameraOrigin, FORMAT, FrameDetections, Instance, KEYPOINTS,
+    Meta, ModelRecord, ModelSet, NUM_BETAS, NUM_KEYPOINTS, NUM_POSE_PARAMS, Observations,
+    POSE_CALIBRATION_KEY, Pose2d, PoseCalibration, RegressorBetas, SMPL_SHAPE_SPACE, VERSION,
 };
 pub use writer::{CacheSpec, CacheWriter, DepthEncoding, FrameObservation, check_replaceable, write_cache};
 

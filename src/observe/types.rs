@@ -173,7 +173,16 @@ pub struct Pose2d {
     /// A tracker id from the pose model, when it supplies one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub track: Option<u64>,
+    /// The person's colours where perception could see them (`perceive::appearance`:
+    /// [`APPEARANCE_BINS`] histogram bins, torso then legs, each half summing to 0.5); absent in
+    /// synthetic caches, caches from before it, and where too little of the body was seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub appearance: Option<Vec<f32>>,
 }
+
+/// The length of a pose's `appearance`: per body part (torso, legs) 8 hue bins of the coloured
+/// pixels and 4 brightness bins of the grey ones.
+pub const APPEARANCE_BINS: usize = 24;
 
 /// An SMPL-parameter regressor's estimate for one person.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

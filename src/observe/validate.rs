@@ -7,8 +7,8 @@ use ndarray::ArrayView2;
 
 use super::CacheError;
 use super::types::{
-    BodyCamera, FORMAT, FrameDetections, KEYPOINTS, Meta, ModelRecord, NUM_BETAS, NUM_KEYPOINTS,
-    NUM_POSE_PARAMS, VERSION,
+    APPEARANCE_BINS, BodyCamera, FORMAT, FrameDetections, KEYPOINTS, Meta, ModelRecord, NUM_BETAS,
+    NUM_KEYPOINTS, NUM_POSE_PARAMS, VERSION,
 };
 
 pub fn meta(path: &Path, meta: &Meta) -> Result<(), CacheError> {
@@ -103,6 +103,21 @@ pub fn frame_detections(path: &Path, frame: usize, detections: &FrameDetections)
         }
         check.bbox(&pose.bbox, || format!("pose {i} bbox"))?;
         check.unit(pose.score, || format!("pose {i} score"))?;
+        if let Some(appearance) = &pose.appearance {
+            if appearance.len() != APPEARANCE_BINS {
+                return Err(CacheError::MalformedFrame {
+                    path: path.to_owned(),
+                    frame,
+                    reason: format!(
+                        "pose {i} appearance has {} values, expected {APPEARANCE_BINS}",
+                        appearance.len()
+                    ),
+                });
+            }
+            for (k, &v) in appearance.iter().enumerate() {
+                check.unit(v, || format!("pose {i} appearance bin {k}"))?;
+            }
+        }
     }
     for (i, body) in detections.bodies.iter().enumerate() {
         let length = |param: &'static str, found: usize, expected: usize| {

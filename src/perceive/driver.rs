@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 
 use super::PerceiveError;
+use super::appearance;
 use super::families::lift::Lifter;
 use super::families::missed::MissedPeople;
 use super::families::{FrameInput, FrameState, Grid, run_model};
@@ -215,6 +216,11 @@ pub fn perceive(
     });
 
     let (max_people, lifter) = (config.max_people, lifter.as_ref());
+    // Appearance is sampled between the keypoints association will count as confident.
+    let keypoint_threshold = manifest
+        .get(Kind::Pose2d)
+        .and_then(|m| m.calibration.as_ref())
+        .map_or(crate::associate::AssociateConfig::default().joint_confidence, |c| c.joint_confidence);
     let result = thread::scope(|scope| {
         // One thread per model, in manifest order, each handing its frame on to the next: a
         // frame's pose model runs while the previous frame's crops go through the segment model,
@@ -261,7 +267,11 @@ pub fn perceive(
             upstream = rx;
         }
         for item in upstream {
-            let (_, _, state) = item?;
+            let (_, frame, mut state) = item?;
+            for pose in &mut state.detections.poses {
+                pose.appearance =
+                    appearance::describe(&frame.image, video_size, &pose.keypoints, keypoint_threshold);
+            }
             writer.push(FrameObservation {
                 detections: state.detections,
                 depth: state.depth.as_ref().map(|d| d.view()),

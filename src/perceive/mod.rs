@@ -3,16 +3,18 @@
 //!
 //! ```text
 //! manifest.toml ─load─▶ Manifest ─┐
-//! video ─decode thread─▶ frames ──┴─▶ per frame: detector → pose2d → segment → regressor → depth ─▶ CacheWriter
+//! video ─decode thread─▶ frames ──┴─▶ per frame: detector → pose2d → segment → regressor → depth → appearance ─▶ CacheWriter
 //! ```
 //!
 //! * [`runtime`]: finding and loading libonnxruntime (never a panic), sessions, execution providers;
 //! * [`manifest`]: the TOML manifest, every key checked, errors with file:line and key;
 //! * [`preprocess`]: letterbox/stretch/crop with an exact inverse ([`preprocess::Affine`]), layouts, dtypes;
 //! * [`families`]: one module per model family (decoding into [`crate::observe`] types);
+//! * [`appearance`]: each pose's colours (torso and legs), for association to tell people apart;
 //! * [`check`]: whether a model file fits its manifest entry (`mocap models check`);
 //! * [`driver`]: the `perceive` loop.
 
+pub mod appearance;
 pub mod check;
 pub mod driver;
 mod error;
