@@ -384,8 +384,14 @@ fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &Asso
     } else {
         record.appearances.iter().rev().flatten().take(colour_window).collect()
     };
-    let appearance =
-        if described.len() >= appearance::MIN_WINDOW { appearance::median(&described) } else { None };
+    // A fragment of a pose or two is judged by what it has: wrongly kept apart it loses a pose
+    // or two, wrongly joined it bridges its neighbour to whoever it was.
+    let whole_track = record.appearances.iter().flatten().count();
+    let appearance = if described.len() >= appearance::MIN_WINDOW.min(whole_track) {
+        appearance::median(&described)
+    } else {
+        None
+    };
     End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride, appearance }
 }
 
@@ -779,5 +785,14 @@ mod tests {
         assert_eq!(track(&gap(&|_| Some(red)), &c, FPS).tracks.len(), 1);
         assert_eq!(track(&gap(&|_| None), &c, FPS).tracks.len(), 1);
         assert_eq!(track(&gap(&|t| Some(if t < 30 { red } else { blue })), &c, FPS).tracks.len(), 2);
+        // A single pose after the gap is judged by its one descriptor.
+        let fragment = |colours: Appearance| {
+            let mut frames = walker_in(0..71, |_| Some(red));
+            frames[30..70].iter_mut().for_each(|f| f.clear());
+            frames[70][0].appearance = Some(colours);
+            frames
+        };
+        assert_eq!(track(&fragment(red), &c, FPS).tracks.len(), 1);
+        assert_eq!(track(&fragment(blue), &c, FPS).tracks.len(), 2);
     }
 }
