@@ -78,6 +78,7 @@ pub fn associate(
     // 1. Track; keep the tracks seen often enough.
     let (candidates, poses_rejected) = poses::candidates(obs, config)?;
     let tracking = tracker::track(&candidates, config, obs.meta.fps);
+    let colour_splits = tracking.colour_splits;
     let (all_tracks, poses_rejected) = (tracking.tracks, poses_rejected + tracking.duplicates);
     let min_frames = min_track_frames(config, num_frames, obs.meta.fps);
     let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);
@@ -129,6 +130,7 @@ pub fn associate(
             0
         },
         instances_dropped,
+        colour_splits,
     };
     Ok(Tracks {
         num_frames,

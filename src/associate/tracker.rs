@@ -82,6 +82,8 @@ pub(crate) struct TrackRecord {
 pub(crate) struct Tracking {
     pub tracks: Vec<TrackRecord>,
     pub duplicates: usize,
+    /// How many splits the colours made.
+    pub colour_splits: usize,
 }
 
 struct Track {
@@ -293,9 +295,11 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
         }
     }
     let window = ((config.appearance_window_seconds * fps).round() as usize).max(appearance::MIN_WINDOW);
+    let tracks_before = tracks.len();
     let records: Vec<TrackRecord> =
         tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
-    Tracking { tracks: stitch(records, config, window), duplicates }
+    let colour_splits = records.len() - tracks_before;
+    Tracking { tracks: stitch(records, config, window), duplicates, colour_splits }
 }
 
 /// The track in pieces at the detections where its colours change for good
@@ -760,7 +764,9 @@ mod tests {
         // Someone in red walks on in blue from frame 40 on: the one track becomes two, at 40.
         let (red, blue) = (dressed(0, 5), dressed(9, 9));
         let changing = walker_in(0..80, |t| Some(if t < 40 { red } else { blue }));
-        let tracks = track(&changing, &c, FPS).tracks;
+        let tracking = track(&changing, &c, FPS);
+        assert_eq!(tracking.colour_splits, 1);
+        let tracks = tracking.tracks;
         assert_eq!(tracks.len(), 2);
         assert_eq!(tracks[1].detections[0].0, 40);
         // Without colours, or with the same colours throughout, or a few frames spoiled by an

@@ -107,6 +107,9 @@ pub struct Counts {
     pub instances: usize,
     /// Instances no kept person's keypoints fell into.
     pub instances_dropped: usize,
+    /// Where a track was split because its colours changed for good (`associate::appearance`).
+    #[serde(default)]
+    pub colour_splits: usize,
 }
 
 impl Tracks {
@@ -137,6 +140,9 @@ impl Tracks {
             c.instances_dropped,
             c.instances,
         );
+        if c.colour_splits > 0 {
+            line += &format!("; {} tracks split where their colours changed", c.colour_splits);
+        }
         line
     }
 
