@@ -11,7 +11,8 @@
 //!
 //! * `poses`: which 2D poses count (confident keypoints, size);
 //! * `tracker`: the tracker (tracker ids, swap-tolerant OKS + constant velocity + Hungarian, gaps,
-//!   duplicates), then stitching of tracks whose end and start agree;
+//!   duplicates), then the splits where a track's colours change;
+//! * `stitch`: joining tracks whose end and start agree;
 //! * `appearance`: people's colours (from perception), which split a track where they change for
 //!   good and veto stitches between unlike ends;
 //! * `walk_through`: the stitch for someone who walked behind a post (an end cut short, the
@@ -36,6 +37,7 @@ mod error;
 mod masks;
 pub mod poses;
 mod refine;
+mod stitch;
 mod tracker;
 mod tracks;
 mod walk_through;

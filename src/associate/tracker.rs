@@ -1,4 +1,5 @@
-//! The 2D pose tracker: online, frame by frame, then an offline stitching pass.
+//! The 2D pose tracker: online, frame by frame; then tracks are split where their colours change
+//! for good (`appearance`) and stitched (`stitch`).
 //!
 //! Per frame:
 //! 1. a pose carrying a tracker id that a track already holds continues that track (the pose
@@ -10,12 +11,8 @@
 //! 3. every pose left over starts a track, unless it duplicates a pose of this frame already
 //!    matched or started (two detections of one person).
 //!
-//! Then tracks are stitched: a track's end and a later track's start (at most
-//! `max_stitch_gap_frames` apart) are paired by Hungarian assignment on the similarity of the
-//! end carried forward by its velocity to the start (or the start carried back to the end), and
-//! paired tracks are joined. This repairs what the greedy online pass cannot: a track born
-//! because one pose looked unlike its person (an odd pose, an occlusion) while the person's
-//! track waited, and gaps longer than `max_gap_frames`.
+//! Then tracks are split where their colours change for good (the online pass went on with
+//! someone else after a crossing) and stitched where an end and a later start agree (`stitch`).
 //!
 //! The similarity is COCO's object keypoint similarity made confidence-aware:
 //!
@@ -39,7 +36,7 @@ use super::AssociateConfig;
 use super::appearance::{self, Appearance};
 use super::assign::assign;
 use super::poses::{Candidate, Keypoints, extent_area};
-use super::walk_through::{self, Stride};
+use super::stitch::stitch;
 
 /// COCO's per-keypoint sigmas (the spread of human annotators), COCO-17 order.
 const COCO_SIGMAS: [f64; 17] = [
@@ -57,9 +54,6 @@ const SWAP_MARGIN: f64 = 0.05;
 /// A keypoint unseen for more frames than this is left out of a track's prediction (its last
 /// position says little any more).
 const TEMPLATE_AGE: usize = 15;
-
-/// Detections at either end of a track from which its velocity is estimated for stitching.
-const VELOCITY_WINDOW: usize = 10;
 
 /// What the tracker found for one track.
 #[derive(Debug, Clone, PartialEq)]
@@ -333,181 +327,12 @@ fn split_where_colours_change(
         .collect()
 }
 
-/// One end of a track, as stitching sees it.
-struct End {
-    frame: usize,
-    /// Per keypoint, its observation nearest the end within the window, moved by the velocity
-    /// to `frame`.
-    keypoints: Keypoints,
-    /// Pixels per frame, forward in time.
-    velocity: [f64; 2],
-    /// Whether the velocity is measured over a few frames at least.
-    moving: bool,
-    area: f64,
-    /// How the person walks at this end, for the walk-through rule ([`walk_through`]).
-    stride: Option<Stride>,
-    /// The median colours of the (at most a colour window of) described poses nearest the end.
-    appearance: Option<Appearance>,
-}
-
-/// The first (`first`) or last detections' pose, velocity and scale.
-fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &AssociateConfig) -> End {
-    let n = record.detections.len();
-    let window = VELOCITY_WINDOW.min(n);
-    let range = if first { 0..window } else { n - window..n };
-    let (mut motion, mut steps) = ([0.0; 2], 0.0);
-    for i in range.clone().skip(1) {
-        if let Some([dx, dy]) =
-            mean_displacement(&record.keypoints[i - 1], &record.keypoints[i], config.joint_confidence)
-        {
-            motion[0] += dx;
-            motion[1] += dy;
-            steps += (record.detections[i].0 - record.detections[i - 1].0) as f64;
-        }
-    }
-    let velocity = if steps > 0.0 { motion.map(|m| m / steps) } else { [0.0; 2] };
-    let frame = record.detections[if first { 0 } else { n - 1 }].0;
-    // Nearest the end first, so the first confident observation of a keypoint is the one kept.
-    let order: Vec<usize> = if first { range.clone().collect() } else { range.clone().rev().collect() };
-    let mut keypoints = [[0.0f32; 3]; 17];
-    for &i in &order {
-        let steps = frame as f64 - record.detections[i].0 as f64;
-        for (j, k) in record.keypoints[i].iter().enumerate() {
-            if keypoints[j][2] <= config.joint_confidence && k[2] > config.joint_confidence {
-                keypoints[j] =
-                    [k[0] + (velocity[0] * steps) as f32, k[1] + (velocity[1] * steps) as f32, k[2]];
-            }
-        }
-    }
-    let area = extent_area(&keypoints, config.joint_confidence);
-    let window_frames: Vec<usize> = record.detections[range.clone()].iter().map(|d| d.0).collect();
-    let stride =
-        walk_through::stride(&window_frames, &record.keypoints[range], config.joint_confidence, !first);
-    let described: Vec<&Appearance> = if first {
-        record.appearances.iter().flatten().take(colour_window).collect()
-    } else {
-        record.appearances.iter().rev().flatten().take(colour_window).collect()
-    };
-    // A fragment of a pose or two is judged by what it has: wrongly kept apart it loses a pose
-    // or two, wrongly joined it bridges its neighbour to whoever it was.
-    let whole_track = record.appearances.iter().flatten().count();
-    let appearance = if described.len() >= appearance::MIN_WINDOW.min(whole_track) {
-        appearance::median(&described)
-    } else {
-        None
-    };
-    End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride, appearance }
-}
-
-/// The offline pass of the module documentation: joins tracks whose end and start agree.
-fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig, window: usize) -> Vec<TrackRecord> {
-    let ends: Vec<End> = records.iter().map(|r| end_of(r, false, window, config)).collect();
-    let starts: Vec<End> = records.iter().map(|r| end_of(r, true, window, config)).collect();
-    // weights[i][j]: track i's end followed by track j's start; and whether j is mirrored to i.
-    let scored: Vec<Vec<(f64, bool)>> = ends
-        .iter()
-        .map(|end| {
-            starts
-                .iter()
-                .map(|start| {
-                    if start.frame <= end.frame || start.frame - end.frame - 1 > config.max_stitch_gap_frames
-                    {
-                        return (0.0, false);
-                    }
-                    if let (Some(a), Some(b)) = (&end.appearance, &start.appearance)
-                        && appearance::distance(a, b) > config.appearance_change
-                    {
-                        return (0.0, false); // other clothes: someone else
-                    }
-                    let steps = (start.frame - end.frame) as f64;
-                    let tolerance = 1.0 + config.stitch_tolerance_growth * (steps - 1.0);
-                    let area = end.area.max(start.area);
-                    let forward = shifted(&end.keypoints, end.velocity, steps);
-                    let ahead = oriented_similarity(&forward, &start.keypoints, area, tolerance, config);
-                    let backward = shifted(&start.keypoints, start.velocity, -steps);
-                    let behind = oriented_similarity(&end.keypoints, &backward, area, tolerance, config);
-                    let (s, mirror) = if ahead.0 >= behind.0 { ahead } else { behind };
-                    // Velocities must agree too (people crossing move apart), the more loosely
-                    // the longer the gap: σ = 2 % of the person's scale per frame, growing.
-                    let agreement = if end.moving && start.moving {
-                        let dv2 = (end.velocity[0] - start.velocity[0]).powi(2)
-                            + (end.velocity[1] - start.velocity[1]).powi(2);
-                        let sigma = 0.02 * area.sqrt() * tolerance;
-                        (-dv2 / (2.0 * sigma * sigma)).exp()
-                    } else {
-                        1.0
-                    };
-                    let mut s = s * agreement;
-                    // Someone who walked behind a post: see `walk_through`.
-                    let unseen = start.frame - end.frame - 1;
-                    if config.walk_through_max_gap_frames > 0
-                        && unseen <= config.walk_through_max_gap_frames
-                        && let (Some(a), Some(b)) = (&end.stride, &start.stride)
-                    {
-                        s = s.max(walk_through::similarity(a, b));
-                    }
-                    (if s >= config.min_similarity { s / (tolerance * tolerance) } else { 0.0 }, mirror)
-                })
-                .collect()
-        })
-        .collect();
-    let weights: Vec<Vec<f64>> = scored.iter().map(|row| row.iter().map(|w| w.0).collect()).collect();
-    let mut next: Vec<Option<(usize, bool)>> = vec![None; records.len()];
-    let mut has_previous = vec![false; records.len()];
-    for (i, j) in assign(&weights).into_iter().enumerate() {
-        if let Some(j) = j {
-            next[i] = Some((j, scored[i][j].1));
-            has_previous[j] = true;
-        }
-    }
-    // Chains run forward in time (every link starts after it ends), so they have no cycles.
-    let mut slots: Vec<Option<TrackRecord>> = records.into_iter().map(Some).collect();
-    let mut out: Vec<TrackRecord> = Vec::new();
-    for head in 0..slots.len() {
-        if has_previous[head] {
-            continue;
-        }
-        let mut joined = slots[head].take().expect("each track is in one chain");
-        let (mut link, mut flip) = (next[head], false);
-        while let Some((j, mirror)) = link {
-            let part = slots[j].take().expect("each track is in one chain");
-            flip ^= mirror;
-            let gap = part.detections[0].0 - joined.detections.last().expect("tracks are not empty").0;
-            joined.gaps_bridged += part.gaps_bridged + usize::from(gap > 1);
-            joined.detections.extend(part.detections);
-            joined.keypoints.extend(part.keypoints.iter().map(|k| oriented(k, flip)));
-            joined.mirrored.extend(part.mirrored.iter().map(|&m| m ^ flip));
-            joined.appearances.extend(part.appearances);
-            for id in part.source_tracks {
-                if !joined.source_tracks.contains(&id) {
-                    joined.source_tracks.push(id);
-                }
-            }
-            link = next[j];
-        }
-        // A track that began on a swapped pose has it the wrong way round throughout.
-        if 2 * joined.mirrored.iter().filter(|&&m| m).count() > joined.mirrored.len() {
-            joined.keypoints.iter_mut().for_each(|k| *k = mirrored(k));
-            joined.mirrored.iter_mut().for_each(|m| *m = !*m);
-        }
-        out.push(joined);
-    }
-    out.sort_by_key(|r| r.detections[0].0);
-    out
-}
-
-/// `keypoints` moved by `velocity` (pixels per frame) over `steps` frames.
-fn shifted(keypoints: &Keypoints, velocity: [f64; 2], steps: f64) -> Keypoints {
-    let (dx, dy) = ((velocity[0] * steps) as f32, (velocity[1] * steps) as f32);
-    keypoints.map(|[x, y, c]| [x + dx, y + dy, c])
-}
-
 /// The pose with left and right exchanged.
-fn mirrored(keypoints: &Keypoints) -> Keypoints {
+pub(super) fn mirrored(keypoints: &Keypoints) -> Keypoints {
     std::array::from_fn(|j| keypoints[MIRROR[j]])
 }
 
-fn oriented(keypoints: &Keypoints, mirror: bool) -> Keypoints {
+pub(super) fn oriented(keypoints: &Keypoints, mirror: bool) -> Keypoints {
     if mirror { mirrored(keypoints) } else { *keypoints }
 }
 
@@ -551,7 +376,7 @@ pub(crate) fn similarity(
 }
 
 /// Mean motion (pixels) of the keypoints confident in both poses.
-fn mean_displacement(from: &Keypoints, to: &Keypoints, threshold: f32) -> Option<[f64; 2]> {
+pub(super) fn mean_displacement(from: &Keypoints, to: &Keypoints, threshold: f32) -> Option<[f64; 2]> {
     let (mut dx, mut dy, mut n) = (0.0, 0.0, 0usize);
     for (a, b) in from.iter().zip(to) {
         if a[2] > threshold && b[2] > threshold {
