@@ -180,6 +180,13 @@ pub struct Pose2d {
     pub appearance: Option<Vec<f32>>,
 }
 
+impl Pose2d {
+    /// A detector's pose: no tracker id, no colours yet (perception adds them at the end).
+    pub fn detected(keypoints: Vec<[f32; 3]>, bbox: [f32; 4], score: f32) -> Self {
+        Self { keypoints, bbox, score, track: None, appearance: None }
+    }
+}
+
 /// The length of a pose's `appearance`: per body part (torso, legs) 8 hue bins of the coloured
 /// pixels and 4 brightness bins of the grey ones.
 pub const APPEARANCE_BINS: usize = 24;

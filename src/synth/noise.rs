@@ -270,7 +270,7 @@ pub fn pose(
     let bbox = keypoint_box(&keypoints)?;
     let used: Vec<f32> = keypoints.iter().map(|k| k[2]).filter(|c| *c > 0.0).collect();
     let score = used.iter().sum::<f32>() / used.len() as f32;
-    Some(Pose2d { keypoints, bbox, score, track: None, appearance: None })
+    Some(Pose2d::detected(keypoints, bbox, score))
 }
 
 /// The box around the confident keypoints, padded by 10 %.
@@ -306,7 +306,7 @@ pub fn false_pose(width: u32, height: u32, rng: &mut Rng) -> Pose2d {
         })
         .collect();
     let bbox = keypoint_box(&keypoints).expect("every keypoint has a confidence");
-    Pose2d { keypoints, bbox, score: 0.3, track: None, appearance: None }
+    Pose2d::detected(keypoints, bbox, 0.3)
 }
 
 /// A regressor's pose: the true θ (camera frame) with a random rotation of N(0, (12°·level)²) on

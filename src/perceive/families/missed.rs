@@ -273,7 +273,7 @@ mod tests {
                 [x0 + w * (0.3 + 0.4 * ((k % 2) as f32)), y0 + h * (0.05 + 0.9 * t), 0.9]
             })
             .collect();
-        Pose2d { keypoints, bbox, score: 0.5, track: None, appearance: None }
+        Pose2d::detected(keypoints, bbox, 0.5)
     }
 
     #[test]

@@ -38,13 +38,7 @@ pub fn decode_movenet(
                 .collect();
             let (x0, y0) = point(slot[52], slot[51]);
             let (x1, y1) = point(slot[54], slot[53]);
-            Pose2d {
-                keypoints,
-                bbox: f32_box([x0, y0, x1, y1]),
-                score: slot[55],
-                track: None,
-                appearance: None,
-            }
+            Pose2d::detected(keypoints, f32_box([x0, y0, x1, y1]), slot[55])
         })
         .collect();
     poses.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -75,13 +69,7 @@ pub fn decode_yolo_pose(
                     [x as f32, y as f32, r[7 + 3 * k]]
                 })
                 .collect();
-            Pose2d {
-                keypoints,
-                bbox: f32_box(to_video.box_to_image(boxes[i])),
-                score: r[4],
-                track: None,
-                appearance: None,
-            }
+            Pose2d::detected(keypoints, f32_box(to_video.box_to_image(boxes[i])), r[4])
         })
         .collect())
 }
@@ -138,13 +126,7 @@ pub fn decode_topdown_blazepose(
                     [x as f32, y as f32, sigmoid(ld[5 * b + 3])]
                 })
                 .collect();
-            Pose2d {
-                keypoints,
-                bbox: f32_box(person.bbox),
-                score: person.score,
-                track: None,
-                appearance: None,
-            }
+            Pose2d::detected(keypoints, f32_box(person.bbox), person.score)
         })
         .collect())
 }
@@ -182,13 +164,7 @@ pub fn decode_topdown_heatmaps(
                     [x as f32, y as f32, peak]
                 })
                 .collect();
-            Pose2d {
-                keypoints,
-                bbox: f32_box(person.bbox),
-                score: person.score,
-                track: None,
-                appearance: None,
-            }
+            Pose2d::detected(keypoints, f32_box(person.bbox), person.score)
         })
         .collect())
 }
