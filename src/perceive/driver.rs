@@ -269,8 +269,16 @@ pub fn perceive(
         for item in upstream {
             let (_, frame, mut state) = item?;
             for pose in &mut state.detections.poses {
-                pose.appearance =
-                    appearance::describe(&frame.image, video_size, &pose.keypoints, keypoint_threshold);
+                let own = state.masks.as_ref().and_then(|labels| {
+                    appearance::OwnCells::of(labels, video_size, &pose.keypoints, keypoint_threshold)
+                });
+                pose.appearance = appearance::describe(
+                    &frame.image,
+                    video_size,
+                    &pose.keypoints,
+                    keypoint_threshold,
+                    own.as_ref(),
+                );
             }
             writer.push(FrameObservation {
                 detections: state.detections,
