@@ -142,6 +142,13 @@ pub fn perceive(
     let lifter = lifter_for(manifest, config, video_size)?;
     let shared = shared_lift(manifest);
     let runtime_options = share_cores(&config.runtime, manifest, shared.is_some());
+    // What association will count as a pose (the pose family's calibration, else its defaults):
+    // the missed people's crops skip boxes smaller than it keeps, and colours are sampled
+    // between the keypoints it counts as confident.
+    let association = crate::associate::AssociateConfig::default();
+    let calibration = manifest.get(Kind::Pose2d).and_then(|m| m.calibration.as_ref());
+    let min_extent = calibration.map_or(association.min_pose_extent, |c| c.min_pose_extent);
+    let keypoint_threshold = calibration.map_or(association.joint_confidence, |c| c.joint_confidence);
     let mut models = Vec::new();
     for spec in &manifest.models {
         if shared.is_some() && spec.kind == Kind::Regressor {
@@ -149,11 +156,6 @@ pub fn perceive(
         }
         let companion = shared.filter(|_| spec.kind == Kind::Segment);
         let mut model = Model::load_sharing(spec, companion, &runtime_options)?;
-        // The missed people's crops skip boxes smaller than association keeps poses.
-        let min_extent = manifest
-            .get(Kind::Pose2d)
-            .and_then(|m| m.calibration.as_ref())
-            .map_or(crate::associate::AssociateConfig::default().min_pose_extent, |c| c.min_pose_extent);
         model.missed = MissedPeople::new(f64::from(min_extent));
         let (w, h) = match spec.input.size {
             InputSize::Fixed(w, h) => (w, h),
@@ -216,11 +218,6 @@ pub fn perceive(
     });
 
     let (max_people, lifter) = (config.max_people, lifter.as_ref());
-    // Appearance is sampled between the keypoints association will count as confident.
-    let keypoint_threshold = manifest
-        .get(Kind::Pose2d)
-        .and_then(|m| m.calibration.as_ref())
-        .map_or(crate::associate::AssociateConfig::default().joint_confidence, |c| c.joint_confidence);
     let result = thread::scope(|scope| {
         // One thread per model, in manifest order, each handing its frame on to the next: a
         // frame's pose model runs while the previous frame's crops go through the segment model,
