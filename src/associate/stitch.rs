@@ -17,6 +17,21 @@ use super::walk_through::{self, Stride};
 /// Detections at either end of a track from which its velocity is estimated.
 const VELOCITY_WINDOW: usize = 10;
 
+/// How far apart the two ends' velocities may be (the σ of a Gaussian weight), as a fraction of
+/// the person's scale per frame, at [`VELOCITY_REFERENCE_FPS`].
+const VELOCITY_SIGMA: f64 = 0.02;
+
+/// The frame rate [`VELOCITY_SIGMA`] holds for. The velocities are means over
+/// [`VELOCITY_WINDOW`] detections, which span more of the walk the lower the frame rate (a whole
+/// second at 10 fps): someone who slows down and turns changes their velocity more between the
+/// windows. So σ grows with the square root of the windows' duration, √(30 / fps) — at 10 fps
+/// 1.73 × as loose. Chosen on the street clip (10 fps), where a man who turns at the far end of the
+/// street (mean velocities 1.64 → 0.35 px a frame across a one-frame gap) was two people with
+/// σ as at 30 fps, while a man walking the other way past the same place (3.0 against 1.7 px a
+/// frame in the opposite direction) must stay apart: he joined at 3 × σ. The synthetic scenes run
+/// at 30 fps, where nothing changes.
+const VELOCITY_REFERENCE_FPS: f64 = 30.0;
+
 /// One end of a track, as stitching sees it.
 struct End {
     frame: usize,
@@ -84,7 +99,14 @@ fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &Asso
 }
 
 /// The offline pass of the module documentation: joins tracks whose end and start agree.
-pub(super) fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig, window: usize) -> Vec<TrackRecord> {
+/// `window` is the colour window in frames, `fps` the video's frame rate.
+pub(super) fn stitch(
+    records: Vec<TrackRecord>,
+    config: &AssociateConfig,
+    window: usize,
+    fps: f64,
+) -> Vec<TrackRecord> {
+    let velocity_sigma = VELOCITY_SIGMA * (VELOCITY_REFERENCE_FPS / fps).sqrt();
     let ends: Vec<End> = records.iter().map(|r| end_of(r, false, window, config)).collect();
     let starts: Vec<End> = records.iter().map(|r| end_of(r, true, window, config)).collect();
     // weights[i][j]: track i's end followed by track j's start; and whether j is mirrored to i.
@@ -112,11 +134,12 @@ pub(super) fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig, window
                     let behind = oriented_similarity(&end.keypoints, &backward, area, tolerance, config);
                     let (s, mirror) = if ahead.0 >= behind.0 { ahead } else { behind };
                     // Velocities must agree too (people crossing move apart), the more loosely
-                    // the longer the gap: σ = 2 % of the person's scale per frame, growing.
+                    // the longer the gap: σ = 2 % of the person's scale per frame at 30 fps
+                    // (see `VELOCITY_REFERENCE_FPS`), growing.
                     let agreement = if end.moving && start.moving {
                         let dv2 = (end.velocity[0] - start.velocity[0]).powi(2)
                             + (end.velocity[1] - start.velocity[1]).powi(2);
-                        let sigma = 0.02 * area.sqrt() * tolerance;
+                        let sigma = velocity_sigma * area.sqrt() * tolerance;
                         (-dv2 / (2.0 * sigma * sigma)).exp()
                     } else {
                         1.0
@@ -184,4 +207,48 @@ pub(super) fn stitch(records: Vec<TrackRecord>, config: &AssociateConfig, window
 fn shifted(keypoints: &Keypoints, velocity: [f64; 2], steps: f64) -> Keypoints {
     let (dx, dy) = ((velocity[0] * steps) as f32, (velocity[1] * steps) as f32);
     keypoints.map(|[x, y, c]| [x + dx, y + dy, c])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::associate::walk_through::tests::walker;
+
+    /// A track of a 48-px walker seen at `frames`, at x = `x0` + `speed` × (frame − first).
+    fn walking(frames: std::ops::Range<usize>, x0: f32, speed: f32) -> TrackRecord {
+        let first = frames.start;
+        let keypoints: Vec<Keypoints> =
+            frames.clone().map(|t| walker(x0 + speed * (t - first) as f32, 200.0, 48.0, 0.0)).collect();
+        TrackRecord {
+            detections: frames.map(|t| (t, 0)).collect(),
+            mirrored: vec![false; keypoints.len()],
+            appearances: vec![None; keypoints.len()],
+            keypoints,
+            source_tracks: vec![],
+            gaps_bridged: 0,
+        }
+    }
+
+    /// Frames 0–19 someone walking at 1.6 px a frame; frame 20 unseen; from frame 21 someone
+    /// moving at `speed` from where he would be — the same man slowing down to turn when `speed` is
+    /// a little above 0.
+    fn slowing_down(speed: f32) -> Vec<TrackRecord> {
+        let walked = walking(0..20, 100.0, 1.6);
+        let on = 100.0 + 1.6 * 20.0 + speed;
+        vec![walked, walking(21..41, on, speed)]
+    }
+
+    #[test]
+    fn a_walker_who_slows_down_to_turn_is_joined_at_a_low_frame_rate_only() {
+        let c = AssociateConfig { walk_through_max_gap_frames: 0, ..AssociateConfig::default() };
+        // At 10 fps his velocity windows span two seconds of walking; at 30 fps the same change
+        // of velocity happens three times as fast: someone else.
+        assert_eq!(stitch(slowing_down(0.35), &c, 8, 10.0).len(), 1);
+        assert_eq!(stitch(slowing_down(0.35), &c, 8, 30.0).len(), 2);
+        // Someone walking the other way (1 px a frame) from where he would be is someone else
+        // (a σ three times as loose at 10 fps would join him).
+        assert_eq!(stitch(slowing_down(-1.0), &c, 8, 10.0).len(), 2);
+        // Keeping his pace he is one at both.
+        assert_eq!(stitch(slowing_down(1.6), &c, 8, 30.0).len(), 1);
+    }
 }

@@ -293,7 +293,7 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
     let records: Vec<TrackRecord> =
         tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
     let colour_splits = records.len() - tracks_before;
-    Tracking { tracks: stitch(records, config, window), duplicates, colour_splits }
+    Tracking { tracks: stitch(records, config, window, fps), duplicates, colour_splits }
 }
 
 /// The track in pieces at the detections where its colours change for good
