@@ -17,6 +17,9 @@ use super::walk_through::{self, Stride};
 /// Detections at either end of a track from which its velocity is estimated.
 const VELOCITY_WINDOW: usize = 10;
 
+/// The frames a velocity must span to be trusted.
+const MIN_VELOCITY_FRAMES: f64 = 3.0;
+
 /// How far apart the two ends' velocities may be (the σ of a Gaussian weight), as a fraction of
 /// the person's scale per frame, at [`VELOCITY_REFERENCE_FPS`].
 const VELOCITY_SIGMA: f64 = 0.02;
@@ -40,7 +43,7 @@ struct End {
     keypoints: Keypoints,
     /// Pixels per frame, forward in time.
     velocity: [f64; 2],
-    /// Whether the velocity is measured over a few frames at least.
+    /// Whether the velocity is measured over [`MIN_VELOCITY_FRAMES`] at least (else it is zero).
     moving: bool,
     area: f64,
     /// How the person walks at this end, for the walk-through rule ([`walk_through`]).
@@ -64,7 +67,11 @@ fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &Asso
             steps += (record.detections[i].0 - record.detections[i - 1].0) as f64;
         }
     }
-    let velocity = if steps > 0.0 { motion.map(|m| m / steps) } else { [0.0; 2] };
+    // A velocity from a step or two is a pose's jitter: carried across a gap of seconds it points
+    // anywhere (on the street clip a two-pose fragment's one step, carried 2 s, landed on a
+    // stranger). Such an end stays where it was seen.
+    let moving = steps >= MIN_VELOCITY_FRAMES;
+    let velocity = if moving { motion.map(|m| m / steps) } else { [0.0; 2] };
     let frame = record.detections[if first { 0 } else { n - 1 }].0;
     // Nearest the end first, so the first confident observation of a keypoint is the one kept.
     let order: Vec<usize> = if first { range.clone().collect() } else { range.clone().rev().collect() };
@@ -95,7 +102,7 @@ fn end_of(record: &TrackRecord, first: bool, colour_window: usize, config: &Asso
     } else {
         None
     };
-    End { frame, keypoints, velocity, moving: steps >= 3.0, area, stride, appearance }
+    End { frame, keypoints, velocity, moving, area, stride, appearance }
 }
 
 /// The offline pass of the module documentation: joins tracks whose end and start agree.
@@ -250,5 +257,18 @@ mod tests {
         assert_eq!(stitch(slowing_down(-1.0), &c, 8, 10.0).len(), 2);
         // Keeping his pace he is one at both.
         assert_eq!(stitch(slowing_down(1.6), &c, 8, 30.0).len(), 1);
+    }
+
+    #[test]
+    fn a_fragment_of_two_poses_is_not_carried_by_its_one_step() {
+        let c = AssociateConfig { walk_through_max_gap_frames: 0, ..AssociateConfig::default() };
+        // Two poses 2 px apart; 20 frames later someone walks in fast from where that one step,
+        // carried on, would have put him, and was 140 px away 20 frames before.
+        let fragment = walking(0..2, 100.0, -2.0);
+        let stranger = walking(22..40, 100.0 - 2.0 * 21.0, -7.0);
+        assert_eq!(stitch(vec![fragment.clone(), stranger], &c, 8, 10.0).len(), 2);
+        // Standing where the fragment stood, he is the same man.
+        let standing = walking(22..40, 98.0, 0.0);
+        assert_eq!(stitch(vec![fragment, standing], &c, 8, 10.0).len(), 1);
     }
 }
