@@ -269,6 +269,41 @@ fn bad_bench_options_are_usage_errors() {
     assert_fails(&mocap(&["bench", "speed", "--scene", "moon"]), 2, "the scenes are");
     assert_fails(&mocap(&["bench", "speed", "--people", "0"]), 2, "at least 2 frames and 1 person");
     assert_fails(&mocap(&["bench", "speed", "--iterations", "100001"]), 2, "more than 100000");
+    assert_fails(&mocap(&["bench", "associate", "--scenes", "moon"]), 2, "the scenes are");
+    assert_fails(&mocap(&["bench", "associate", "--seeds", "3", "--held-out", "3"]), 2, "also in --seeds");
+    assert_fails(&mocap(&["bench", "associate", "--outliers", "0.7"]), 2, "is not a share");
+}
+
+#[test]
+fn bench_associate_scores_every_scene_and_totals_the_held_out_apart() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let args = [
+        "bench",
+        "associate",
+        "--out",
+        out.to_str().unwrap(),
+        "--scenes",
+        "family",
+        "--seeds",
+        "1",
+        "--held-out",
+        "2,3",
+        "--frames",
+        "40",
+    ];
+    let run = mocap(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let table = stdout(&run);
+    // The family's three people, three tracks, no switch on the easy scenes.
+    assert!(table.contains("| family | 1 | 3 | 3 | 0 | 0 |"), "{table}");
+    assert!(table.contains("| family | held-out total | 6 | 6 | 0 |"), "{table}");
+    assert!(!table.contains("| family | total |"), "one seed has no total: {table}");
+    let rows: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("association.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 3);
+    assert!(rows[0]["metrics"]["in_view"].as_u64().unwrap() > 100);
+    assert!(out.join("family-3").join("gt.json").exists());
 }
 
 #[test]

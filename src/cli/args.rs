@@ -428,6 +428,32 @@ pub enum BenchCommand {
     /// Time the fit on a synthetic scene: CPU milliseconds per iteration for each part (posing,
     /// each term, rasterising, the backward pass) and the wall time, as a Markdown table.
     Speed(BenchSpeedArgs),
+    /// Associate synthetic scenes (no fit) and score the tracks against the truth in the image:
+    /// identity switches, fragments, the true person-frames covered, as a Markdown table.
+    Associate(BenchAssociateArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchAssociateArgs {
+    /// Where the scenes and an association.json of every row are written.
+    #[arg(long, short, default_value = "mocap-bench-associate")]
+    pub out: PathBuf,
+    /// Synthetic scenes (family, crowd, static, captured).
+    #[arg(long, value_delimiter = ',', default_value = "family,crowd,static")]
+    pub scenes: Vec<String>,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    pub seeds: Vec<u64>,
+    /// Seeds run after --seeds and totalled apart: the ones no parameter was chosen on.
+    #[arg(long, value_delimiter = ',', value_name = "SEED[,SEED]")]
+    pub held_out: Vec<u64>,
+    /// Scenes built like the held-out benchmark (as `mocap synth --hard`).
+    #[arg(long)]
+    pub hard: bool,
+    /// The share of visible keypoints placed confidently wrong, as `mocap synth --outliers`.
+    #[arg(long, value_name = "SHARE")]
+    pub outliers: Option<f64>,
+    #[arg(long, default_value_t = 150)]
+    pub frames: usize,
 }
 
 #[derive(Debug, Args)]

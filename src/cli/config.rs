@@ -101,6 +101,11 @@ pub enum Job {
         config: mocap::pipeline::speed::SpeedConfig,
         body_model: PathBuf,
     },
+    BenchAssociate {
+        out: PathBuf,
+        config: mocap::pipeline::bench::AssociationBenchConfig,
+        body_model: PathBuf,
+    },
     BodyObj {
         file: PathBuf,
         out: PathBuf,
@@ -300,22 +305,7 @@ impl Config {
                     .map(|v| mocap::pipeline::bench::Variant::parse(v))
                     .collect::<Result<Vec<_>, _>>()
                     .map_err(UsageError)?;
-                for scene in &args.scenes {
-                    if !mocap::synth::SCENE_NAMES.contains(&scene.as_str()) {
-                        bail!(UsageError(format!(
-                            "--scenes {scene:?}: the scenes are {}",
-                            mocap::synth::SCENE_NAMES.join(", ")
-                        )));
-                    }
-                }
-                if args.seeds.is_empty() || args.frames < 2 {
-                    bail!(UsageError("mocap bench fit needs a seed and at least 2 frames".into()));
-                }
-                if let Some(seed) = args.held_out.iter().find(|s| args.seeds.contains(s)) {
-                    bail!(UsageError(format!(
-                        "--held-out {seed} is also in --seeds: a held-out seed is one not chosen on"
-                    )));
-                }
+                check_bench_scenes(&args.scenes, &args.seeds, &args.held_out, args.frames, "fit")?;
                 // A start far from any body's size (1e300) once wrote a row of NaN.
                 if !(args.start_scale.is_finite() && args.start_scale > 0.0 && args.start_scale <= 10.0) {
                     bail!(UsageError(format!(
@@ -341,14 +331,25 @@ impl Config {
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 // bench.json and a `<scene>-<seed>` directory per synthetic scene.
-                let bench_output = |name: &str| {
-                    name == "bench.json"
-                        || name.rsplit_once('-').is_some_and(|(scene, seed)| {
-                            mocap::synth::SCENE_NAMES.contains(&scene) && seed.parse::<u64>().is_ok()
-                        })
-                };
-                own_output(&args.out, &bench_output)?;
+                own_output(&args.out, &|name: &str| name == "bench.json" || bench_scene_dir(name))?;
                 Job::BenchFit { out: args.out, config, body_model }
+            }
+            Some(Command::Bench(BenchArgs { command: BenchCommand::Associate(args) })) => {
+                check_bench_scenes(&args.scenes, &args.seeds, &args.held_out, args.frames, "associate")?;
+                if let Some(share) = args.outliers.filter(|s| !(s.is_finite() && (0.0..=0.5).contains(s))) {
+                    bail!(UsageError(format!("--outliers {share} is not a share from 0 to 0.5")));
+                }
+                let config = mocap::pipeline::bench::AssociationBenchConfig {
+                    scenes: args.scenes,
+                    seeds: args.seeds,
+                    held_out: args.held_out,
+                    frames: args.frames,
+                    hard: args.hard,
+                    outliers: args.outliers,
+                };
+                let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
+                own_output(&args.out, &|name: &str| name == "association.json" || bench_scene_dir(name))?;
+                Job::BenchAssociate { out: args.out, config, body_model }
             }
             Some(Command::Bench(BenchArgs { command: BenchCommand::Speed(args) })) => {
                 if !mocap::synth::SCENE_NAMES.contains(&args.scene.as_str()) {
@@ -455,6 +456,40 @@ fn require_file(path: &Path) -> Result<()> {
         bail!("{}: is not a file", path.display());
     }
     Ok(())
+}
+
+/// The scenes, seeds and frames of `mocap bench fit` or `mocap bench associate` (`bench`).
+fn check_bench_scenes(
+    scenes: &[String],
+    seeds: &[u64],
+    held_out: &[u64],
+    frames: usize,
+    bench: &str,
+) -> Result<()> {
+    for scene in scenes {
+        if !mocap::synth::SCENE_NAMES.contains(&scene.as_str()) {
+            bail!(UsageError(format!(
+                "--scenes {scene:?}: the scenes are {}",
+                mocap::synth::SCENE_NAMES.join(", ")
+            )));
+        }
+    }
+    if seeds.is_empty() || frames < 2 {
+        bail!(UsageError(format!("mocap bench {bench} needs a seed and at least 2 frames")));
+    }
+    if let Some(seed) = held_out.iter().find(|s| seeds.contains(s)) {
+        bail!(UsageError(format!(
+            "--held-out {seed} is also in --seeds: a held-out seed is one not chosen on"
+        )));
+    }
+    Ok(())
+}
+
+/// A bench's `<scene>-<seed>` directory of a synthetic scene.
+fn bench_scene_dir(name: &str) -> bool {
+    name.rsplit_once('-').is_some_and(|(scene, seed)| {
+        mocap::synth::SCENE_NAMES.contains(&scene) && seed.parse::<u64>().is_ok()
+    })
 }
 
 /// `--iterations`: up to `limits::MAX_ITERATIONS`.

@@ -6,6 +6,7 @@
 //! neck, shoulders, elbows, wrists, hips, knees, ankles); the root is the pelvis. A ground-truth
 //! person-frame counts when at least 4 keypoints are visible. All lengths are millimetres.
 
+pub mod association;
 pub mod bench;
 
 use std::fmt;

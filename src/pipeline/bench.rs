@@ -4,6 +4,9 @@
 //! off — and each result is scored against the truth. Everything is seeded: the same command on
 //! the same machine and thread count gives the same table. The table itself is
 //! [`crate::eval::bench`]'s.
+//!
+//! `mocap bench associate` ([`run_association`]) is the same scenes associated and scored in the
+//! image, without a fit ([`crate::eval::association`]).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -13,6 +16,7 @@ use serde::Serialize;
 use super::PipelineError;
 use crate::associate::{AssociateConfig, associate};
 use crate::body::BodyModel;
+use crate::eval::association::{AssociationRow, evaluate_tracks};
 use crate::eval::bench::BenchRow;
 use crate::eval::evaluate;
 use crate::fit::{FitConfig, Method, RegressorBetas, fit};
@@ -160,27 +164,7 @@ fn run_in(
     for scene in &config.scenes {
         for (seed, held_out) in config.all_seeds() {
             let dir = work.join(format!("{scene}-{seed}"));
-            let synth = if config.hard {
-                let (width, height) = crate::synth::View::drawn_size(seed);
-                SynthConfig {
-                    scene: scene.clone(),
-                    frames: config.frames,
-                    seed,
-                    hard: true,
-                    outliers: config.outliers.unwrap_or(crate::synth::HARD_OUTLIERS),
-                    width,
-                    height,
-                    ..Default::default()
-                }
-            } else {
-                SynthConfig {
-                    scene: scene.clone(),
-                    frames: config.frames,
-                    seed,
-                    outliers: config.outliers.unwrap_or(0.0),
-                    ..Default::default()
-                }
-            };
+            let synth = scene_config(scene, seed, config.frames, config.hard, config.outliers);
             synthesize(&dir, &synth, model)?;
             let obs = crate::observe::read_cache(&dir.join("obs"))?;
             let truth = Truth::read(&dir.join("gt.json"))?;
@@ -215,6 +199,88 @@ fn run_in(
             }
         }
     }
+    Ok(rows)
+}
+
+/// The synthetic scene of one bench row: as `mocap synth`, or as `mocap synth --hard` (its video
+/// size drawn from the seed); `outliers` `None` is the scene's default.
+fn scene_config(scene: &str, seed: u64, frames: usize, hard: bool, outliers: Option<f64>) -> SynthConfig {
+    if hard {
+        let (width, height) = crate::synth::View::drawn_size(seed);
+        SynthConfig {
+            scene: scene.to_owned(),
+            frames,
+            seed,
+            hard: true,
+            outliers: outliers.unwrap_or(crate::synth::HARD_OUTLIERS),
+            width,
+            height,
+            ..Default::default()
+        }
+    } else {
+        SynthConfig {
+            scene: scene.to_owned(),
+            frames,
+            seed,
+            outliers: outliers.unwrap_or(0.0),
+            ..Default::default()
+        }
+    }
+}
+
+/// `mocap bench associate`: synthetic scenes associated (no fit) and scored in the image
+/// ([`crate::eval::association`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AssociationBenchConfig {
+    pub scenes: Vec<String>,
+    pub seeds: Vec<u64>,
+    /// Seeds run after `seeds` and totalled apart: the ones no parameter was chosen on.
+    pub held_out: Vec<u64>,
+    pub frames: usize,
+    pub hard: bool,
+    pub outliers: Option<f64>,
+}
+
+/// Runs every scene × seed of `config`, synthesising into `out` as [`run`] does and writing the
+/// rows to `out/association.json`; `report` sees each row as it is done.
+pub fn run_association(
+    config: &AssociationBenchConfig,
+    model: &BodyModel,
+    out: &Path,
+    report: &mut dyn FnMut(&AssociationRow),
+) -> Result<Vec<AssociationRow>, PipelineError> {
+    let write = |path: &Path, source| PipelineError::Write { path: path.to_owned(), source };
+    let staging = crate::atomic::Staging::new(out).map_err(|e| write(out, e))?;
+    let seeds = || config.seeds.iter().map(|s| (*s, false)).chain(config.held_out.iter().map(|s| (*s, true)));
+    let mut rows = Vec::new();
+    let mut names = Vec::new();
+    for scene in &config.scenes {
+        for (seed, held_out) in seeds() {
+            let name = format!("{scene}-{seed}");
+            let dir = staging.root().join(&name);
+            synthesize(&dir, &scene_config(scene, seed, config.frames, config.hard, config.outliers), model)?;
+            let obs = crate::observe::read_cache(&dir.join("obs"))?;
+            let truth = Truth::read(&dir.join("gt.json"))?;
+            let started = Instant::now();
+            let tracks = associate(&obs, model, &AssociateConfig::for_cache(&obs.meta))?;
+            let seconds = started.elapsed().as_secs_f64();
+            let row = AssociationRow {
+                scene: scene.clone(),
+                seed,
+                held_out,
+                seconds,
+                metrics: evaluate_tracks(&obs, &truth, &tracks),
+            };
+            report(&row);
+            rows.push(row);
+            names.push(name);
+        }
+    }
+    let path = staging.path("association.json");
+    let text = serde_json::to_string_pretty(&rows).expect("metrics serialise: numbers and strings only");
+    crate::atomic::write(&path, text.as_bytes()).map_err(|e| write(&path, e))?;
+    names.push("association.json".into());
+    staging.publish(&names).map_err(|(path, source)| write(&path, source))?;
     Ok(rows)
 }
 

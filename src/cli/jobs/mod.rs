@@ -47,6 +47,9 @@ pub fn run(config: Config) -> Result<ExitCode> {
             synthetic::bench_fit(&out, &config, &body_model, verbosity)
         }
         Job::BenchSpeed { out, config, body_model } => synthetic::bench_speed(&out, &config, &body_model),
+        Job::BenchAssociate { out, config, body_model } => {
+            synthetic::bench_associate(&out, &config, &body_model, verbosity)
+        }
     }
     .map(|()| ExitCode::SUCCESS)
 }

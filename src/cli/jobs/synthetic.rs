@@ -73,6 +73,35 @@ pub fn bench_fit(out: &Path, config: &BenchConfig, body_model: &Path, verbosity:
     Ok(())
 }
 
+/// `mocap bench associate`: the scenes synthesised into OUT and associated, a line per row as
+/// it is done, then the table.
+pub fn bench_associate(
+    out: &Path,
+    config: &mocap::pipeline::bench::AssociationBenchConfig,
+    body_model: &Path,
+    verbosity: Verbosity,
+) -> Result<()> {
+    let model = BodyModel::load(body_model)?;
+    let rows = mocap::pipeline::bench::run_association(config, &model, out, &mut |row| {
+        if verbosity != Verbosity::Quiet {
+            let m = &row.metrics;
+            eprintln!(
+                "mocap: {} seed {}: {} tracks for {} people, {} identity switches, {} fragments, {:.1} % covered ({:.2} s)",
+                row.scene,
+                row.seed,
+                m.tracks,
+                m.true_people,
+                m.identity_switches,
+                m.fragments,
+                100.0 * m.covered(),
+                row.seconds
+            );
+        }
+    })?;
+    print!("{}", mocap::eval::association::markdown(&rows));
+    Ok(())
+}
+
 /// `mocap bench speed`: the scene synthesised into OUT, fitted, the table printed and its numbers
 /// written to OUT/speed.json.
 pub fn bench_speed(
