@@ -231,6 +231,46 @@ fn bodies_sharing_a_shape_are_posed_and_differentiated_together_exactly_as_alone
     }
 }
 
+/// A β blended once (`shaped_rest`) poses and differentiates every body of that β exactly as
+/// alone; a body of another β is refused, not posed in the wrong shape.
+#[test]
+fn a_shape_blended_once_poses_its_bodies_exactly_as_alone() {
+    let model = synthetic_smpl();
+    let mut rng = Rng::new(22);
+    let betas: Vec<f64> = (0..10).map(|_| rng.next()).collect();
+    let poses: Vec<Vec<f64>> = (0..4).map(|_| pose(&mut rng, Angles::Random)).collect();
+    let params: Vec<BodyParams> = poses
+        .iter()
+        .enumerate()
+        .map(|(n, t)| BodyParams {
+            betas: &betas,
+            pose: t,
+            scale: 1.1,
+            transl: DVec3::new(0.0, 0.1 * n as f64, 4.0),
+        })
+        .collect();
+    let ids: Vec<u32> = (0..6890).step_by(11).collect();
+    let vertices = Vertices::Subset(&ids);
+    let rest = model.shaped_rest(&betas, vertices);
+    let posed = model.forward_shaped(&params, vertices, &rest);
+    for (p, body) in params.iter().zip(&posed) {
+        assert_eq!(*body, model.forward(p, vertices));
+    }
+    let dv: Vec<Vec<DVec3>> = (0..4).map(|_| ids.iter().map(|_| rng.vec3()).collect()).collect();
+    let dv_slices: Vec<&[DVec3]> = dv.iter().map(Vec::as_slice).collect();
+    let no_joints: Vec<&[DVec3]> = vec![&[]; 4];
+    let grads = model.backward_shaped(&params, vertices, &rest, &dv_slices, &no_joints);
+    for n in 0..4 {
+        assert_eq!(grads[n], model.backward(&params[n], vertices, &dv[n], &[]), "body {n}");
+    }
+    let other: Vec<f64> = betas.iter().map(|b| b + 0.5).collect();
+    let stranger = [BodyParams { betas: &other, ..params[0] }];
+    let refused = std::panic::catch_unwind(|| model.forward_shaped(&stranger, vertices, &rest));
+    assert!(refused.is_err(), "a body of another β must not be posed in this shape");
+    let elsewhere = std::panic::catch_unwind(|| model.forward_shaped(&params, Vertices::All, &rest));
+    assert!(elsewhere.is_err(), "the shape was blended at other vertices");
+}
+
 #[test]
 fn rotating_one_joint_moves_only_its_subtree() {
     let model = synthetic_smpl();

@@ -13,6 +13,8 @@
 //! of keeping them from the forward pass: a video's worth of cached v_p would be gigabytes, and
 //! recomputing costs about one forward.
 
+use std::borrow::Cow;
+
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
@@ -167,6 +169,48 @@ impl BodyModel {
         out
     }
 
+    /// β's shaped rest vertices at `vertices`, for [`Self::forward_shaped`] and
+    /// [`Self::backward_shaped`].
+    pub fn shaped_rest(&self, betas: &[f64], vertices: Vertices<'_>) -> ShapedRest {
+        ShapedRest { betas: betas.to_vec(), vertices: blend(self, betas, vertices) }
+    }
+
+    /// [`Self::forward_together`] for bodies of the one β `rest` was blended from, at the same
+    /// `vertices`: the same bodies, bit for bit, without blending the shape again.
+    ///
+    /// # Panics
+    /// If a body's β or the vertices are not `rest`'s.
+    pub fn forward_shaped(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        rest: &ShapedRest,
+    ) -> Vec<PosedBody> {
+        let mut out = vec![PosedBody::default(); params.len()];
+        let shapes = ChunkShapes::given(rest, params, vertices, self);
+        self.forward_chunk_shaped(params, vertices, &shapes, &mut out);
+        out
+    }
+
+    /// [`Self::backward_together`] for bodies of the one β `rest` was blended from (see
+    /// [`Self::forward_shaped`]).
+    ///
+    /// # Panics
+    /// As [`Self::forward_shaped`], and as [`Self::backward_together`].
+    pub fn backward_shaped(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        rest: &ShapedRest,
+        d_vertices: &[&[DVec3]],
+        d_joints: &[&[DVec3]],
+    ) -> Vec<BodyGradient> {
+        assert_eq!(params.len(), d_vertices.len());
+        assert_eq!(params.len(), d_joints.len());
+        let shapes = ChunkShapes::given(rest, params, vertices, self);
+        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
+    }
+
     /// Poses many bodies in parallel (chunks of bodies per thread, see [`CHUNK`]).
     pub fn forward_batch(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Vec<PosedBody> {
         let mut out = vec![PosedBody::default(); params.len()];
@@ -181,6 +225,17 @@ impl BodyModel {
     /// for all of them, which matters because those rows (SMPL's posedirs are 34 MB) do not stay
     /// in cache from one body to the next.
     fn forward_chunk(&self, params: &[BodyParams<'_>], vertices: Vertices<'_>, out: &mut [PosedBody]) {
+        let shapes = ChunkShapes::new(self, params, vertices);
+        self.forward_chunk_shaped(params, vertices, &shapes, out);
+    }
+
+    fn forward_chunk_shaped(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        shapes: &ChunkShapes<'_>,
+        out: &mut [PosedBody],
+    ) {
         let kins: Vec<Kinematics> = params
             .iter()
             .map(|p| {
@@ -195,7 +250,6 @@ impl BodyModel {
             o.vertices.clear();
             o.vertices.reserve(count);
         }
-        let shapes = ChunkShapes::new(self, params, vertices);
         for i in 0..count {
             let v = vertices.id(i);
             for (n, ((p, kin), o)) in params.iter().zip(&kins).zip(out.iter_mut()).enumerate() {
@@ -263,6 +317,18 @@ impl BodyModel {
         d_vertices: &[&[DVec3]],
         d_joints: &[&[DVec3]],
     ) -> Vec<BodyGradient> {
+        let shapes = ChunkShapes::new(self, params, vertices);
+        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
+    }
+
+    fn backward_chunk_shaped(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        shapes: &ChunkShapes<'_>,
+        d_vertices: &[&[DVec3]],
+        d_joints: &[&[DVec3]],
+    ) -> Vec<BodyGradient> {
         let count = vertices.count(self);
         let b = self.num_betas;
         let kins: Vec<Kinematics> = params
@@ -278,7 +344,6 @@ impl BodyModel {
         let mut acc: Vec<Accumulators> =
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
-        let shapes = ChunkShapes::new(self, params, vertices);
         // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
         #[allow(clippy::needless_range_loop)]
         for i in 0..count {
@@ -400,15 +465,16 @@ impl BodyModel {
 
 /// The shaped rest vertices T + S·β (step 1) of a chunk's bodies, computed once per distinct β:
 /// the fit batches a person's frames together, and they share one β, so the shape blend (the
-/// costliest part of posing a vertex without correctives) is done per person, not per frame.
-struct ChunkShapes {
+/// costliest part of posing a vertex without correctives) is done per person, not per frame —
+/// or given, blended once for all of a person's chunks ([`ShapedRest`]).
+struct ChunkShapes<'a> {
     /// Per body, its row of `rest`.
     shape_of: Vec<usize>,
     /// Per distinct β, the shaped vertices in the order of the `Vertices` asked for.
-    rest: Vec<Vec<DVec3>>,
+    rest: Vec<Cow<'a, [DVec3]>>,
 }
 
-impl ChunkShapes {
+impl<'a> ChunkShapes<'a> {
     fn new(model: &BodyModel, params: &[BodyParams<'_>], vertices: Vertices<'_>) -> Self {
         let mut distinct: Vec<&[f64]> = Vec::new();
         let shape_of = params
@@ -420,17 +486,41 @@ impl ChunkShapes {
                 })
             })
             .collect();
-        let count = vertices.count(model);
-        let rest = distinct
-            .iter()
-            .map(|betas| (0..count).map(|i| model.shaped_vertex(vertices.id(i), betas)).collect())
-            .collect();
+        let rest = distinct.iter().map(|betas| Cow::Owned(blend(model, betas, vertices))).collect();
         Self { shape_of, rest }
+    }
+
+    /// Every body's shape from `rest`.
+    ///
+    /// # Panics
+    /// If a body's β is not the one `rest` was blended from, or `vertices` are not its vertices.
+    fn given(
+        rest: &'a ShapedRest,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+        model: &BodyModel,
+    ) -> Self {
+        assert_eq!(rest.vertices.len(), vertices.count(model), "shaped for other vertices");
+        assert!(params.iter().all(|p| p.betas == rest.betas.as_slice()), "shaped for another β");
+        Self { shape_of: vec![0; params.len()], rest: vec![Cow::Borrowed(&rest.vertices)] }
     }
 
     fn vertex(&self, body: usize, i: usize) -> DVec3 {
         self.rest[self.shape_of[body]][i]
     }
+}
+
+/// T + S·β at `vertices`, in their order.
+fn blend(model: &BodyModel, betas: &[f64], vertices: Vertices<'_>) -> Vec<DVec3> {
+    (0..vertices.count(model)).map(|i| model.shaped_vertex(vertices.id(i), betas)).collect()
+}
+
+/// One β's shaped rest vertices (step 1) at a set of vertices, blended once for every body of
+/// that β that [`BodyModel::forward_shaped`] and [`BodyModel::backward_shaped`] pose: the fit
+/// blends each person's once per iteration instead of once per chunk of frames and pass.
+pub struct ShapedRest {
+    betas: Vec<f64>,
+    vertices: Vec<DVec3>,
 }
 
 /// Bodies per chunk in the batched passes: enough to reuse each vertex's rows, few enough that

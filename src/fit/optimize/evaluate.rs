@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::layout::chain_scale;
 use super::problem::{Chunk, IterationState, Problem};
-use crate::body::{BodyGradient, BodyParams, PosedBody, Vertices};
+use crate::body::{BodyGradient, BodyParams, PosedBody, ShapedRest, Vertices};
 use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
@@ -308,13 +308,22 @@ fn score_chunk(
     }
 }
 
+/// A person's shape, blended once an iteration for all of their chunks: at the posed vertices,
+/// and at the temporal term's (`None` when it is not running).
+struct PersonShape {
+    posed: ShapedRest,
+    temporal: Option<ShapedRest>,
+}
+
 /// Poses, scores and differentiates one chunk on this thread (the CPU path).
+#[allow(clippy::too_many_arguments)]
 fn evaluate_chunk(
     problem: &Problem<'_>,
     state: &IterationState<'_>,
     active: &Active<'_>,
     x: &[f64],
     chunk: Chunk,
+    shape: &PersonShape,
     kept: &[Option<Vec<Fragment>>],
     refresh: bool,
 ) -> ChunkResult {
@@ -322,22 +331,23 @@ fn evaluate_chunk(
     let indices = posed_indices(problem, active, chunk);
     let params: Vec<BodyParams<'_>> = indices.iter().map(|&i| problem.params(x, chunk.person, i)).collect();
     let mut lap = Laps::start();
-    // One person's frames: posed together, so their shared β is blended once.
-    let posed: Vec<PosedBody> = model.forward_together(&params, problem.vertices());
+    let posed: Vec<PosedBody> = model.forward_shaped(&params, problem.vertices(), &shape.posed);
     let mut pose_seconds = 0.0;
     lap.charge(&mut pose_seconds);
     let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed);
     let mut lap = Laps::start();
-    let mut gradients = model.backward_together(
+    let mut gradients = model.backward_shaped(
         &params,
         problem.vertices(),
+        &shape.posed,
         &slices(&scored.d_vertices),
         &slices(&scored.d_joints),
     );
     if let Some(d_pose_only) = &scored.d_pose_only {
         let no_joints: Vec<&[DVec3]> = vec![&[]; params.len()];
         let temporal = Vertices::Subset(&problem.subset.temporal_ids);
-        let pose = model.backward_together(&params, temporal, &slices(d_pose_only), &no_joints);
+        let rest = shape.temporal.as_ref().expect("shaped at the temporal vertices when the term runs");
+        let pose = model.backward_shaped(&params, temporal, rest, &slices(d_pose_only), &no_joints);
         add_pose_only(&mut gradients, &pose);
     }
     let mut backward_seconds = 0.0;
@@ -480,15 +490,42 @@ pub fn evaluate(
     let cache: &[Option<Vec<Fragment>>] = fragment_cache;
     let results: Vec<ChunkResult> = match problem.skinning {
         Some(skinning) => evaluate_on_gpu(problem, skinning, state, &active, x, cache, refresh, times)?,
-        None => problem
-            .chunks
-            .par_iter()
-            .map(|&chunk| {
-                let from = problem.task_index(chunk.person, chunk.start);
-                let to = from + chunk.end - chunk.start;
-                evaluate_chunk(problem, state, &active, x, chunk, &cache[from..to], refresh)
-            })
-            .collect(),
+        None => {
+            // Each person's β blended once for all of their chunks (the same bits as per chunk).
+            let mut lap = Laps::start();
+            let temporal = active.pair.iter().any(|(_, _, t)| t.pose_only());
+            let shapes: Vec<PersonShape> = (0..problem.people.len())
+                .into_par_iter()
+                .map(|n| {
+                    let betas = &x[layout.betas(n)];
+                    PersonShape {
+                        posed: problem.model.shaped_rest(betas, problem.vertices()),
+                        temporal: temporal.then(|| {
+                            problem.model.shaped_rest(betas, Vertices::Subset(&problem.subset.temporal_ids))
+                        }),
+                    }
+                })
+                .collect();
+            lap.charge(&mut times.pose);
+            problem
+                .chunks
+                .par_iter()
+                .map(|&chunk| {
+                    let from = problem.task_index(chunk.person, chunk.start);
+                    let to = from + chunk.end - chunk.start;
+                    evaluate_chunk(
+                        problem,
+                        state,
+                        &active,
+                        x,
+                        chunk,
+                        &shapes[chunk.person],
+                        &cache[from..to],
+                        refresh,
+                    )
+                })
+                .collect()
+        }
     };
 
     // Summed in chunk order, so the result does not depend on the thread count.
