@@ -438,22 +438,31 @@ pub struct BenchAssociateArgs {
     /// Where the scenes and an association.json of every row are written.
     #[arg(long, short, default_value = "mocap-bench-associate")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub scenes: BenchScenesArgs,
+    #[arg(long, default_value_t = 150)]
+    pub frames: usize,
+}
+
+/// The synthetic scenes and seeds of a bench (`mocap bench fit`, `mocap bench associate`).
+#[derive(Debug, Args)]
+pub struct BenchScenesArgs {
     /// Synthetic scenes (family, crowd, static, captured).
     #[arg(long, value_delimiter = ',', default_value = "family,crowd,static")]
     pub scenes: Vec<String>,
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    /// Seeds run after --seeds and totalled apart: the ones no parameter was chosen on.
+    /// Seeds run after --seeds and reported apart, with their own means or totals: the ones no
+    /// parameter was chosen on.
     #[arg(long, value_delimiter = ',', value_name = "SEED[,SEED]")]
     pub held_out: Vec<u64>,
     /// Scenes built like the held-out benchmark (as `mocap synth --hard`).
     #[arg(long)]
     pub hard: bool,
-    /// The share of visible keypoints placed confidently wrong, as `mocap synth --outliers`.
+    /// The share of visible keypoints placed confidently wrong in every scene, as `mocap synth
+    /// --outliers` (default 0, with --hard 0.05): how far swaps and wild keypoints drag a body.
     #[arg(long, value_name = "SHARE")]
     pub outliers: Option<f64>,
-    #[arg(long, default_value_t = 150)]
-    pub frames: usize,
 }
 
 #[derive(Debug, Args)]
@@ -485,22 +494,8 @@ pub struct BenchFitArgs {
     /// Where the scenes and a bench.json of every row are written.
     #[arg(long, short, default_value = "mocap-bench")]
     pub out: PathBuf,
-    /// Synthetic scenes (family, crowd, static, captured).
-    #[arg(long, value_delimiter = ',', default_value = "family,crowd,static")]
-    pub scenes: Vec<String>,
-    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
-    pub seeds: Vec<u64>,
-    /// Seeds fitted after --seeds and reported apart, with their own means: the ones no
-    /// parameter was chosen on.
-    #[arg(long, value_delimiter = ',', value_name = "SEED[,SEED]")]
-    pub held_out: Vec<u64>,
-    /// Scenes built like the held-out benchmark (as `mocap synth --hard`).
-    #[arg(long)]
-    pub hard: bool,
-    /// The share of visible keypoints placed confidently wrong in every scene, as `mocap synth
-    /// --outliers` (default 0, with --hard 0.05): how far swaps and wild keypoints drag a body.
-    #[arg(long, value_name = "SHARE")]
-    pub outliers: Option<f64>,
+    #[command(flatten)]
+    pub scenes: BenchScenesArgs,
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
     #[arg(long, default_value_t = 250)]

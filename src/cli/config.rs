@@ -305,7 +305,7 @@ impl Config {
                     .map(|v| mocap::pipeline::bench::Variant::parse(v))
                     .collect::<Result<Vec<_>, _>>()
                     .map_err(UsageError)?;
-                check_bench_scenes(&args.scenes, &args.seeds, &args.held_out, args.frames, "fit")?;
+                check_bench_scenes(&args.scenes, args.frames, "fit")?;
                 // A start far from any body's size (1e300) once wrote a row of NaN.
                 if !(args.start_scale.is_finite() && args.start_scale > 0.0 && args.start_scale <= 10.0) {
                     bail!(UsageError(format!(
@@ -313,21 +313,19 @@ impl Config {
                         args.start_scale
                     )));
                 }
-                if let Some(share) = args.outliers.filter(|s| !(s.is_finite() && (0.0..=0.5).contains(s))) {
-                    bail!(UsageError(format!("--outliers {share} is not a share from 0 to 0.5")));
-                }
+                let scenes = args.scenes;
                 let config = mocap::pipeline::bench::BenchConfig {
-                    scenes: args.scenes,
-                    seeds: args.seeds,
+                    scenes: scenes.scenes,
+                    seeds: scenes.seeds,
                     frames: args.frames,
                     iterations: check_iterations(args.iterations)?,
                     variants,
                     regressor_betas: args.regressor_betas.into(),
                     start_scale: args.start_scale,
                     device: args.device.fit_device.into(),
-                    hard: args.hard,
-                    outliers: args.outliers,
-                    held_out: args.held_out,
+                    hard: scenes.hard,
+                    outliers: scenes.outliers,
+                    held_out: scenes.held_out,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 // bench.json and a `<scene>-<seed>` directory per synthetic scene.
@@ -335,17 +333,15 @@ impl Config {
                 Job::BenchFit { out: args.out, config, body_model }
             }
             Some(Command::Bench(BenchArgs { command: BenchCommand::Associate(args) })) => {
-                check_bench_scenes(&args.scenes, &args.seeds, &args.held_out, args.frames, "associate")?;
-                if let Some(share) = args.outliers.filter(|s| !(s.is_finite() && (0.0..=0.5).contains(s))) {
-                    bail!(UsageError(format!("--outliers {share} is not a share from 0 to 0.5")));
-                }
+                check_bench_scenes(&args.scenes, args.frames, "associate")?;
+                let scenes = args.scenes;
                 let config = mocap::pipeline::bench::AssociationBenchConfig {
-                    scenes: args.scenes,
-                    seeds: args.seeds,
-                    held_out: args.held_out,
+                    scenes: scenes.scenes,
+                    seeds: scenes.seeds,
+                    held_out: scenes.held_out,
                     frames: args.frames,
-                    hard: args.hard,
-                    outliers: args.outliers,
+                    hard: scenes.hard,
+                    outliers: scenes.outliers,
                 };
                 let body_model = resolve_body_model(&BodyModelArg { body_model: None })?;
                 own_output(&args.out, &|name: &str| name == "association.json" || bench_scene_dir(name))?;
@@ -458,15 +454,9 @@ fn require_file(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The scenes, seeds and frames of `mocap bench fit` or `mocap bench associate` (`bench`).
-fn check_bench_scenes(
-    scenes: &[String],
-    seeds: &[u64],
-    held_out: &[u64],
-    frames: usize,
-    bench: &str,
-) -> Result<()> {
-    for scene in scenes {
+/// The scenes, seeds, outliers and frames of `mocap bench fit` or `mocap bench associate` (`bench`).
+fn check_bench_scenes(scenes: &BenchScenesArgs, frames: usize, bench: &str) -> Result<()> {
+    for scene in &scenes.scenes {
         if !mocap::synth::SCENE_NAMES.contains(&scene.as_str()) {
             bail!(UsageError(format!(
                 "--scenes {scene:?}: the scenes are {}",
@@ -474,13 +464,16 @@ fn check_bench_scenes(
             )));
         }
     }
-    if seeds.is_empty() || frames < 2 {
+    if scenes.seeds.is_empty() || frames < 2 {
         bail!(UsageError(format!("mocap bench {bench} needs a seed and at least 2 frames")));
     }
-    if let Some(seed) = held_out.iter().find(|s| seeds.contains(s)) {
+    if let Some(seed) = scenes.held_out.iter().find(|s| scenes.seeds.contains(s)) {
         bail!(UsageError(format!(
             "--held-out {seed} is also in --seeds: a held-out seed is one not chosen on"
         )));
+    }
+    if let Some(share) = scenes.outliers.filter(|s| !(s.is_finite() && (0.0..=0.5).contains(s))) {
+        bail!(UsageError(format!("--outliers {share} is not a share from 0 to 0.5")));
     }
     Ok(())
 }
