@@ -12,7 +12,9 @@
 //!    matched or started (two detections of one person).
 //!
 //! Then tracks are split where their colours change for good (the online pass went on with
-//! someone else after a crossing) and stitched where an end and a later start agree (`stitch`).
+//! someone else after a crossing), fragments of a pose or two that lie on a longer track's poses
+//! are dropped as second detections of that person (`without_duplicate_fragments`), and tracks
+//! are stitched where an end and a later start agree (`stitch`).
 //!
 //! The similarity is COCO's object keypoint similarity made confidence-aware:
 //!
@@ -35,8 +37,9 @@ use std::collections::HashMap;
 use super::AssociateConfig;
 use super::appearance::{self, Appearance};
 use super::assign::assign;
-use super::poses::{Candidate, Keypoints, extent_area};
+use super::poses::{Candidate, Keypoints, extent, extent_area};
 use super::stitch::stitch;
+use crate::perceive::nms::{Bbox, iou};
 
 /// COCO's per-keypoint sigmas (the spread of human annotators), COCO-17 order.
 const COCO_SIGMAS: [f64; 17] = [
@@ -293,7 +296,47 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
     let records: Vec<TrackRecord> =
         tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
     let colour_splits = records.len() - tracks_before;
-    Tracking { tracks: stitch(records, config, window, fps), duplicates, colour_splits }
+    let (records, doubles) = without_duplicate_fragments(records, config);
+    Tracking { tracks: stitch(records, config, window, fps), duplicates: duplicates + doubles, colour_splits }
+}
+
+/// A track of at most this many poses can be a second detection of someone another track holds.
+const MAX_DUPLICATE_POSES: usize = 2;
+/// A fragment's pose and another track's pose of the same frame whose confident keypoints' boxes
+/// overlap by this much are one person.
+const DUPLICATE_IOU: f64 = 0.5;
+
+/// The records without the fragments (at most [`MAX_DUPLICATE_POSES`] poses) that lie, in every
+/// frame they have, on a pose of a longer track ([`DUPLICATE_IOU`]), and how many poses those had.
+/// They are one person detected twice — MoveNet's pose and a pose from a crop of the same person
+/// — that the online pass's keypoint test (`duplicate_similarity`) let through because one of the
+/// two was cut short (on the street clip a woman's pose 40 px tall beside her 50-px one). Left in,
+/// the stitch joins such a fragment across seconds and the fit fills a double of its person in
+/// between.
+fn without_duplicate_fragments(
+    records: Vec<TrackRecord>,
+    config: &AssociateConfig,
+) -> (Vec<TrackRecord>, usize) {
+    let boxes = |r: &TrackRecord| -> Vec<Option<Bbox>> {
+        r.keypoints.iter().map(|k| extent(k, config.joint_confidence).map(|b| b.map(f64::from))).collect()
+    };
+    // Per frame, the boxes of the longer tracks' poses.
+    let mut held: HashMap<usize, Vec<Bbox>> = HashMap::new();
+    for r in records.iter().filter(|r| r.detections.len() > MAX_DUPLICATE_POSES) {
+        for (&(frame, _), b) in r.detections.iter().zip(boxes(r)) {
+            held.entry(frame).or_default().extend(b);
+        }
+    }
+    let doubled = |r: &TrackRecord| {
+        r.detections.len() <= MAX_DUPLICATE_POSES
+            && r.detections.iter().zip(boxes(r)).all(|(&(frame, _), b)| {
+                b.is_some_and(|b| {
+                    held.get(&frame).is_some_and(|o| o.iter().any(|o| iou(&b, o) >= DUPLICATE_IOU))
+                })
+            })
+    };
+    let (doubles, kept): (Vec<TrackRecord>, Vec<TrackRecord>) = records.into_iter().partition(doubled);
+    (kept, doubles.iter().map(|r| r.detections.len()).sum())
 }
 
 /// The track in pieces at the detections where its colours change for good
@@ -625,5 +668,44 @@ mod tests {
         };
         assert_eq!(track(&fragment(red), &c, FPS).tracks.len(), 1);
         assert_eq!(track(&fragment(blue), &c, FPS).tracks.len(), 2);
+    }
+
+    #[test]
+    fn a_second_detection_cut_short_is_dropped_as_a_duplicate_and_a_neighbour_is_not() {
+        use super::super::walk_through::tests::walker;
+        let c = AssociateConfig::default();
+        // A walker; in frames 10 and 11 a second pose of him with the head 15 px low (a crop's
+        // pose beside the pose model's), or someone 60 px to his side.
+        let frames = |dx: f32, cut: f32| -> Vec<Vec<Candidate>> {
+            (0..30)
+                .map(|t| {
+                    let x = 100.0 + 2.0 * t as f32;
+                    let pose = |index, keypoints| Candidate {
+                        index,
+                        keypoints,
+                        source_track: None,
+                        appearance: None,
+                    };
+                    let mut poses = vec![pose(0, walker(x, 300.0, 70.0, 0.0))];
+                    if (10..12).contains(&t) {
+                        poses.push(pose(1, walker(x + dx, 300.0, 70.0, cut)));
+                    }
+                    poses
+                })
+                .collect()
+        };
+        let doubled = frames(0.0, 15.0);
+        // The keypoint test of the online pass lets it through: the head is too far off.
+        let area = extent_area(&doubled[10][0].keypoints, c.joint_confidence);
+        assert!(
+            similarity(&doubled[10][0].keypoints, &doubled[10][1].keypoints, area, 1.0, &c)
+                < c.duplicate_similarity
+        );
+        let tracking = track(&doubled, &c, FPS);
+        assert_eq!(tracking.tracks.len(), 1);
+        assert_eq!(tracking.tracks[0].detections.len(), 30);
+        assert_eq!(tracking.duplicates, 2);
+        let beside = track(&frames(60.0, 15.0), &c, FPS);
+        assert_eq!((beside.tracks.len(), beside.duplicates), (2, 0));
     }
 }
