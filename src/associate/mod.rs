@@ -34,6 +34,7 @@ mod assign;
 pub mod bodies;
 mod config;
 mod error;
+mod in_gap;
 mod masks;
 pub mod poses;
 mod refine;

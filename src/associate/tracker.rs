@@ -13,8 +13,9 @@
 //!
 //! Then tracks are split where their colours change for good (the online pass went on with
 //! someone else after a crossing), fragments of a pose or two that lie on a longer track's poses
-//! are dropped as second detections of that person (`without_duplicate_fragments`), and tracks
-//! are stitched where an end and a later start agree (`stitch`).
+//! are dropped as second detections of that person (`without_duplicate_fragments`), tracks are
+//! stitched where an end and a later start agree (`stitch`), and a short track seen only in
+//! another's gap, where that one would have been, is moved into it (`in_gap`).
 //!
 //! The similarity is COCO's object keypoint similarity made confidence-aware:
 //!
@@ -297,7 +298,8 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
         tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
     let colour_splits = records.len() - tracks_before;
     let (records, doubles) = without_duplicate_fragments(records, config);
-    Tracking { tracks: stitch(records, config, window, fps), duplicates: duplicates + doubles, colour_splits }
+    let tracks = super::in_gap::fill_gaps(stitch(records, config, window, fps), config, window);
+    Tracking { tracks, duplicates: duplicates + doubles, colour_splits }
 }
 
 /// A track of at most this many poses can be a second detection of someone another track holds.
