@@ -30,7 +30,7 @@ pub(super) fn fill_gaps(
             })
             .max_by_key(|&(a, _, _)| (tracks[a].detections.len(), std::cmp::Reverse(a)));
         if let Some((a, gap, mirror)) = host {
-            let guest = std::mem::replace(&mut tracks[b], empty());
+            let guest = std::mem::take(&mut tracks[b]);
             gone[b] = true;
             insert(&mut tracks[a], guest, gap, mirror);
         }
@@ -114,18 +114,7 @@ fn insert(host: &mut TrackRecord, guest: TrackRecord, at: usize, mirror: bool) {
             host.source_tracks.push(id);
         }
     }
-    debug_assert!(host.detections.windows(2).all(|d| d[0].0 < d[1].0), "{n} detections inserted in order");
-}
-
-fn empty() -> TrackRecord {
-    TrackRecord {
-        detections: Vec::new(),
-        keypoints: Vec::new(),
-        mirrored: Vec::new(),
-        appearances: Vec::new(),
-        source_tracks: Vec::new(),
-        gaps_bridged: 0,
-    }
+    debug_assert!(host.detections.windows(2).all(|d| d[0].0 < d[1].0), "{n} detections out of order");
 }
 
 #[cfg(test)]

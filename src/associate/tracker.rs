@@ -60,7 +60,7 @@ const SWAP_MARGIN: f64 = 0.05;
 const TEMPLATE_AGE: usize = 15;
 
 /// What the tracker found for one track.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub(crate) struct TrackRecord {
     /// (frame, index of the pose in that frame's `poses`), in frame order.
     pub detections: Vec<(usize, usize)>,
@@ -98,14 +98,7 @@ struct Track {
 impl Track {
     fn start(frame: usize, candidate: &Candidate, config: &AssociateConfig) -> Self {
         let mut track = Self {
-            record: TrackRecord {
-                detections: Vec::new(),
-                keypoints: Vec::new(),
-                mirrored: Vec::new(),
-                appearances: Vec::new(),
-                source_tracks: Vec::new(),
-                gaps_bridged: 0,
-            },
+            record: TrackRecord::default(),
             template: [[0.0; 3]; 17],
             seen: [frame; 17],
             last_frame: frame,
