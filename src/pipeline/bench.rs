@@ -276,16 +276,14 @@ pub fn run_association(
             names.push(name);
         }
     }
-    let path = staging.path("association.json");
-    let text = serde_json::to_string_pretty(&rows).expect("metrics serialise: numbers and strings only");
-    crate::atomic::write(&path, text.as_bytes()).map_err(|e| write(&path, e))?;
+    write_rows(&staging.path("association.json"), &rows)?;
     names.push("association.json".into());
     staging.publish(&names).map_err(|(path, source)| write(&path, source))?;
     Ok(rows)
 }
 
 /// Writes every row's metrics to `path`.
-fn write_rows(path: &Path, rows: &[BenchRow]) -> Result<PathBuf, PipelineError> {
+fn write_rows<Row: Serialize>(path: &Path, rows: &[Row]) -> Result<PathBuf, PipelineError> {
     let text = serde_json::to_string_pretty(rows).expect("metrics serialise: numbers and strings only");
     crate::atomic::write(path, text.as_bytes())
         .map_err(|source| PipelineError::Write { path: path.to_owned(), source })?;
