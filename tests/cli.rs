@@ -834,6 +834,32 @@ fn fit_takes_its_shape_start_from_the_command_line() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values: auto, use, ignore"));
 }
 
+#[test]
+fn the_scene_clouds_floor_is_refused_without_depth() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let made = mocap(&["synth", "-q", "--out", scene.to_str().unwrap(), "--frames", "4", "--no-depth"]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let out = dir.path().join("fit");
+    let obs = scene.join("obs");
+    let args = ["fit", obs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iterations", "2"];
+    let run = mocap(&[&args[..], &["--floor-from", "scene"]].concat());
+    assert_eq!(run.status.code(), Some(1), "{}", stderr(&run));
+    let message = stderr(&run);
+    assert_eq!(message.lines().count(), 1, "{message}");
+    assert!(message.contains("the floor from the scene cloud needs depth"), "{message}");
+    assert!(!out.join("result.json").exists());
+    let run = mocap(&[&args[..], &["--floor-from", "people"]].concat());
+    assert!(run.status.success(), "{}", stderr(&run));
+    // `mocap VIDEO` with the default models (no depth model) refuses it before perception.
+    let video = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/video/street-crossing.mp4");
+    let out = dir.path().join("capture");
+    let run = mocap(&[video.to_str().unwrap(), "--out", out.to_str().unwrap(), "--floor-from", "scene"]);
+    assert_eq!(run.status.code(), Some(1), "{}", stderr(&run));
+    assert!(stderr(&run).contains("--floor-from scene needs a depth model"), "{}", stderr(&run));
+    assert!(!out.exists());
+}
+
 /// An 8-frame synthetic scene at 320×180 in `dir` (obs/ and gt.json).
 fn small_scene(dir: &Path) {
     let run = mocap(&["synth", "-q", "--out", dir.to_str().unwrap(), "--frames", "8", "--size", "320x180"]);

@@ -153,14 +153,18 @@ pub struct RunArgs {
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub camera: CameraArgs,
-    /// The camera's height above the floor in metres, when you know it (without a depth model
-    /// it sets the scene's scale instead of the adults' average stature).
+    /// The camera's height above the floor in metres, when you know it: it sets the scene's
+    /// scale instead of the adults' average stature (where the floor comes from the people).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
     /// The 2D keypoint term under a robust (Geman-McClure) loss: for footage whose pose model
     /// often swaps limbs or puts keypoints on the wrong person (see README "Robust 2D term").
     #[arg(long)]
     pub robust_2d: bool,
+    /// With a depth model: the floor under the feet from the people's planted feet (people, the
+    /// default) or from the depth's scene cloud (scene, the paper's; README "The floor with depth").
+    #[arg(long, value_enum, default_value = "people")]
+    pub floor_from: FloorFromArg,
     #[command(flatten)]
     pub device: FitDeviceArg,
 }
@@ -264,6 +268,21 @@ impl From<RegressorBetasArg> for mocap::fit::RegressorBetas {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FloorFromArg {
+    People,
+    Scene,
+}
+
+impl From<FloorFromArg> for mocap::fit::FloorFrom {
+    fn from(arg: FloorFromArg) -> Self {
+        match arg {
+            FloorFromArg::People => Self::People,
+            FloorFromArg::Scene => Self::Scene,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum DeviceArg {
     Cpu,
@@ -333,14 +352,19 @@ pub struct FitArgs {
     /// the shape space the cache records for its regressor (auto). Association follows the choice.
     #[arg(long, value_enum, default_value = "auto")]
     pub regressor_betas: RegressorBetasArg,
-    /// Without depth: the camera's height above the floor in metres, when you know it (it then
-    /// sets the scene's scale instead of the adults' average stature).
+    /// The camera's height above the floor in metres, when you know it: where the floor comes
+    /// from the people (without depth, or with --floor-from people) it sets the scene's scale
+    /// instead of the adults' average stature.
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
     /// The 2D keypoint term under a robust (Geman-McClure) loss: for keypoints with many swaps
     /// and wild ones (see README "Robust 2D term").
     #[arg(long)]
     pub robust_2d: bool,
+    /// With a depth model: the floor under the feet from the people's planted feet (people, the
+    /// default) or from the depth's scene cloud (scene, the paper's; README "The floor with depth").
+    #[arg(long, value_enum, default_value = "people")]
+    pub floor_from: FloorFromArg,
     #[command(flatten)]
     pub body: BodyModelArg,
     #[command(flatten)]
@@ -501,8 +525,9 @@ pub struct BenchFitArgs {
     #[arg(long, default_value_t = 250)]
     pub iterations: usize,
     /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
-    /// user without a depth model has it), robust-2d (the full method with --robust-2d), or
-    /// no-TERM[+TERM] for the full method without those terms.
+    /// user without a depth model has it), robust-2d (the full method with --robust-2d),
+    /// scene-floor (the full method with --floor-from scene), or no-TERM[+TERM] for the full
+    /// method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -143,7 +143,8 @@ impl Config {
             || run.camera.focal.is_some()
             || run.camera.intrinsics.is_some()
             || run.camera_height.is_some()
-            || run.robust_2d;
+            || run.robust_2d
+            || run.floor_from != FloorFromArg::People;
         if cli.command.is_some() && run_flags_given {
             bail!(UsageError(
                 "options given before the subcommand belong to `mocap VIDEO`; put them after the subcommand"
@@ -178,6 +179,7 @@ impl Config {
                     let mut fit = mocap::fit::FitConfig::default();
                     fit.optimize.camera_height_m = check_camera_height(cli.run.camera_height)?;
                     fit.optimize.joints_robust_scale = robust_scale(cli.run.robust_2d);
+                    fit.optimize.floor_from = cli.run.floor_from.into();
                     fit.device = cli.run.device.fit_device.into();
                     Job::Capture {
                         video,
@@ -242,6 +244,7 @@ impl Config {
                 config.regressor_betas = args.regressor_betas.into();
                 config.optimize.camera_height_m = check_camera_height(args.camera_height)?;
                 config.optimize.joints_robust_scale = robust_scale(args.robust_2d);
+                config.optimize.floor_from = args.floor_from.into();
                 for term in &args.disable {
                     match config.optimize.weights.get_mut(term) {
                         Some(w) => *w = 0.0,

@@ -1,4 +1,5 @@
-//! The floor from the people, for caches without depth (DESIGN §3.3).
+//! The floor from the people (DESIGN §3.3): for caches without depth, and with depth unless the
+//! scene cloud's is asked for (`optimize::FloorFrom`).
 //!
 //! A static camera watching people walk sees the floor through their planted feet. Each person's
 //! size is one number the 2D evidence leaves free — scaling a body by k about the camera centre

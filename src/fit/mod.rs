@@ -44,6 +44,8 @@ pub enum FitError {
         bodies: usize,
         people: usize,
     },
+    #[error("the floor from the scene cloud needs depth, and the cache has none (use the people's floor)")]
+    SceneFloorWithoutDepth,
     #[error(transparent)]
     Body(#[from] BodyError),
     #[error(transparent)]
@@ -91,6 +93,7 @@ pub enum Method {
 /// Whether the regressor's β can be used with this body model: decided by the cache's facts
 /// ([`crate::observe::Meta::regressor_betas_usable`]), the same decision association takes.
 pub use crate::observe::RegressorBetas;
+pub use optimize::FloorFrom;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
@@ -222,6 +225,9 @@ pub fn fit_with_progress(
                 Some(scale) => format!("Geman-McClure, sigma {scale} of the person's size in the image"),
             };
             result.provenance.insert("joints_loss".into(), serde_json::json!(joints_loss));
+            if obs.depth.is_none() && config.optimize.floor_from == optimize::FloorFrom::Scene {
+                return Err(FitError::SceneFloorWithoutDepth);
+            }
             if obs.depth.is_none() {
                 let silhouette =
                     if obs.masks.is_some() { "the silhouette on the masks' grid" } else { "no silhouette" };
@@ -263,28 +269,38 @@ pub fn fit_with_progress(
             }
             // Without depth the ranges were never fitted: report the people's span, as the baseline.
             ranges = obs.depth.is_some().then_some(solution.z_range);
-            let floor = solution.scene.as_ref().and_then(|s| s.floor_plane()).or(solution.people_floor);
-            if let Some(plane) = floor {
+            // The people's floor where the fit used it, else the scene cloud's.
+            if let (Some(_), Some(cloud)) =
+                (solution.people_floor, solution.scene.as_ref().and_then(|s| s.floor_plane()))
+            {
+                log::info!("the scene cloud's own floor: {}", floor::CameraPose::from_floor(&cloud));
+            }
+            let floor = match solution.people_floor {
+                Some(plane) => Some((plane, "the people's planted feet")),
+                None => solution
+                    .scene
+                    .as_ref()
+                    .and_then(|s| s.floor_plane())
+                    .map(|plane| (plane, "the scene cloud (RANSAC)")),
+            };
+            if let Some((plane, source)) = floor {
                 result.floor =
                     Some(crate::export::Floor { normal: plane.normal.to_array(), offset: plane.offset });
                 let pose = floor::CameraPose::from_floor(&plane);
                 result.provenance.insert("camera".into(), serde_json::json!(pose));
-                let source = if solution.scene.is_some() {
-                    "the scene cloud (RANSAC)"
-                } else {
-                    "the people's planted feet"
-                };
                 result.provenance.insert("floor_from".into(), serde_json::json!(source));
-                if solution.scene.is_none() {
-                    let gauge = match config.optimize.camera_height_m {
-                        Some(h) => format!("the camera height given, {h:.2} m"),
-                        None => format!(
-                            "the stature prior: the adults in view are {:.2} m tall on average",
-                            floor::ADULT_STATURE_M
-                        ),
-                    };
-                    result.provenance.insert("scale_from".into(), serde_json::json!(gauge));
-                }
+            }
+            let stature_on = config.optimize.weights.get("stature").unwrap_or(0.0) > 0.0;
+            let gauge = match (config.optimize.camera_height_m, solution.people_floor.is_some()) {
+                (Some(h), true) => Some(format!("the camera height given, {h:.2} m")),
+                (None, _) if stature_on => Some(format!(
+                    "the stature prior: the adults in view are {:.2} m tall on average",
+                    floor::ADULT_STATURE_M
+                )),
+                _ => None,
+            };
+            if let Some(gauge) = gauge {
+                result.provenance.insert("scale_from".into(), serde_json::json!(gauge));
             }
             if let (Some(given), Some(implied)) =
                 (config.optimize.camera_height_m, solution.stature_camera_height_m)

@@ -36,16 +36,21 @@ pub struct Variant {
     pub without_depth: bool,
     /// E_joints under the robust loss instead of the reference's plain square.
     pub robust_2d: bool,
+    /// The feet against the depth's scene cloud (the paper's) instead of the people's floor.
+    pub scene_floor: bool,
 }
 
 /// The variant that fits the cache without its depth.
 pub const NO_DEPTH_MODEL: &str = "no-depth-model";
 /// The full method with E_joints under the robust loss (`--robust-2d`).
 pub const ROBUST_2D: &str = "robust-2d";
+/// The full method with the feet against the scene cloud (`--floor-from scene`).
+pub const SCENE_FLOOR: &str = "scene-floor";
 
 impl Variant {
     /// `baseline`, `full`, `no-depth-model` (the cache without depth), `robust-2d` (E_joints
-    /// under the robust loss), or `no-TERM[+TERM]` (the full method without those terms).
+    /// under the robust loss), `scene-floor` (the feet against the scene cloud), or
+    /// `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
             name: name.to_owned(),
@@ -53,14 +58,15 @@ impl Variant {
             disabled,
             without_depth: name == NO_DEPTH_MODEL,
             robust_2d: name == ROBUST_2D,
+            scene_floor: name == SCENE_FLOOR,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL | ROBUST_2D => Ok(variant(false, Vec::new())),
+            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -87,6 +93,9 @@ impl Variant {
         };
         config.optimize.iterations = bench.iterations;
         config.optimize.start_scale = bench.start_scale;
+        if self.scene_floor {
+            config.optimize.floor_from = crate::fit::FloorFrom::Scene;
+        }
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
         }
@@ -331,6 +340,12 @@ mod tests {
             Some(crate::fit::energy::joints::ROBUST_SCALE)
         );
         assert_eq!(Variant::parse("full").unwrap().config(&bench).optimize.joints_robust_scale, None);
+        let scene = Variant::parse(SCENE_FLOOR).unwrap();
+        assert_eq!(scene.config(&bench).optimize.floor_from, crate::fit::FloorFrom::Scene);
+        assert_eq!(
+            Variant::parse("full").unwrap().config(&bench).optimize.floor_from,
+            crate::fit::FloorFrom::People
+        );
         assert!(Variant::parse("fast").is_err());
     }
 }

@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use mocap::body::BodyModel;
-use mocap::fit::{FitConfig, Method};
-use mocap::perceive::{Manifest, PerceiveConfig, RuntimeOptions};
+use mocap::fit::{FitConfig, FloorFrom, Method};
+use mocap::perceive::{Kind, Manifest, PerceiveConfig, RuntimeOptions};
 use mocap::pipeline::{CaptureConfig, display_paths};
 use mocap::video::{self, IntrinsicsSpec};
 
@@ -67,6 +67,14 @@ pub fn capture(
     verbosity: Verbosity,
 ) -> Result<()> {
     let manifest = Manifest::load(manifest)?;
+    // Refused before perception runs rather than after it.
+    let has_depth = manifest.models.iter().any(|m| m.kind == Kind::Depth);
+    if fit.optimize.floor_from == FloorFrom::Scene && !has_depth {
+        bail!(
+            "--floor-from scene needs a depth model, and {} has none (the floor then comes from the people)",
+            manifest.path.display()
+        );
+    }
     config.intrinsics = given_intrinsics(video, camera)?;
     config.body_model = Some(body_model.to_owned());
     let bar = fit_progress_bar(&fit, verbosity);

@@ -1,10 +1,10 @@
 //! E_floor = λ Σ_{t,n} ( [planted ∧ |h| < ζ] ρ(h) + κ [¬contact ∧ h < 0] ρ(h) ), h = n·v* + d: the lowest
 //! vertex v* of a body along gravity, against the floor plane found from the people's feet
-//! (`fit::floor`, caches without depth). A planted foot within ζ is pulled onto the plane from
-//! either side alike (contact); any other body below the floor pays κ times more (penetration). ρ is
-//! E_contact's Charbonnier penalty (smooth L1, ε = 1 cm), so both share their form with energy
-//! II against the scene cloud; with depth, E_contact does this job against the cloud instead.
-//! Metres.
+//! (`fit::floor`: without depth, and with depth unless `--floor-from scene`). A planted foot within
+//! ζ is pulled onto the plane from either side alike (contact); any other body below the floor pays
+//! κ times more (penetration). ρ is E_contact's Charbonnier penalty (smooth L1, ε = 1 cm), so both
+//! share their form with energy II against the scene cloud, which E_contact reads instead with
+//! `--floor-from scene`. Metres.
 
 use glam::DVec3;
 
@@ -42,8 +42,8 @@ pub fn energy(foot: DVec3, floor: &Plane, contact: bool, weight: f64, d_foot: &m
     factor * weight * (root - EPSILON_M)
 }
 
-/// The term in the fit's registry: without a scene, the body's footing against the floor found
-/// from the people.
+/// The term in the fit's registry: the body's footing against the floor found from the people
+/// (when the feet do not stand on the scene cloud).
 pub struct Floor;
 
 impl Term for Floor {
@@ -61,7 +61,7 @@ impl Term for Floor {
     }
     fn deviations(&self) -> &'static [&'static str] {
         &[
-            "without depth, E_floor pulls planted feet onto a floor found from the people's feet (the paper needs a depth model for its scene)",
+            "E_floor pulls planted feet onto a floor found from the people's feet, with depth too, instead of E_contact against the depth's scene cloud, whose floor bends with the depth network's errors (--floor-from scene: the paper's)",
         ]
     }
 }

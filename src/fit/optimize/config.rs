@@ -3,6 +3,20 @@
 use super::super::energy::Weights;
 use crate::filter::OneEuroParams;
 
+/// Where the floor under the feet comes from when the cache has depth (without depth it is always
+/// the people's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FloorFrom {
+    /// The plane under everyone's planted feet (`fit::floor`), as without depth: the depth
+    /// network's errors cannot bend it. Where the people give no floor (nobody walks) the feet
+    /// meet nothing; the scene cloud is then only an output.
+    #[default]
+    People,
+    /// The paper's: contact and slip against the scene cloud the depth gives, gravity from its
+    /// RANSAC plane.
+    Scene,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct OptimizeConfig {
     pub iterations: usize,
@@ -44,11 +58,13 @@ pub struct OptimizeConfig {
     pub contact_zeta_m: f64,
     /// Scene points averaged for the contact target (the reference: 32).
     pub contact_neighbours: usize,
-    /// Without depth: a planted foot is in contact with the floor found from the people when
-    /// within this of it, metres (wider than ζ: that floor is estimated, not observed).
+    /// With depth: the floor from the people (the default) or the paper's scene cloud.
+    pub floor_from: FloorFrom,
+    /// A planted foot is in contact with the floor found from the people when within this of it,
+    /// metres (wider than ζ: that floor is estimated, not observed).
     pub floor_zeta_m: f64,
-    /// Without depth: the camera's height above the floor when the user knows it, metres; it
-    /// replaces the stature prior as the scene's gauge.
+    /// The camera's height above the floor when the user knows it, metres; where the floor comes
+    /// from the people it replaces the stature prior as the scene's gauge.
     pub camera_height_m: Option<f64>,
     /// Softness of the silhouette's edges, pixels² (see `energy::silhouette`).
     pub silhouette_sigma_px2: f64,
@@ -97,6 +113,7 @@ impl Default for OptimizeConfig {
             temporal_filter: OneEuroParams { min_cutoff_hz: 0.001, beta: 0.5, d_cutoff_hz: 1.0 },
             contact_zeta_m: 0.2,
             contact_neighbours: 32,
+            floor_from: FloorFrom::People,
             floor_zeta_m: 0.5,
             camera_height_m: None,
             silhouette_sigma_px2: 1.0,

@@ -38,7 +38,7 @@ mod problem;
 mod rmsprop;
 mod subset;
 
-pub use config::OptimizeConfig;
+pub use config::{FloorFrom, OptimizeConfig};
 pub use evaluate::{PartTimes, evaluate};
 pub use layout::{Layout, chain_scale, scale};
 pub use people::PersonData;
@@ -66,8 +66,8 @@ pub struct Solution {
     pub history: Vec<Vec<f64>>,
     /// The scene at the end, when the cache has depth.
     pub scene: Option<SceneCloud>,
-    /// Without depth: the floor found from the people's feet at the end, and the camera height
-    /// the stature prior implied at the start (to compare with a height the user gave).
+    /// The floor found from the people's feet at the end (none where the scene cloud's is used),
+    /// and the camera height the stature prior implied (to compare with a height the user gave).
     pub people_floor: Option<Plane>,
     pub stature_camera_height_m: Option<f64>,
     pub times: PartTimes,
@@ -105,11 +105,16 @@ pub fn optimize(
     let mut x = problem.start(start);
     let mut times = PartTimes::default();
     let weight = |name: &str| config.weights.get(name).unwrap_or(0.0);
-    // Without depth the floor comes from the people (`fit::floor`): found with everyone's size
-    // at the start, then refitted as the bodies move.
-    let floor_wanted = obs.depth.is_none() && (weight("floor") > 0.0 || weight("stature") > 0.0);
-    // With depth the scene's metric scale is anchored by gauge moves (`gauge`): at the start,
-    // before each rebuild of the scene and at the end.
+    // The floor comes from the people (`fit::floor`): found with everyone's size at the start,
+    // then refitted as the bodies move. With depth too, unless the paper's scene cloud is asked
+    // for: the cloud's floor bends with the depth network's errors (issue #14's hard scenes: 1 m
+    // too high and 10° off on one), the people's feet do not. Where they give no floor (nobody
+    // walks) the feet meet nothing: measured, contact and slip against the cloud did worse than
+    // no contact there (README "The floor with depth").
+    let floor_wanted = (obs.depth.is_none() || config.floor_from == FloorFrom::People)
+        && (weight("floor") > 0.0 || weight("stature") > 0.0);
+    // With depth and no known camera height the scene's metric scale is anchored by gauge moves
+    // (`gauge`): at the start, before each rebuild of the scene and at the end.
     let anchored = obs.depth.is_some() && config.camera_height_m.is_none() && weight("stature") > 0.0;
     let gauge = config.camera_height_m.map_or(Gauge::Stature, Gauge::CameraHeight);
     let mut people_floor: Option<Plane> = None;
@@ -133,6 +138,10 @@ pub fn optimize(
                 }
                 people_floor = Some(sizing.floor);
             }
+            None if obs.depth.is_some() => log::info!(
+                "too few planted feet to find a floor from the people (nobody walks, or the feet do not lie on one plane): \
+                 the fit runs without contact (the scene cloud is still built, as an output)"
+            ),
             None => log::warn!(
                 "too few planted feet to find a floor (nobody walks, or the feet do not lie on one plane): \
                  the fit runs without a floor, everyone at the body model's mean size"
@@ -142,6 +151,7 @@ pub fn optimize(
     }
     if anchored {
         let k = gauge::anchor(&problem, &mut x);
+        scale_floor(&mut people_floor, k);
         log::debug!("the scene's scale at the start: ×{k:.4} to the adults' mean stature");
     }
     let mut rmsprop =
@@ -150,18 +160,21 @@ pub fn optimize(
     let mut fragments: Vec<Option<Vec<Fragment>>> = Vec::new();
     let mut scene: Option<SceneCloud> = None;
     let mut targets: Option<Vec<Vec<f32>>> = None;
-    // The scene cloud is built when a term of energy II reads it.
+    // The scene cloud is built when a term of energy II reads it and the feet stand on it (not
+    // on the people's floor).
     let wants = |stage: super::energy::Stage| {
         super::energy::TERMS.iter().any(|t| t.stage() == stage && weight(t.name()) > 0.0)
     };
     let (energy_two, temporal) =
         (wants(super::energy::Stage::EnergyTwo), wants(super::energy::Stage::Temporal));
+    let scene_in_loop = energy_two && config.floor_from == FloorFrom::Scene && obs.depth.is_some();
     let started = std::time::Instant::now();
     for iteration in 0..config.iterations {
         let due =
             |from: usize, every: usize| iteration >= from && (iteration - from).is_multiple_of(every.max(1));
         if anchored && iteration > 0 && due(config.scene_from, config.scene_every) {
             let k = gauge::anchor(&problem, &mut x);
+            scale_floor(&mut people_floor, k);
             log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' mean stature");
         }
         if people_floor.is_some()
@@ -172,7 +185,7 @@ pub fn optimize(
             people_floor = refit_floor(&problem, &x, people_floor, config.camera_height_m);
             times.scene += clock.elapsed().as_secs_f64();
         }
-        if energy_two && due(config.scene_from, config.scene_every) {
+        if scene_in_loop && due(config.scene_from, config.scene_every) {
             let clock = std::time::Instant::now();
             scene = problem.scene(&x);
             times.scene += clock.elapsed().as_secs_f64();
@@ -197,6 +210,7 @@ pub fn optimize(
     if anchored {
         // A last move: the picture terms cannot tell, and the adults then average the prior.
         let k = gauge::anchor(&problem, &mut x);
+        scale_floor(&mut people_floor, k);
         log::debug!("the scene's scale at the end: ×{k:.4}");
     }
     let state =
@@ -235,6 +249,13 @@ pub fn optimize(
         times,
         seconds,
     })
+}
+
+/// The floor after a gauge move of `k` (everyone k times larger and farther): k times farther.
+fn scale_floor(floor: &mut Option<Plane>, k: f64) {
+    if let Some(plane) = floor {
+        plane.offset *= k;
+    }
 }
 
 /// The floor refitted to the planted feet of the bodies as they are now; the old one when the
