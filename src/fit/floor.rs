@@ -52,6 +52,12 @@ pub const MAX_FLATNESS: f64 = 0.1;
 pub const MAX_LINE_FLATNESS: f64 = 0.02;
 /// The floor's normal is at most this far from the camera's up, degrees.
 pub const MAX_TILT_DEG: f64 = 70.0;
+/// With depth, a clip shorter than this, seconds, takes the scene cloud's floor instead of the
+/// people's: a second of walking gives each person a step or two, too few to hold the floor
+/// (family seed 2 at 30 frames: the camera 1.09 m above it against the true 1.60, MRPE 269 mm
+/// against the cloud's 116; at 60 frames 1.50 m; a 20-frame scene sized its 6-year-old 15 %
+/// small). Without depth there is nothing else to stand on.
+pub const MIN_CLIP_S_WITH_DEPTH: f64 = 1.5;
 /// Fewer planted feet than this: no floor.
 pub const MIN_FEET: usize = 12;
 /// The people's centred feet must spread at least this much across the floor (the second

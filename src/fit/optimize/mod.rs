@@ -111,7 +111,20 @@ pub fn optimize(
     // too high and 10° off on one), the people's feet do not. Where they give no floor (nobody
     // walks) the feet meet nothing: measured, contact and slip against the cloud did worse than
     // no contact there (README "The floor with depth").
-    let floor_wanted = (obs.depth.is_none() || config.floor_from == FloorFrom::People)
+    let floor_from = match config.floor_from {
+        FloorFrom::People
+            if obs.depth.is_some()
+                && (obs.meta.num_frames as f64) < super::floor::MIN_CLIP_S_WITH_DEPTH * obs.meta.fps =>
+        {
+            log::info!(
+                "a clip under {} s: the feet stand on the scene cloud, not on a floor from the people's few steps",
+                super::floor::MIN_CLIP_S_WITH_DEPTH
+            );
+            FloorFrom::Scene
+        }
+        chosen => chosen,
+    };
+    let floor_wanted = (obs.depth.is_none() || floor_from == FloorFrom::People)
         && (weight("floor") > 0.0 || weight("stature") > 0.0);
     // With depth and no known camera height the scene's metric scale is anchored by gauge moves
     // (`gauge`): at the start, before each rebuild of the scene and at the end.
@@ -167,7 +180,7 @@ pub fn optimize(
     };
     let (energy_two, temporal) =
         (wants(super::energy::Stage::EnergyTwo), wants(super::energy::Stage::Temporal));
-    let scene_in_loop = energy_two && config.floor_from == FloorFrom::Scene && obs.depth.is_some();
+    let scene_in_loop = energy_two && floor_from == FloorFrom::Scene && obs.depth.is_some();
     let started = std::time::Instant::now();
     for iteration in 0..config.iterations {
         let due =
