@@ -162,6 +162,9 @@ fn the_gradient_does_not_depend_on_the_chunking_or_the_threads() {
         // it: the gauge is left out here so that contact takes part.
         config.optimize.scene_from = 1;
         *config.optimize.weights.get_mut("stature").expect("a term") = 0.0;
+        // The feet on the scene cloud, so that E_contact takes part (a 12-frame clip takes it
+        // anyway: too short for the people's floor).
+        config.optimize.floor_from = FloorFrom::Scene;
         config.optimize.temporal_from = 2;
         config.optimize.temporal_every = 3;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
