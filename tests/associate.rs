@@ -297,8 +297,9 @@ fn false_detections_do_not_become_people() {
             scene.push_pose(t, pose2d(stick_pose(x, 350.0, 200.0, 0.0, 8.0, &mut rng), None), None);
         }
     }
-    // A pose too small to count and one with a single confident keypoint.
-    let mut tiny = stick_pose(600.0, 300.0, 60.0, 0.0, 0.0, &mut rng);
+    // A pose too small to count (under 4 % of the short side) and one with a single confident
+    // keypoint.
+    let mut tiny = stick_pose(600.0, 300.0, 20.0, 0.0, 0.0, &mut rng);
     tiny.iter_mut().for_each(|k| k[2] = 0.9);
     scene.push_pose(3, pose2d(tiny, None), None);
     let mut blind = stick_pose(600.0, 500.0, 300.0, 0.0, 0.0, &mut rng);

@@ -13,7 +13,7 @@ use mocap::associate::{AssociateConfig, associate};
 use mocap::body::BodyModel;
 use mocap::eval::association::{AssociationMetrics, evaluate_tracks};
 use mocap::observe::read_cache;
-use mocap::synth::{SynthConfig, Truth, synthesize};
+use mocap::synth::{HARD_OUTLIERS, SynthConfig, Truth, View, synthesize};
 
 fn model() -> &'static BodyModel {
     static MODEL: OnceLock<BodyModel> = OnceLock::new();
@@ -23,9 +23,28 @@ fn model() -> &'static BodyModel {
 }
 
 fn run(scene: &str, seed: u64, frames: usize) -> AssociationMetrics {
+    run_config(&SynthConfig { scene: scene.into(), frames, seed, noise: 1.0, ..SynthConfig::default() })
+}
+
+/// A `captured` scene built as `mocap synth --hard` builds it.
+fn hard(seed: u64) -> SynthConfig {
+    let (width, height) = View::drawn_size(seed);
+    SynthConfig {
+        scene: "captured".into(),
+        frames: 90,
+        seed,
+        width,
+        height,
+        hard: true,
+        outliers: HARD_OUTLIERS,
+        ..SynthConfig::default()
+    }
+}
+
+fn run_config(config: &SynthConfig) -> AssociationMetrics {
+    let (scene, seed, frames) = (&config.scene, config.seed, config.frames);
     let dir = tempfile::tempdir().unwrap();
-    let config = SynthConfig { scene: scene.into(), frames, seed, noise: 1.0, ..SynthConfig::default() };
-    synthesize(dir.path(), &config, model()).unwrap();
+    synthesize(dir.path(), config, model()).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
     let tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
@@ -93,4 +112,62 @@ fn the_metrics_see_two_tracks_exchanging_their_people() {
     let after = evaluate_tracks(&obs, &truth, &tracks);
     assert_eq!((after.identity_switches, after.fragments), (2, 2), "{after:?}");
     assert_eq!(after.uncovered, before.uncovered, "the same poses are tracked");
+}
+
+#[test]
+fn small_people_on_the_hard_scenes_are_kept() {
+    // Hard `captured` seeds 5, 6 and 9 (960x540): a toddler of 70–75 px, under the reference's
+    // 15 % of the short side (81 px), was dropped whole; each scene lost a person.
+    let mut failures = Vec::new();
+    for seed in [5, 6, 9] {
+        let f = run_config(&hard(seed));
+        if f.tracks != f.true_people || f.covered() < 0.8 || f.identity_switches > 0 {
+            failures.push(format!("seed {seed}: everyone tracked, 80 % covered, no switch expected ({f:?})"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn people_who_turn_while_unseen_keep_their_sides() {
+    // Hard seeds 5 and 9 and family seed 2: people who turned round during a burst of misses
+    // came back mirrored, and the tracker mirrored them back for the rest of their track
+    // (measured: 26, 26 and 15 poses). The detector's own swaps (2 % of poses) stay mirrored
+    // back.
+    let mut failures = Vec::new();
+    let family = SynthConfig { scene: "family".into(), frames: 150, seed: 2, ..SynthConfig::default() };
+    for config in [hard(5), hard(9), family] {
+        let f = run_config(&config);
+        if 100 * f.sides_swapped > f.counted {
+            failures.push(format!(
+                "{} seed {}: at most 1 % of poses with their sides swapped ({f:?})",
+                config.scene, config.seed
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn the_metrics_see_poses_handed_on_with_their_sides_swapped() {
+    let dir = tempfile::tempdir().unwrap();
+    let config =
+        SynthConfig { scene: "family".into(), frames: 60, seed: 1, noise: 1.0, ..SynthConfig::default() };
+    synthesize(dir.path(), &config, model()).unwrap();
+    let obs = read_cache(&dir.path().join("obs")).unwrap();
+    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
+    let mut tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
+    let before = evaluate_tracks(&obs, &truth, &tracks);
+    assert_eq!(before.sides_swapped, 0, "{before:?}");
+    const MIRROR: [usize; 17] = [0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15];
+    let mut mirrored = 0;
+    for frame in &mut tracks.people[0].frames[30..] {
+        let k = frame.keypoints;
+        frame.keypoints = std::array::from_fn(|j| k[MIRROR[j]]);
+        mirrored += usize::from(frame.detection.is_some());
+    }
+    let after = evaluate_tracks(&obs, &truth, &tracks);
+    // A side view is about as near either way and is not counted: most, not all.
+    assert!(4 * after.sides_swapped >= 3 * mirrored, "{mirrored} poses mirrored: {after:?}");
+    assert!(after.sides_swapped <= mirrored, "{after:?}");
 }

@@ -16,7 +16,10 @@ pub struct AssociateConfig {
     /// Poses with fewer confident keypoints are ignored. Reference: 2.
     pub min_confident_joints: usize,
     /// Poses whose confident keypoints span less than this fraction of min(W, H) (the larger of
-    /// the extent's width and height) are ignored. Reference: 0.15.
+    /// the extent's width and height) are ignored. Reference: 0.15, which drops a toddler of
+    /// 75 px beside adults in a 960x540 picture (hard `captured` seeds 5, 6 and 9 lost one each);
+    /// ours: 0.04, as for every pose family perception calibrates (a pedestrian of a street
+    /// scene is 5–15 % of it).
     pub min_pose_extent: f32,
 
     // ---- The tracker ----
@@ -131,7 +134,7 @@ impl Default for AssociateConfig {
         Self {
             joint_confidence: 0.5,
             min_confident_joints: 2,
-            min_pose_extent: 0.15,
+            min_pose_extent: 0.04,
             min_similarity: 0.2,
             gap_tolerance_growth: 0.2,
             max_gap_frames: 30,

@@ -17,6 +17,10 @@
 //!   good and veto stitches between unlike ends;
 //! * `walk_through`: the stitch for someone who walked behind a post (an end cut short, the
 //!   feet on one line at one speed);
+//! * `in_gap`: a short track seen only in a longer one's gap, where that person would be, moved
+//!   into it;
+//! * `sides`: the detector's left and right kept where the tracker's mirroring lasts (a turn
+//!   while unseen, not a swap);
 //! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
 //! * `masks`: instance max-vote and mask morphology;
 //! * `refine`: smoothing, filling frames without observations, β̂;
@@ -38,6 +42,7 @@ mod in_gap;
 mod masks;
 pub mod poses;
 mod refine;
+mod sides;
 mod stitch;
 mod tracker;
 mod tracks;

@@ -15,7 +15,12 @@
 //!   switch;
 //! * fragments: per true person, the distinct tracks covering them − 1, summed;
 //! * uncovered: true person-frames in view (≥ [`MIN_VISIBLE`] keypoints) that no track's pose
-//!   belongs to — missed by the detector, rejected, or in a dropped track.
+//!   belongs to — missed by the detector, rejected, or in a dropped track;
+//! * sides swapped: counted poses whose tracked keypoints (as association hands them to the
+//!   fit, mirrored back where it judged the detector swapped them) have left and right the wrong
+//!   way round — nearer their owner mirrored than as they are, by [`SIDES_MARGIN`] of the
+//!   owner's height (a side view is about as near either way and is not counted). The fit must
+//!   turn such a body round to follow them.
 
 use std::collections::BTreeMap;
 
@@ -31,6 +36,9 @@ pub const CONFIDENT: f32 = 0.5;
 pub const OWNER_FRACTION: f64 = 0.25;
 /// A true person-frame is in view when at least this many keypoints are visible.
 pub const MIN_VISIBLE: usize = 4;
+/// A tracked pose has its sides swapped when it is nearer its owner mirrored by this fraction of
+/// the owner's keypoint height.
+pub const SIDES_MARGIN: f64 = 0.05;
 
 /// COCO-17 with left and right exchanged.
 const MIRROR: [usize; 17] = [0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15];
@@ -49,6 +57,8 @@ pub struct AssociationMetrics {
     /// Tracked poses that belong to a true person, and those that belong to none.
     pub counted: usize,
     pub unowned: usize,
+    /// Counted poses handed on with left and right the wrong way round.
+    pub sides_swapped: usize,
 }
 
 impl AssociationMetrics {
@@ -80,6 +90,12 @@ pub fn evaluate_tracks(obs: &Observations, truth: &Truth, tracks: &Tracks) -> As
         ..Default::default()
     };
     for (person, seq) in tracks.people.iter().zip(&owners) {
+        metrics.sides_swapped += seq
+            .iter()
+            .enumerate()
+            .filter_map(|(t, g)| Some((t, (*g)?)))
+            .filter(|&(t, g)| sides_swapped(&person.frames[t].keypoints, truth, g, t))
+            .count();
         let counted: Vec<usize> = seq.iter().flatten().copied().collect();
         let observed = person.frames.iter().take(frames).filter(|f| f.detection.is_some()).count();
         metrics.counted += counted.len();
@@ -118,13 +134,14 @@ pub fn evaluate_tracks(obs: &Observations, truth: &Truth, tracks: &Tracks) -> As
     metrics
 }
 
-/// The true owner of a tracked pose, per the module documentation.
-fn owner(keypoints: &[[f32; 3]], truth: &Truth, frame: usize) -> Option<usize> {
+/// The mean distance of `keypoints`' confident keypoints to the true ones `gt` (pixels), as
+/// they are and left/right mirrored; `None` without a confident keypoint.
+fn distances(keypoints: &[[f32; 3]], gt: &[[f64; 2]]) -> Option<(f64, f64)> {
     let confident: Vec<usize> = (0..17).filter(|&j| keypoints[j][2] > CONFIDENT).collect();
     if confident.is_empty() {
         return None;
     }
-    let mean_distance = |gt: &[[f64; 2]], map: &dyn Fn(usize) -> usize| {
+    let mean_distance = |map: &dyn Fn(usize) -> usize| {
         confident
             .iter()
             .map(|&j| {
@@ -134,22 +151,37 @@ fn owner(keypoints: &[[f32; 3]], truth: &Truth, frame: usize) -> Option<usize> {
             .sum::<f64>()
             / confident.len() as f64
     };
+    Some((mean_distance(&|j| j), mean_distance(&|j| MIRROR[j])))
+}
+
+/// The vertical extent of true keypoints, pixels.
+fn height(gt: &[[f64; 2]]) -> f64 {
+    let (lo, hi) =
+        gt.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| (lo.min(k[1]), hi.max(k[1])));
+    hi - lo
+}
+
+/// The true owner of a tracked pose, per the module documentation.
+fn owner(keypoints: &[[f32; 3]], truth: &Truth, frame: usize) -> Option<usize> {
     let (best, distance) = truth
         .people
         .iter()
         .enumerate()
         .filter(|(_, person)| person.keypoints_px.get(frame).is_some_and(|k| k.len() == 17))
-        .map(|(g, person)| {
-            let gt = &person.keypoints_px[frame];
-            (g, mean_distance(gt, &|j| j).min(mean_distance(gt, &|j| MIRROR[j])))
+        .filter_map(|(g, person)| {
+            let (direct, mirrored) = distances(keypoints, &person.keypoints_px[frame])?;
+            Some((g, direct.min(mirrored)))
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let person = &truth.people[best];
-    let gt = &person.keypoints_px[frame];
-    let (lo, hi) =
-        gt.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| (lo.min(k[1]), hi.max(k[1])));
     let in_view = person.visible_keypoints.get(frame).is_some_and(|&v| v >= MIN_VISIBLE);
-    (in_view && distance < OWNER_FRACTION * (hi - lo)).then_some(best)
+    (in_view && distance < OWNER_FRACTION * height(&person.keypoints_px[frame])).then_some(best)
+}
+
+/// Whether tracked `keypoints` have true person `g`'s sides the wrong way round in `frame`.
+fn sides_swapped(keypoints: &[[f32; 3]], truth: &Truth, g: usize, frame: usize) -> bool {
+    let gt = &truth.people[g].keypoints_px[frame];
+    distances(keypoints, gt).is_some_and(|(direct, mirrored)| direct - mirrored > SIDES_MARGIN * height(gt))
 }
 
 /// One scene and seed of `mocap bench associate`.
@@ -167,8 +199,8 @@ pub struct AssociationRow {
 /// seeds — the held-out seeds' apart, as "held-out total".
 pub fn markdown(rows: &[AssociationRow]) -> String {
     let mut out = String::from(
-        "| scene | seed | true people | tracks | ID switches | fragments | covered % | unowned poses |\n\
-         |---|---|---|---|---|---|---|---|\n",
+        "| scene | seed | true people | tracks | ID switches | fragments | covered % | unowned poses | sides swapped |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
     let line = |scene: &str, seed: &str, rows: &[&AssociationRow]| {
         let sum =
@@ -176,12 +208,13 @@ pub fn markdown(rows: &[AssociationRow]) -> String {
         let (in_view, uncovered) = (sum(&|m| m.in_view), sum(&|m| m.uncovered));
         let covered = if in_view == 0 { 100.0 } else { 100.0 * (1.0 - uncovered as f64 / in_view as f64) };
         format!(
-            "| {scene} | {seed} | {} | {} | {} | {} | {covered:.1} | {} |\n",
+            "| {scene} | {seed} | {} | {} | {} | {} | {covered:.1} | {} | {} |\n",
             sum(&|m| m.true_people),
             sum(&|m| m.tracks),
             sum(&|m| m.identity_switches),
             sum(&|m| m.fragments),
             sum(&|m| m.unowned),
+            sum(&|m| m.sides_swapped),
         )
     };
     for r in rows {
