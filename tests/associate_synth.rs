@@ -9,10 +9,10 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use mocap::associate::{AssociateConfig, associate};
+use mocap::associate::{AssociateConfig, Tracks, associate};
 use mocap::body::BodyModel;
 use mocap::eval::association::{AssociationMetrics, evaluate_tracks};
-use mocap::observe::read_cache;
+use mocap::observe::{Observations, read_cache};
 use mocap::synth::{HARD_OUTLIERS, SynthConfig, Truth, View, synthesize};
 
 fn model() -> &'static BodyModel {
@@ -94,15 +94,21 @@ fn crossing_crowd_keeps_five_identities() {
     });
 }
 
-#[test]
-fn the_metrics_see_two_tracks_exchanging_their_people() {
+/// Family seed 1 (60 frames): its observations, its truth and the tracks association makes.
+fn family_seed_1_associated() -> (Observations, Truth, Tracks) {
     let dir = tempfile::tempdir().unwrap();
     let config =
         SynthConfig { scene: "family".into(), frames: 60, seed: 1, noise: 1.0, ..SynthConfig::default() };
     synthesize(dir.path(), &config, model()).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
-    let mut tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
+    let tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
+    (obs, truth, tracks)
+}
+
+#[test]
+fn the_metrics_see_two_tracks_exchanging_their_people() {
+    let (obs, truth, mut tracks) = family_seed_1_associated();
     let before = evaluate_tracks(&obs, &truth, &tracks);
     assert_eq!((before.identity_switches, before.fragments), (0, 0), "{before:?}");
     // The first two tracks exchange everything from frame 30 on: each jumps to the other's
@@ -150,13 +156,7 @@ fn people_who_turn_while_unseen_keep_their_sides() {
 
 #[test]
 fn the_metrics_see_poses_handed_on_with_their_sides_swapped() {
-    let dir = tempfile::tempdir().unwrap();
-    let config =
-        SynthConfig { scene: "family".into(), frames: 60, seed: 1, noise: 1.0, ..SynthConfig::default() };
-    synthesize(dir.path(), &config, model()).unwrap();
-    let obs = read_cache(&dir.path().join("obs")).unwrap();
-    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
-    let mut tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
+    let (obs, truth, mut tracks) = family_seed_1_associated();
     let before = evaluate_tracks(&obs, &truth, &tracks);
     assert_eq!(before.sides_swapped, 0, "{before:?}");
     const MIRROR: [usize; 17] = [0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15];

@@ -11,6 +11,7 @@
 //! within [`WINDOW_SECONDS`] either side of a pose are mirrored, the track, not the detector, has
 //! its sides the wrong way round there: those poses keep the detector's sides, and the few it
 //! did not mirror there (the detector's own swaps, seen against the turned track) are mirrored.
+//! A track that began on a swapped pose, and so is mirrored throughout, is set right the same way.
 
 use super::tracker::{TrackRecord, mirrored};
 

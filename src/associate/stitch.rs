@@ -11,7 +11,7 @@ use super::AssociateConfig;
 use super::appearance::{self, Appearance};
 use super::assign::assign;
 use super::poses::{Keypoints, extent_area};
-use super::tracker::{TrackRecord, mean_displacement, mirrored, oriented, oriented_similarity};
+use super::tracker::{TrackRecord, mean_displacement, oriented, oriented_similarity};
 use super::walk_through::{self, Stride};
 
 /// Detections at either end of a track from which its velocity is estimated.
@@ -199,11 +199,8 @@ pub(super) fn stitch(
             }
             link = next[j];
         }
-        // A track that began on a swapped pose has it the wrong way round throughout.
-        if 2 * joined.mirrored.iter().filter(|&&m| m).count() > joined.mirrored.len() {
-            joined.keypoints.iter_mut().for_each(|k| *k = mirrored(k));
-            joined.mirrored.iter_mut().for_each(|m| *m = !*m);
-        }
+        // A track that began on a swapped pose is set right by `sides`, with every other run
+        // of mirrored poses.
         out.push(joined);
     }
     out.sort_by_key(|r| r.detections[0].0);

@@ -296,7 +296,7 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
         let turned: usize = tracks.iter_mut().map(|t| super::sides::vote_sides(t, fps)).sum();
         if turned > 0 {
             log::debug!(
-                "{turned} poses' sides decided by the vote of their second (a turn while unseen, not a swap)"
+                "{turned} poses take the sides most poses of their second have (a turn while unseen, not a swap)"
             );
         }
     }
