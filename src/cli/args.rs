@@ -526,7 +526,8 @@ pub struct BenchFitArgs {
     pub iterations: usize,
     /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
     /// user without a depth model has it), robust-2d (the full method with --robust-2d),
-    /// scene-floor (the full method with --floor-from scene), or no-TERM[+TERM] for the full
+    /// scene-floor (the full method with --floor-from scene), fixed-floor (the people's floor
+    /// kept as found at the start, never refitted to the bodies), or no-TERM[+TERM] for the full
     /// method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,

@@ -38,6 +38,8 @@ pub struct Variant {
     pub robust_2d: bool,
     /// The feet against the depth's scene cloud (the paper's) instead of the people's floor.
     pub scene_floor: bool,
+    /// The people's floor kept as found at the start, never refitted to the bodies.
+    pub fixed_floor: bool,
 }
 
 /// The variant that fits the cache without its depth.
@@ -46,10 +48,13 @@ pub const NO_DEPTH_MODEL: &str = "no-depth-model";
 pub const ROBUST_2D: &str = "robust-2d";
 /// The full method with the feet against the scene cloud (`--floor-from scene`).
 pub const SCENE_FLOOR: &str = "scene-floor";
+/// The full method with the people's floor kept as found at the start (no refits).
+pub const FIXED_FLOOR: &str = "fixed-floor";
 
 impl Variant {
     /// `baseline`, `full`, `no-depth-model` (the cache without depth), `robust-2d` (E_joints
-    /// under the robust loss), `scene-floor` (the feet against the scene cloud), or
+    /// under the robust loss), `scene-floor` (the feet against the scene cloud), `fixed-floor`
+    /// (the people's floor never refitted), or
     /// `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
@@ -59,14 +64,15 @@ impl Variant {
             without_depth: name == NO_DEPTH_MODEL,
             robust_2d: name == ROBUST_2D,
             scene_floor: name == SCENE_FLOOR,
+            fixed_floor: name == FIXED_FLOOR,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR => Ok(variant(false, Vec::new())),
+            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -96,6 +102,7 @@ impl Variant {
         if self.scene_floor {
             config.optimize.floor_from = crate::fit::FloorFrom::Scene;
         }
+        config.optimize.refit_floor = !self.fixed_floor;
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
         }
@@ -346,6 +353,8 @@ mod tests {
             Variant::parse("full").unwrap().config(&bench).optimize.floor_from,
             crate::fit::FloorFrom::People
         );
+        assert!(!Variant::parse(FIXED_FLOOR).unwrap().config(&bench).optimize.refit_floor);
+        assert!(Variant::parse("full").unwrap().config(&bench).optimize.refit_floor);
         assert!(Variant::parse("fast").is_err());
     }
 }

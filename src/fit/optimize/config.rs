@@ -63,6 +63,10 @@ pub struct OptimizeConfig {
     /// A planted foot is in contact with the floor found from the people when within this of it,
     /// metres (wider than ζ: that floor is estimated, not observed).
     pub floor_zeta_m: f64,
+    /// The floor found from the people is refitted to the bodies every `scene_every` iterations
+    /// (the default); off, it stays as found at the start and follows only the gauge moves (the
+    /// bench variant `fixed-floor`: README "The floor with depth").
+    pub refit_floor: bool,
     /// The camera's height above the floor when the user knows it, metres; where the floor comes
     /// from the people it replaces the stature prior as the scene's gauge.
     pub camera_height_m: Option<f64>,
@@ -115,6 +119,7 @@ impl Default for OptimizeConfig {
             contact_neighbours: 32,
             floor_from: FloorFrom::People,
             floor_zeta_m: 0.5,
+            refit_floor: true,
             camera_height_m: None,
             silhouette_sigma_px2: 1.0,
             silhouette_min_area: 0.005,

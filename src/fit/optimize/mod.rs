@@ -190,7 +190,8 @@ pub fn optimize(
             scale_floor(&mut people_floor, k);
             log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' mean stature");
         }
-        if people_floor.is_some()
+        if config.refit_floor
+            && people_floor.is_some()
             && iteration > config.scene_from
             && due(config.scene_from, config.scene_every)
         {
