@@ -421,3 +421,23 @@ fn the_robust_2d_loss_is_dragged_less_by_keypoints_placed_wrong() {
     assert!(square_loss.starts_with("squared") && robust_loss.starts_with("Geman-McClure"));
     assert!(robust < 0.95 * square, "MPJPE robust {robust:.1} mm vs squared {square:.1} mm");
 }
+
+#[test]
+fn a_fixed_floor_keeps_the_normal_found_at_the_start() {
+    // The bench's `fixed-floor`: the people's floor is never refitted to the bodies, so its
+    // normal stays the one found at the start (gauge moves scale only its offset), where the
+    // refits (from iteration 40, every 10) move it.
+    let s =
+        synthesized(&SynthConfig { scene: "family".into(), seed: 1, frames: 60, ..SynthConfig::default() });
+    let normal = |iterations, refit| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = iterations;
+        config.optimize.refit_floor = refit;
+        let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+        glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal)
+    };
+    let start = normal(1, true);
+    let (fixed, refitted) = (normal(60, false), normal(60, true));
+    assert!(fixed.angle_between(start) < 1e-9, "kept {fixed} against the start's {start}");
+    assert!(refitted.angle_between(start) > 1e-4, "refitted {refitted} against the start's {start}");
+}
