@@ -13,7 +13,7 @@ use mocap::associate::{AssociateConfig, Tracks, associate};
 use mocap::body::BodyModel;
 use mocap::eval::association::{AssociationMetrics, evaluate_tracks};
 use mocap::observe::{Observations, read_cache};
-use mocap::synth::{HARD_OUTLIERS, SynthConfig, Truth, View, synthesize};
+use mocap::synth::{SynthConfig, Truth, synthesize};
 
 fn model() -> &'static BodyModel {
     static MODEL: OnceLock<BodyModel> = OnceLock::new();
@@ -28,26 +28,22 @@ fn run(scene: &str, seed: u64, frames: usize) -> AssociationMetrics {
 
 /// A `captured` scene built as `mocap synth --hard` builds it.
 fn hard(seed: u64) -> SynthConfig {
-    let (width, height) = View::drawn_size(seed);
-    SynthConfig {
-        scene: "captured".into(),
-        frames: 90,
-        seed,
-        width,
-        height,
-        hard: true,
-        outliers: HARD_OUTLIERS,
-        ..SynthConfig::default()
-    }
+    SynthConfig::hard("captured", seed, 90)
 }
 
-fn run_config(config: &SynthConfig) -> AssociationMetrics {
-    let (scene, seed, frames) = (&config.scene, config.seed, config.frames);
+/// The scene's observations, its truth and the tracks association makes.
+fn associated(config: &SynthConfig) -> (Observations, Truth, Tracks) {
     let dir = tempfile::tempdir().unwrap();
     synthesize(dir.path(), config, model()).unwrap();
     let obs = read_cache(&dir.path().join("obs")).unwrap();
     let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
     let tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
+    (obs, truth, tracks)
+}
+
+fn run_config(config: &SynthConfig) -> AssociationMetrics {
+    let (scene, seed, frames) = (&config.scene, config.seed, config.frames);
+    let (obs, truth, tracks) = associated(config);
     let figures = evaluate_tracks(&obs, &truth, &tracks);
     println!("{scene} seed {seed} ({frames} frames): {figures:?}; {}", tracks.summary());
     figures
@@ -94,16 +90,15 @@ fn crossing_crowd_keeps_five_identities() {
     });
 }
 
-/// Family seed 1 (60 frames): its observations, its truth and the tracks association makes.
+/// Family seed 1 (60 frames), associated.
 fn family_seed_1_associated() -> (Observations, Truth, Tracks) {
-    let dir = tempfile::tempdir().unwrap();
-    let config =
-        SynthConfig { scene: "family".into(), frames: 60, seed: 1, noise: 1.0, ..SynthConfig::default() };
-    synthesize(dir.path(), &config, model()).unwrap();
-    let obs = read_cache(&dir.path().join("obs")).unwrap();
-    let truth = Truth::read(&dir.path().join("gt.json")).unwrap();
-    let tracks = associate(&obs, model(), &AssociateConfig::default()).unwrap();
-    (obs, truth, tracks)
+    associated(&SynthConfig {
+        scene: "family".into(),
+        frames: 60,
+        seed: 1,
+        noise: 1.0,
+        ..SynthConfig::default()
+    })
 }
 
 #[test]
@@ -138,7 +133,7 @@ fn small_people_on_the_hard_scenes_are_kept() {
 fn people_who_turn_while_unseen_keep_their_sides() {
     // Hard seeds 5 and 9 and family seed 2: people who turned round during a burst of misses
     // came back mirrored, and the tracker mirrored them back for the rest of their track
-    // (measured: 26, 26 and 15 poses). The detector's own swaps (2 % of poses) stay mirrored
+    // (measured before: 24, 26 and 59 poses). The detector's own swaps (2 % of poses) stay mirrored
     // back.
     let mut failures = Vec::new();
     let family = SynthConfig { scene: "family".into(), frames: 150, seed: 2, ..SynthConfig::default() };

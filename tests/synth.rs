@@ -261,18 +261,7 @@ fn every_scene_generates_a_valid_cache_and_the_video_decodes() {
 fn a_hard_captured_scene_is_seen_like_the_benchmark() {
     let dir = tempfile::tempdir().unwrap();
     let seed = 4;
-    let (width, height) = mocap::synth::View::drawn_size(seed);
-    let config = SynthConfig {
-        scene: "captured".into(),
-        hard: true,
-        seed,
-        frames: 90,
-        outliers: 0.05,
-        width,
-        height,
-        working_scale: 0.125,
-        ..SynthConfig::default()
-    };
+    let config = SynthConfig { working_scale: 0.125, ..SynthConfig::hard("captured", seed, 90) };
     let out = generate(dir.path(), &config);
     let obs = read_cache(&out.join("obs")).unwrap();
     let truth = Truth::read(&out.join("gt.json")).unwrap();

@@ -222,17 +222,11 @@ fn run_in(
 /// size drawn from the seed); `outliers` `None` is the scene's default.
 fn scene_config(scene: &str, seed: u64, frames: usize, hard: bool, outliers: Option<f64>) -> SynthConfig {
     if hard {
-        let (width, height) = crate::synth::View::drawn_size(seed);
-        SynthConfig {
-            scene: scene.to_owned(),
-            frames,
-            seed,
-            hard: true,
-            outliers: outliers.unwrap_or(crate::synth::HARD_OUTLIERS),
-            width,
-            height,
-            ..Default::default()
+        let mut config = SynthConfig::hard(scene, seed, frames);
+        if let Some(share) = outliers {
+            config.outliers = share;
         }
+        config
     } else {
         SynthConfig {
             scene: scene.to_owned(),

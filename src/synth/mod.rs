@@ -129,6 +129,22 @@ impl Default for SynthConfig {
 }
 
 impl SynthConfig {
+    /// Scene `scene` built as `mocap synth --hard` builds it: the video size drawn from the seed,
+    /// [`HARD_OUTLIERS`] of the keypoints wild.
+    pub fn hard(scene: &str, seed: u64, frames: usize) -> Self {
+        let (width, height) = View::drawn_size(seed);
+        Self {
+            scene: scene.to_owned(),
+            frames,
+            seed,
+            width,
+            height,
+            hard: true,
+            outliers: HARD_OUTLIERS,
+            ..Self::default()
+        }
+    }
+
     pub fn validate(&self) -> Result<(), SynthError> {
         let bad = |m: String| Err(SynthError::InvalidOption(m));
         if self.frames == 0 {
