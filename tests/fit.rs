@@ -423,21 +423,55 @@ fn the_robust_2d_loss_is_dragged_less_by_keypoints_placed_wrong() {
 }
 
 #[test]
-fn a_fixed_floor_keeps_the_normal_found_at_the_start() {
-    // The bench's `fixed-floor`: the people's floor is never refitted to the bodies, so its
-    // normal stays the one found at the start (gauge moves scale only its offset), where the
-    // refits (from iteration 40, every 10) move it.
+fn the_floor_refits_move_its_height_and_its_tilt_only_when_asked() {
+    // The people's floor as found at the start (one iteration: no refit yet), then after 60
+    // iterations (refits from iteration 40, every 10): never refitted (the bench's
+    // `fixed-floor`), refitted in height only (the default: the tilt stays the start's), or in
+    // height and tilt (`refit-tilt`).
     let s =
         synthesized(&SynthConfig { scene: "family".into(), seed: 1, frames: 60, ..SynthConfig::default() });
-    let normal = |iterations, refit| {
+    let floor = |iterations, refit, tilt| {
         let mut config = FitConfig::default();
         config.optimize.iterations = iterations;
         config.optimize.refit_floor = refit;
+        config.optimize.refit_floor_tilt = tilt;
         let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
-        glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal)
+        let floor = out.result.floor.expect("a floor from the people");
+        (glam::DVec3::from_array(floor.normal), floor.offset)
     };
-    let start = normal(1, true);
-    let (fixed, refitted) = (normal(60, false), normal(60, true));
+    let (start, _) = floor(1, true, false);
+    let (fixed, fixed_offset) = floor(60, false, false);
+    let (height_only, refitted_offset) = floor(60, true, false);
+    let (tilted, _) = floor(60, true, true);
     assert!(fixed.angle_between(start) < 1e-9, "kept {fixed} against the start's {start}");
-    assert!(refitted.angle_between(start) > 1e-4, "refitted {refitted} against the start's {start}");
+    assert!(height_only.angle_between(start) < 1e-9, "height refitted: {height_only} against {start}");
+    assert!(
+        (refitted_offset - fixed_offset).abs() > 1e-4,
+        "the refits move the height: {refitted_offset} m against {fixed_offset} m"
+    );
+    assert!(tilted.angle_between(start) > 1e-4, "tilt refitted: {tilted} against the start's {start}");
+}
+
+#[test]
+fn the_depth_weighs_less_where_the_people_give_a_floor() {
+    // Family scenes walk: their feet give a floor, and the depth term drops to its share on it.
+    // Static scenes' people stand still: no floor from them, and the depth keeps its full weight
+    // (there it is what places everyone). provenance.weights reports the weight the fit used.
+    let used = |scene: &str| {
+        let s =
+            synthesized(&SynthConfig { scene: scene.into(), seed: 1, frames: 60, ..SynthConfig::default() });
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 1;
+        let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+        let floor_from = out.result.provenance.get("floor_from").and_then(|v| v.as_str()).map(str::to_owned);
+        (out.result.provenance["weights"]["depth"].as_f64().unwrap(), floor_from)
+    };
+    let defaults = mocap::fit::optimize::OptimizeConfig::default();
+    let full = defaults.weights.get("depth").unwrap();
+    let (walking, floor) = used("family");
+    assert_eq!(floor.as_deref(), Some("the people's planted feet"));
+    assert!((walking - full * defaults.depth_weight_on_people_floor).abs() < 1e-12, "family: {walking}");
+    let (standing, floor) = used("static");
+    assert_ne!(floor.as_deref(), Some("the people's planted feet"));
+    assert_eq!(standing, full, "static: {standing}");
 }

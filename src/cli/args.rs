@@ -527,8 +527,10 @@ pub struct BenchFitArgs {
     /// baseline, full, no-depth-model (the full method on the cache without its depth, as a
     /// user without a depth model has it), robust-2d (the full method with --robust-2d),
     /// scene-floor (the full method with --floor-from scene), fixed-floor (the people's floor
-    /// kept as found at the start, never refitted to the bodies), or no-TERM[+TERM] for the full
-    /// method without those terms.
+    /// kept as found at the start, never refitted to the bodies), refit-tilt (its tilt refitted
+    /// to the bodies too), depth-leads (its tilt refitted and the depth term at full weight on
+    /// it: the method before issue #14's hard scenes), or no-TERM[+TERM] for the full method
+    /// without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -215,10 +215,6 @@ pub fn fit_with_progress(
                 ),
             );
             result.provenance.insert("deviations_from_reference".into(), serde_json::json!(deviations()));
-            let w = &config.optimize.weights;
-            let weights: serde_json::Map<String, serde_json::Value> =
-                w.iter().map(|(name, weight)| (name.to_owned(), serde_json::json!(weight))).collect();
-            result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.provenance.insert("iterations".into(), serde_json::json!(config.optimize.iterations));
             let joints_loss = match config.optimize.joints_robust_scale {
                 None => "squared (the reference's)".to_string(),
@@ -256,6 +252,13 @@ pub fn fit_with_progress(
                 skinning.as_ref(),
                 progress,
             )?;
+            // The weights as used: the depth's is lowered where the people's floor held the feet.
+            let weights: serde_json::Map<String, serde_json::Value> = solution
+                .weights
+                .iter()
+                .map(|(name, weight)| (name.to_owned(), serde_json::json!(weight)))
+                .collect();
+            result.provenance.insert("weights".into(), serde_json::Value::Object(weights));
             result.timings.insert("iterations_s".into(), serde_json::json!(solution.seconds));
             for (name, value) in solution.times.named() {
                 result.timings.insert(name, serde_json::json!(value));

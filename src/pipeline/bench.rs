@@ -40,6 +40,13 @@ pub struct Variant {
     pub scene_floor: bool,
     /// The people's floor kept as found at the start, never refitted to the bodies.
     pub fixed_floor: bool,
+    /// The people's floor's tilt refitted to the bodies with its height (before issue #14's
+    /// hard scenes: `OptimizeConfig::refit_floor_tilt`).
+    pub refit_tilt: bool,
+    /// The depth term at its full weight on the people's floor, and the floor's tilt refitted: the
+    /// depth leads where the feet and the depth disagree (the method before issue #14's hard
+    /// scenes).
+    pub depth_leads: bool,
 }
 
 /// The variant that fits the cache without its depth.
@@ -50,11 +57,16 @@ pub const ROBUST_2D: &str = "robust-2d";
 pub const SCENE_FLOOR: &str = "scene-floor";
 /// The full method with the people's floor kept as found at the start (no refits).
 pub const FIXED_FLOOR: &str = "fixed-floor";
+/// The full method with the people's floor's tilt refitted to the bodies.
+pub const REFIT_TILT: &str = "refit-tilt";
+/// The full method with the floor's tilt refitted and the depth at full weight on it.
+pub const DEPTH_LEADS: &str = "depth-leads";
 
 impl Variant {
     /// `baseline`, `full`, `no-depth-model` (the cache without depth), `robust-2d` (E_joints
     /// under the robust loss), `scene-floor` (the feet against the scene cloud), `fixed-floor`
-    /// (the people's floor never refitted), or
+    /// (the people's floor never refitted), `refit-tilt` (its tilt refitted too), `depth-leads`
+    /// (its tilt refitted and the depth at full weight on it), or
     /// `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
@@ -65,14 +77,18 @@ impl Variant {
             robust_2d: name == ROBUST_2D,
             scene_floor: name == SCENE_FLOOR,
             fixed_floor: name == FIXED_FLOOR,
+            refit_tilt: name == REFIT_TILT,
+            depth_leads: name == DEPTH_LEADS,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR => Ok(variant(false, Vec::new())),
+            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR | REFIT_TILT | DEPTH_LEADS => {
+                Ok(variant(false, Vec::new()))
+            }
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -103,6 +119,10 @@ impl Variant {
             config.optimize.floor_from = crate::fit::FloorFrom::Scene;
         }
         config.optimize.refit_floor = !self.fixed_floor;
+        config.optimize.refit_floor_tilt = self.refit_tilt || self.depth_leads;
+        if self.depth_leads {
+            config.optimize.depth_weight_on_people_floor = 1.0;
+        }
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
         }
@@ -348,7 +368,14 @@ mod tests {
             crate::fit::FloorFrom::People
         );
         assert!(!Variant::parse(FIXED_FLOOR).unwrap().config(&bench).optimize.refit_floor);
-        assert!(Variant::parse("full").unwrap().config(&bench).optimize.refit_floor);
+        let full = Variant::parse("full").unwrap().config(&bench).optimize;
+        assert!(full.refit_floor && !full.refit_floor_tilt && full.depth_weight_on_people_floor < 1.0);
+        let tilt = Variant::parse(REFIT_TILT).unwrap().config(&bench).optimize;
+        assert!(
+            tilt.refit_floor_tilt && tilt.depth_weight_on_people_floor == full.depth_weight_on_people_floor
+        );
+        let leads = Variant::parse(DEPTH_LEADS).unwrap().config(&bench).optimize;
+        assert!(leads.refit_floor_tilt && leads.depth_weight_on_people_floor == 1.0);
         assert!(Variant::parse("fast").is_err());
     }
 }

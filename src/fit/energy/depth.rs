@@ -93,7 +93,10 @@ impl Term for Depth {
         Scope::PersonFrame(self)
     }
     fn deviations(&self) -> &'static [&'static str] {
-        &["no +0.2 m offset on rendered depth; masked means over |M| pixels"]
+        &[
+            "no +0.2 m offset on rendered depth; masked means over |M| pixels",
+            "where the people's feet give a floor, E_depth's weight is lowered (x0.2 by default; provenance.weights has the weight used): feet on the floor fix each person's distance along their ray, and the depth map's errors vary across the picture",
+        ]
     }
 }
 

@@ -103,10 +103,10 @@ struct Active<'t> {
 
 impl Active<'static> {
     /// The terms switched on (weight > 0) whose stage has begun in `state`.
-    fn new(problem: &Problem<'_>, state: &IterationState<'_>) -> Self {
+    fn new(state: &IterationState<'_>) -> Self {
         let mut active = Self { frame: Vec::new(), pair: Vec::new(), person: Vec::new(), global: Vec::new() };
         for (k, term) in TERMS.iter().enumerate() {
-            let weight = problem.config.weights.at(k);
+            let weight = state.weights.at(k);
             if weight <= 0.0 || !state.has_begun(term.stage()) {
                 continue;
             }
@@ -486,7 +486,7 @@ pub fn evaluate(
     if fragment_cache.len() != tasks {
         *fragment_cache = vec![None; tasks];
     }
-    let active = Active::new(problem, state);
+    let active = Active::new(state);
     let cache: &[Option<Vec<Fragment>>] = fragment_cache;
     let results: Vec<ChunkResult> = match problem.skinning {
         Some(skinning) => evaluate_on_gpu(problem, skinning, state, &active, x, cache, refresh, times)?,

@@ -46,6 +46,7 @@ pub use problem::{IterationState, Problem};
 
 use self::layout::scale_variable;
 use self::rmsprop::RmsProp;
+use super::energy::Weights;
 use super::floor::{FeetFrom, Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
 use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
@@ -70,6 +71,9 @@ pub struct Solution {
     /// and the camera height the stature prior implied (to compare with a height the user gave).
     pub people_floor: Option<Plane>,
     pub stature_camera_height_m: Option<f64>,
+    /// Each term's weight as the fit used it (the depth's lowered where the people's floor
+    /// holds the feet: `OptimizeConfig::depth_weight_on_people_floor`).
+    pub weights: Weights,
     pub times: PartTimes,
     /// Wall time of the iterations.
     pub seconds: f64,
@@ -162,6 +166,17 @@ pub fn optimize(
         }
         times.scene += clock.elapsed().as_secs_f64();
     }
+    let mut weights = config.weights.clone();
+    if people_floor.is_some()
+        && obs.depth.is_some()
+        && let Some(depth) = weights.get_mut("depth")
+    {
+        *depth *= config.depth_weight_on_people_floor;
+        log::debug!(
+            "the feet hold a floor: the depth term's weight ×{}",
+            config.depth_weight_on_people_floor
+        );
+    }
     if anchored {
         let k = gauge::anchor(&problem, &mut x);
         scale_floor(&mut people_floor, k);
@@ -196,7 +211,7 @@ pub fn optimize(
             && due(config.scene_from, config.scene_every)
         {
             let clock = std::time::Instant::now();
-            people_floor = refit_floor(&problem, &x, people_floor, config.camera_height_m);
+            people_floor = refit_floor(&problem, &x, people_floor, config);
             times.scene += clock.elapsed().as_secs_f64();
         }
         if scene_in_loop && due(config.scene_from, config.scene_every) {
@@ -211,8 +226,12 @@ pub fn optimize(
         }
         let refresh = iteration.is_multiple_of(config.raster_every.max(1));
         let floor_now = people_floor.filter(|_| iteration >= config.scene_from);
-        let state =
-            IterationState { scene: scene.as_ref(), floor: floor_now.as_ref(), targets: targets.as_deref() };
+        let state = IterationState {
+            weights: &weights,
+            scene: scene.as_ref(),
+            floor: floor_now.as_ref(),
+            targets: targets.as_deref(),
+        };
         let (grad, terms) = evaluate(&problem, &state, &x, &mut fragments, refresh, &mut times)?;
         history.push(terms.iter().map(|t| t.1).collect());
         if let Some(report) = progress {
@@ -227,8 +246,12 @@ pub fn optimize(
         scale_floor(&mut people_floor, k);
         log::debug!("the scene's scale at the end: ×{k:.4}");
     }
-    let state =
-        IterationState { scene: scene.as_ref(), floor: people_floor.as_ref(), targets: targets.as_deref() };
+    let state = IterationState {
+        weights: &weights,
+        scene: scene.as_ref(),
+        floor: people_floor.as_ref(),
+        targets: targets.as_deref(),
+    };
     let (_, last) = evaluate(&problem, &state, &x, &mut fragments, true, &mut PartTimes::default())?;
     // The scene under the final depth ranges (built even when energy II is off: it is an output).
     let scene = problem.scene(&x);
@@ -260,6 +283,7 @@ pub fn optimize(
         scene,
         people_floor,
         stature_camera_height_m,
+        weights,
         times,
         seconds,
     })
@@ -273,21 +297,28 @@ fn scale_floor(floor: &mut Option<Plane>, k: f64) {
 }
 
 /// The floor refitted to the planted feet of the bodies as they are now; the old one when the
-/// feet no longer determine a plane. With a known camera height the plane keeps that offset.
+/// feet no longer determine a plane. Its tilt is refitted only with
+/// `OptimizeConfig::refit_floor_tilt` (else the old normal is kept and only the height follows the
+/// feet); with a known camera height the plane keeps that offset.
 fn refit_floor(
     problem: &Problem<'_>,
     x: &[f64],
     old: Option<Plane>,
-    camera_height_m: Option<f64>,
+    config: &OptimizeConfig,
 ) -> Option<Plane> {
     let gravity = old.map_or(DVec3::Y, |f| -f.normal);
     let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
     let all: Vec<DVec3> = people.iter().flatten().copied().collect();
-    let axes: Vec<DVec3> = problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
-    let refitted =
-        normal_from_walkers(&people, &axes, FeetFrom::FittedBodies).and_then(|n| plane_with_normal(n, &all));
-    let mut plane = refitted.or(old)?;
-    if let Some(h) = camera_height_m {
+    let normal = match old {
+        Some(floor) if !config.refit_floor_tilt => Some(floor.normal),
+        _ => {
+            let axes: Vec<DVec3> =
+                problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
+            normal_from_walkers(&people, &axes, FeetFrom::FittedBodies)
+        }
+    };
+    let mut plane = normal.and_then(|n| plane_with_normal(n, &all)).or(old)?;
+    if let Some(h) = config.camera_height_m {
         plane.offset = h;
     }
     log::debug!("floor refitted from the bodies: {}", super::floor::CameraPose::from_floor(&plane));

@@ -62,6 +62,9 @@ pub struct Problem<'a> {
 /// temporal term's target velocities (per person, [frames][subset][3]; zero where a frame has
 /// no predecessor).
 pub struct IterationState<'a> {
+    /// Each term's weight in force (the configured ones, the depth's lowered on the people's
+    /// floor: `OptimizeConfig::depth_weight_on_people_floor`).
+    pub weights: &'a energy::Weights,
     pub scene: Option<&'a SceneCloud>,
     /// Without depth: the floor found from the people (energy II's counterpart of the scene).
     pub floor: Option<&'a Plane>,

@@ -76,7 +76,12 @@ fn check_gradient(s: &Scene, floor: Option<Plane>, only: Option<&str>) {
     let scene = problem.scene(&x);
     assert_eq!(scene.is_some(), s.obs.depth.is_some());
     let targets = problem.temporal_targets(&x);
-    let state = IterationState { scene: scene.as_ref(), floor: floor.as_ref(), targets: Some(&targets) };
+    let state = IterationState {
+        weights: &config.weights,
+        scene: scene.as_ref(),
+        floor: floor.as_ref(),
+        targets: Some(&targets),
+    };
     let mut fragments = Vec::new();
     let mut times = PartTimes::default();
     evaluate(&problem, &state, &x, &mut fragments, true, &mut times).unwrap();
