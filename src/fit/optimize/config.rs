@@ -65,18 +65,18 @@ pub struct OptimizeConfig {
     pub floor_zeta_m: f64,
     /// The floor found from the people is refitted to the bodies every `scene_every` iterations
     /// (the default); off, it stays as found at the start and follows only the gauge moves (the
-    /// bench variant `fixed-floor`: README "The floor with depth").
+    /// bench variant `fixed-floor`: README "The people's floor's tilt, kept as found").
     pub refit_floor: bool,
-    /// Whether those refits may also turn the floor (its tilt and roll) to the fitted bodies'
-    /// feet; by default they move only its height and the tilt stays the start's, found from the
-    /// rays and the verticals in the image. With depth the fitted bodies lean on the depth map,
-    /// and a depth map's spatial errors turned the refitted floor by up to 10° (the bench variant
-    /// `refit-tilt`: README "The floor with depth").
+    /// With depth, whether those refits may also turn the floor (its tilt and roll) to the fitted
+    /// bodies' feet; by default they move only its height and the tilt stays the start's, found
+    /// from the rays and the verticals in the image: the fitted bodies lean on the depth map, and
+    /// a depth map's spatial errors turned the refitted floor by up to 10° (the bench variant
+    /// `refit-tilt`: README "The people's floor's tilt, kept as found").
     pub refit_floor_tilt: bool,
     /// Where the people give a floor and the cache has depth, the depth term's weight is
     /// multiplied by this: feet on a floor fix each person's distance along their ray, and the
     /// depth map, whose errors vary across the picture, only refines it (the bench variant
-    /// `depth-leads` sets 1: README "The floor with depth").
+    /// `depth-leads` sets 1: README "The people's floor's tilt, kept as found").
     pub depth_weight_on_people_floor: f64,
     /// The camera's height above the floor when the user knows it, metres; where the floor comes
     /// from the people it replaces the stature prior as the scene's gauge.

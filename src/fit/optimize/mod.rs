@@ -297,7 +297,7 @@ fn scale_floor(floor: &mut Option<Plane>, k: f64) {
 }
 
 /// The floor refitted to the planted feet of the bodies as they are now; the old one when the
-/// feet no longer determine a plane. Its tilt is refitted only with
+/// feet no longer determine a plane. With depth its tilt is refitted only with
 /// `OptimizeConfig::refit_floor_tilt` (else the old normal is kept and only the height follows the
 /// feet); with a known camera height the plane keeps that offset.
 fn refit_floor(
@@ -310,7 +310,8 @@ fn refit_floor(
     let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
     let all: Vec<DVec3> = people.iter().flatten().copied().collect();
     let normal = match old {
-        Some(floor) if !config.refit_floor_tilt => Some(floor.normal),
+        // Without depth nothing but the image and the priors moves the bodies: their feet may turn it.
+        Some(floor) if !config.refit_floor_tilt && problem.obs.depth.is_some() => Some(floor.normal),
         _ => {
             let axes: Vec<DVec3> =
                 problem.people.iter().flat_map(|p| p.axis_planes.iter().copied()).collect();
