@@ -450,6 +450,22 @@ fn the_floor_refits_move_its_height_and_its_tilt_only_when_asked() {
         "the refits move the height: {refitted_offset} m against {fixed_offset} m"
     );
     assert!(tilted.angle_between(start) > 1e-4, "tilt refitted: {tilted} against the start's {start}");
+    // Without depth nothing but the image moves the bodies, and the refits turn the floor too.
+    let depthless = synthesized(&SynthConfig {
+        scene: "family".into(),
+        seed: 1,
+        frames: 60,
+        no_depth: true,
+        ..SynthConfig::default()
+    });
+    let normal = |iterations| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = iterations;
+        let out = fit(&depthless.obs, &depthless.tracks, &depthless.model, &config).unwrap();
+        glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal)
+    };
+    let (start, refitted) = (normal(1), normal(60));
+    assert!(refitted.angle_between(start) > 1e-4, "without depth: {refitted} against the start's {start}");
 }
 
 #[test]
