@@ -491,3 +491,26 @@ fn the_depth_weighs_less_where_the_people_give_a_floor() {
     assert_ne!(floor.as_deref(), Some("the people's planted feet"));
     assert_eq!(standing, full, "static: {standing}");
 }
+
+#[test]
+fn walkers_feet_thickened_by_steep_rays_still_give_the_floor() {
+    // Hard seeds 19 and 22: cameras tilted 23° down, walkers whose feet at their apparent sizes
+    // pool into a cloud 0.17–0.20 as thick as it is wide (`fit::floor::MAX_FLATNESS`). Refused,
+    // the fit fell back on the depth's scene cloud, 10.4° and 8.4° off, and sized seed 22's
+    // toddler +41 %. The people's floor at the start is within 2.5° of the truth.
+    for seed in [19, 22] {
+        let s = synthesized(&SynthConfig::hard("captured", seed, 90));
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 1;
+        let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+        assert_eq!(
+            out.result.provenance["floor_from"].as_str(),
+            Some("the people's planted feet"),
+            "seed {seed}"
+        );
+        let found = glam::DVec3::from_array(out.result.floor.expect("a floor").normal);
+        let truth = glam::DVec3::from_array(s.truth.floor.normal);
+        let error = found.angle_between(truth).to_degrees();
+        assert!(error < 2.5, "seed {seed}: the floor {error:.2}° off");
+    }
+}

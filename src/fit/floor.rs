@@ -45,8 +45,13 @@ pub const ADULT_SHARE: f64 = 0.7;
 /// walker's swing foot moves at about two body heights per second, the body at about one.
 pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
 /// The floor is flat enough when its least spread is below this fraction of the next one
-/// (variances): feet of walkers on a floor give a thin, wide cloud.
-pub const MAX_FLATNESS: f64 = 0.1;
+/// (variances): feet of walkers on a floor give a thin, wide cloud. At the people's apparent
+/// sizes each foot's range errs by a few per cent from frame to frame, along rays that dip
+/// steeply under a camera tilted well down, which thickens the cloud (the rays' refinement,
+/// [`refine_by_ranges`], then takes those errors out): on issue #14's hard scenes 5 of 24 clips
+/// of walkers came out 0.13–0.20 thick and were refused at the 0.1 this was, leaving their fits
+/// without a floor.
+pub const MAX_FLATNESS: f64 = 0.25;
 /// Feet that trace one line (with the image's verticals to settle the tilt about it) must be
 /// thinner than this fraction of the walk (variances).
 pub const MAX_LINE_FLATNESS: f64 = 0.02;
