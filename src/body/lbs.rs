@@ -130,6 +130,7 @@ impl BodyModel {
     }
 
     /// Step 3 for vertex v of shaped rest position `shaped` (step 1): the posed-rest position v_p.
+    #[inline]
     fn corrected_vertex(&self, v: usize, shaped: DVec3, pose_feature: Option<&[f64]>) -> DVec3 {
         let mut p = shaped;
         if let (Some(posedirs), Some(f)) = (&self.posedirs, pose_feature) {
@@ -142,6 +143,7 @@ impl BodyModel {
     }
 
     /// The blended transform Σ_k w_k A_k of vertex v.
+    #[inline]
     fn skin_transform(&self, v: usize, kin: &Kinematics) -> (DMat3, DVec3) {
         let mut r = DMat3::ZERO;
         let mut t = DVec3::ZERO;
@@ -193,7 +195,11 @@ impl BodyModel {
     }
 
     /// [`Self::backward_together`] for bodies of the one β `rest` was blended from (see
-    /// [`Self::forward_shaped`]).
+    /// [`Self::forward_shaped`]), with dL/dβ summed over them: they share β, so the shape
+    /// directions are applied once to the vertices' summed gradients instead of once per body
+    /// (a sixteenth of that part of the pass for the fit's chunks of 16 frames). The bodies'
+    /// gradients come with empty `betas`; the rest is [`Self::backward_together`]'s, bit for bit,
+    /// and the sum equals the sum of its `betas` up to the order of the additions.
     ///
     /// # Panics
     /// As [`Self::forward_shaped`], and as [`Self::backward_together`].
@@ -204,11 +210,20 @@ impl BodyModel {
         rest: &ShapedRest,
         d_vertices: &[&[DVec3]],
         d_joints: &[&[DVec3]],
-    ) -> Vec<BodyGradient> {
+    ) -> SharedShapeGradient {
         assert_eq!(params.len(), d_vertices.len());
         assert_eq!(params.len(), d_joints.len());
         let shapes = ChunkShapes::given(rest, params, vertices, self);
-        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
+        let mut betas = vec![0.0; self.num_betas];
+        let mut bodies =
+            self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints, Some(&mut betas));
+        for body in &mut bodies {
+            for (total, d) in betas.iter_mut().zip(&body.betas) {
+                *total += d;
+            }
+            body.betas = Vec::new();
+        }
+        SharedShapeGradient { bodies, betas }
     }
 
     /// Poses many bodies in parallel (chunks of bodies per thread, see [`CHUNK`]).
@@ -250,12 +265,16 @@ impl BodyModel {
             o.vertices.clear();
             o.vertices.reserve(count);
         }
-        for i in 0..count {
-            let v = vertices.id(i);
+        for block in vertex_blocks(count) {
             for (n, ((p, kin), o)) in params.iter().zip(&kins).zip(out.iter_mut()).enumerate() {
-                let x = self.corrected_vertex(v, shapes.vertex(n, i), kin.pose_feature.as_deref());
-                let (r, t) = self.skin_transform(v, kin);
-                o.vertices.push((r * x + t) * p.scale + p.transl);
+                let rest = &shapes.rest_of(n)[block.clone()];
+                let feature = kin.pose_feature.as_deref();
+                o.vertices.extend(block.clone().zip(rest).map(|(i, &shaped)| {
+                    let v = vertices.id(i);
+                    let x = self.corrected_vertex(v, shaped, feature);
+                    let (r, t) = self.skin_transform(v, kin);
+                    (r * x + t) * p.scale + p.transl
+                }));
             }
         }
     }
@@ -318,7 +337,7 @@ impl BodyModel {
         d_joints: &[&[DVec3]],
     ) -> Vec<BodyGradient> {
         let shapes = ChunkShapes::new(self, params, vertices);
-        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
+        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints, None)
     }
 
     fn backward_chunk_shaped(
@@ -328,9 +347,12 @@ impl BodyModel {
         shapes: &ChunkShapes<'_>,
         d_vertices: &[&[DVec3]],
         d_joints: &[&[DVec3]],
+        mut shared_betas: Option<&mut Vec<f64>>,
     ) -> Vec<BodyGradient> {
         let count = vertices.count(self);
         let b = self.num_betas;
+        // With one β for all the bodies (`shared_betas`), each vertex's dL/d(v_p) summed over them.
+        let mut d_rest_sum = [DVec3::ZERO; VERTEX_BLOCK];
         let kins: Vec<Kinematics> = params
             .iter()
             .zip(d_vertices.iter().zip(d_joints))
@@ -345,35 +367,51 @@ impl BodyModel {
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
         // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
-        #[allow(clippy::needless_range_loop)]
-        for i in 0..count {
-            let v = vertices.id(i);
+        for block in vertex_blocks(count) {
+            d_rest_sum.fill(DVec3::ZERO);
             for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
-                let dv = d_vertices[n][i];
-                if dv == DVec3::ZERO {
-                    continue;
-                }
                 let a = &mut acc[n];
-                let x = self.corrected_vertex(v, shapes.vertex(n, i), kin.pose_feature.as_deref());
-                let (r, t) = self.skin_transform(v, kin);
-                a.scale += dv.dot(r * x + t);
-                a.transl += dv;
-                let g = dv * p.scale;
-                for (k, w) in self.skinning.row(v) {
-                    a.skin_r[k] += outer(g * w, x);
-                    a.skin_t[k] += g * w;
+                let rest = &shapes.rest_of(n)[block.clone()];
+                let feature = kin.pose_feature.as_deref();
+                for ((i, &shaped), &dv) in block.clone().zip(rest).zip(&d_vertices[n][block.clone()]) {
+                    if dv == DVec3::ZERO {
+                        continue;
+                    }
+                    let v = vertices.id(i);
+                    let x = self.corrected_vertex(v, shaped, feature);
+                    let (r, t) = self.skin_transform(v, kin);
+                    a.scale += dv.dot(r * x + t);
+                    a.transl += dv;
+                    let g = dv * p.scale;
+                    for (k, w) in self.skinning.row(v) {
+                        a.skin_r[k] += outer(g * w, x);
+                        a.skin_t[k] += g * w;
+                    }
+                    let dp = r.transpose() * g;
+                    if shared_betas.is_some() {
+                        d_rest_sum[i - block.start] += dp;
+                    } else {
+                        let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+                        for (k, d) in a.betas.iter_mut().enumerate() {
+                            *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
+                        }
+                    }
+                    if let (Some(posedirs), Some(df)) = (&self.posedirs, a.feature.as_mut()) {
+                        let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
+                        let (px, rest) = row.split_at(NUM_POSE_FEATURES);
+                        let (py, pz) = rest.split_at(NUM_POSE_FEATURES);
+                        for (m, d) in df.iter_mut().enumerate() {
+                            *d += px[m] * dp.x + py[m] * dp.y + pz[m] * dp.z;
+                        }
+                    }
                 }
-                let dp = r.transpose() * g;
-                let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
-                for (k, d) in a.betas.iter_mut().enumerate() {
-                    *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
-                }
-                if let (Some(posedirs), Some(df)) = (&self.posedirs, a.feature.as_mut()) {
-                    let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
-                    let (px, rest) = row.split_at(NUM_POSE_FEATURES);
-                    let (py, pz) = rest.split_at(NUM_POSE_FEATURES);
-                    for (m, d) in df.iter_mut().enumerate() {
-                        *d += px[m] * dp.x + py[m] * dp.y + pz[m] * dp.z;
+            }
+            if let Some(total) = shared_betas.as_deref_mut() {
+                for (i, dp) in block.clone().zip(&d_rest_sum) {
+                    let v = vertices.id(i);
+                    let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+                    for (k, d) in total.iter_mut().enumerate() {
+                        *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
                     }
                 }
             }
@@ -505,9 +543,20 @@ impl<'a> ChunkShapes<'a> {
         Self { shape_of: vec![0; params.len()], rest: vec![Cow::Borrowed(&rest.vertices)] }
     }
 
-    fn vertex(&self, body: usize, i: usize) -> DVec3 {
-        self.rest[self.shape_of[body]][i]
+    /// Body `body`'s shaped vertices.
+    fn rest_of(&self, body: usize) -> &[DVec3] {
+        &self.rest[self.shape_of[body]]
     }
+}
+
+/// The passes over a chunk go through its vertices in blocks of this many, each body in turn
+/// within a block: a body's loop runs over plain slices, while a vertex's corrective rows (SMPL's
+/// posedirs, 34 MB, when the model has them) are still read from memory once for the whole
+/// chunk — a block's rows (64 × 3 × 207 values, 318 KB) stay in cache from one body to the next.
+const VERTEX_BLOCK: usize = 64;
+
+fn vertex_blocks(count: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..count).step_by(VERTEX_BLOCK).map(move |start| start..(start + VERTEX_BLOCK).min(count))
 }
 
 /// T + S·β at `vertices`, in their order.
@@ -521,6 +570,15 @@ fn blend(model: &BodyModel, betas: &[f64], vertices: Vertices<'_>) -> Vec<DVec3>
 pub struct ShapedRest {
     betas: Vec<f64>,
     vertices: Vec<DVec3>,
+}
+
+/// The gradient of bodies that share one β ([`BodyModel::backward_shaped`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SharedShapeGradient {
+    /// Per body, with empty `betas`.
+    pub bodies: Vec<BodyGradient>,
+    /// dL/dβ of all the bodies together.
+    pub betas: Vec<f64>,
 }
 
 /// Bodies per chunk in the batched passes: enough to reuse each vertex's rows, few enough that

@@ -39,6 +39,7 @@ impl SparseRows {
     }
 
     /// The (column, weight) pairs of row `r`.
+    #[inline]
     pub fn row(&self, r: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
         let range = self.offsets[r] as usize..self.offsets[r + 1] as usize;
         self.index[range.clone()].iter().map(|&i| i as usize).zip(self.weight[range].iter().copied())
