@@ -407,7 +407,10 @@ impl BodyModel {
                 }
             }
             if let Some(total) = shared_betas.as_deref_mut() {
-                for (i, dp) in block.clone().zip(&d_rest_sum) {
+                for (i, &dp) in block.clone().zip(&d_rest_sum) {
+                    if dp == DVec3::ZERO {
+                        continue;
+                    }
                     let v = vertices.id(i);
                     let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
                     for (k, d) in total.iter_mut().enumerate() {

@@ -9,7 +9,8 @@
 
 use glam::DVec2;
 
-use super::outline::{End, Outline, Piece, centres, cross};
+use super::outline::{End, Outline, Piece, cross};
+use super::pixels::centres;
 
 /// Which part of a piece a pixel is nearest to.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -18,6 +18,7 @@ pub mod distance;
 pub mod edges;
 pub mod fragments;
 pub mod outline;
+mod pixels;
 pub mod raster;
 pub mod soft_silhouette;
 #[cfg(test)]

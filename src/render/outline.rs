@@ -22,6 +22,7 @@
 use glam::{DVec2, DVec3};
 
 use super::edges::MeshEdges;
+use super::pixels::{centres, floor_i};
 use super::raster::NEAR_M;
 use super::soft_silhouette::CUTOFF;
 use crate::video::Intrinsics;
@@ -119,24 +120,6 @@ struct Cut {
     hi: f64,
     end_lo: End,
     end_hi: End,
-}
-
-/// ⌊x⌋ and ⌈x⌉ as integers, saturating (the library's `floor` is a libm call on baseline x86-64).
-fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) > x { t - 1 } else { t }
-}
-
-fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) < x { t + 1 } else { t }
-}
-
-/// The pixels of `0..n` whose centres lie in [lo, hi] (offset by `origin`), as a half-open range.
-pub(super) fn centres(lo: f64, hi: f64, origin: usize, n: usize) -> std::ops::Range<usize> {
-    let first = ceil_i(lo - 0.5 - origin as f64).max(0);
-    let last = floor_i(hi - 0.5 - origin as f64).min(n as i64 - 1);
-    if first > last { 0..0 } else { first as usize..last as usize + 1 }
 }
 
 pub(super) fn cross(a: DVec2, b: DVec2) -> f64 {

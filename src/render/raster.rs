@@ -10,6 +10,7 @@
 
 use glam::DVec3;
 
+use super::pixels::centres;
 use crate::video::Intrinsics;
 
 pub const NEAR_M: f64 = 0.05;
@@ -72,18 +73,15 @@ impl Raster {
         if area.abs() < 1e-12 {
             return;
         }
-        let (w, h) = (self.width as f64, self.height as f64);
-        let x0 = (a.0.min(b.0).min(c.0) - 0.5).ceil().max(0.0);
-        let x1 = (a.0.max(b.0).max(c.0) - 0.5).floor().min(w - 1.0);
-        let y0 = (a.1.min(b.1).min(c.1) - 0.5).ceil().max(0.0);
-        let y1 = (a.1.max(b.1).max(c.1) - 0.5).floor().min(h - 1.0);
-        if x0 > x1 || y0 > y1 {
+        let xs = centres(a.0.min(b.0).min(c.0), a.0.max(b.0).max(c.0), 0, self.width);
+        let ys = centres(a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1), 0, self.height);
+        if xs.is_empty() || ys.is_empty() {
             return;
         }
         let (inv_a, inv_b, inv_c) = (1.0 / a.2, 1.0 / b.2, 1.0 / c.2);
-        for py in y0 as usize..=y1 as usize {
+        for py in ys {
             let y = py as f64 + 0.5;
-            for px in x0 as usize..=x1 as usize {
+            for px in xs.clone() {
                 let x = px as f64 + 0.5;
                 // Barycentric weights (sign-independent of the winding: both sides are drawn).
                 let l0 = ((b.0 - x) * (c.1 - y) - (c.0 - x) * (b.1 - y)) / area;
