@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use glam::DVec3;
 use mocap::body::synthetic::{synthetic_smpl, uniform};
-use mocap::body::{BodyGradient, BodyModel, BodyParams, NUM_POSE_PARAMS, Vertices};
+use mocap::body::{BodyModel, BodyParams, NUM_POSE_PARAMS, Vertices};
 
 /// A deterministic stream of numbers in [-1, 1).
 struct Rng(u64, u64);
@@ -259,18 +259,9 @@ fn a_shape_blended_once_poses_its_bodies_exactly_as_alone() {
     let dv: Vec<Vec<DVec3>> = (0..4).map(|_| ids.iter().map(|_| rng.vec3()).collect()).collect();
     let dv_slices: Vec<&[DVec3]> = dv.iter().map(Vec::as_slice).collect();
     let no_joints: Vec<&[DVec3]> = vec![&[]; 4];
-    let shared = model.backward_shaped(&params, vertices, &rest, &dv_slices, &no_joints);
-    let mut betas_alone = vec![0.0; betas.len()];
+    let grads = model.backward_shaped(&params, vertices, &rest, &dv_slices, &no_joints);
     for n in 0..4 {
-        let alone = model.backward(&params[n], vertices, &dv[n], &[]);
-        assert_eq!(shared.bodies[n], BodyGradient { betas: Vec::new(), ..alone.clone() }, "body {n}");
-        for (sum, d) in betas_alone.iter_mut().zip(&alone.betas) {
-            *sum += d;
-        }
-    }
-    // dL/dβ once for the four bodies: their sum, added in another order.
-    for (k, (together, alone)) in shared.betas.iter().zip(&betas_alone).enumerate() {
-        assert!((together - alone).abs() <= 1e-12 * alone.abs().max(1.0), "β {k}: {together} vs {alone}");
+        assert_eq!(grads[n], model.backward(&params[n], vertices, &dv[n], &[]), "body {n}");
     }
     let other: Vec<f64> = betas.iter().map(|b| b + 0.5).collect();
     let stranger = [BodyParams { betas: &other, ..params[0] }];

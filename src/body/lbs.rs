@@ -195,11 +195,7 @@ impl BodyModel {
     }
 
     /// [`Self::backward_together`] for bodies of the one β `rest` was blended from (see
-    /// [`Self::forward_shaped`]), with dL/dβ summed over them: they share β, so the shape
-    /// directions are applied once to the vertices' summed gradients instead of once per body
-    /// (a sixteenth of that part of the pass for the fit's chunks of 16 frames). The bodies'
-    /// gradients come with empty `betas`; the rest is [`Self::backward_together`]'s, bit for bit,
-    /// and the sum equals the sum of its `betas` up to the order of the additions.
+    /// [`Self::forward_shaped`]).
     ///
     /// # Panics
     /// As [`Self::forward_shaped`], and as [`Self::backward_together`].
@@ -210,20 +206,11 @@ impl BodyModel {
         rest: &ShapedRest,
         d_vertices: &[&[DVec3]],
         d_joints: &[&[DVec3]],
-    ) -> SharedShapeGradient {
+    ) -> Vec<BodyGradient> {
         assert_eq!(params.len(), d_vertices.len());
         assert_eq!(params.len(), d_joints.len());
         let shapes = ChunkShapes::given(rest, params, vertices, self);
-        let mut betas = vec![0.0; self.num_betas];
-        let mut bodies =
-            self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints, Some(&mut betas));
-        for body in &mut bodies {
-            for (total, d) in betas.iter_mut().zip(&body.betas) {
-                *total += d;
-            }
-            body.betas = Vec::new();
-        }
-        SharedShapeGradient { bodies, betas }
+        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
     }
 
     /// Poses many bodies in parallel (chunks of bodies per thread, see [`CHUNK`]).
@@ -337,7 +324,7 @@ impl BodyModel {
         d_joints: &[&[DVec3]],
     ) -> Vec<BodyGradient> {
         let shapes = ChunkShapes::new(self, params, vertices);
-        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints, None)
+        self.backward_chunk_shaped(params, vertices, &shapes, d_vertices, d_joints)
     }
 
     fn backward_chunk_shaped(
@@ -347,12 +334,9 @@ impl BodyModel {
         shapes: &ChunkShapes<'_>,
         d_vertices: &[&[DVec3]],
         d_joints: &[&[DVec3]],
-        mut shared_betas: Option<&mut Vec<f64>>,
     ) -> Vec<BodyGradient> {
         let count = vertices.count(self);
         let b = self.num_betas;
-        // With one β for all the bodies (`shared_betas`), each vertex's dL/d(v_p) summed over them.
-        let mut d_rest_sum = [DVec3::ZERO; VERTEX_BLOCK];
         let kins: Vec<Kinematics> = params
             .iter()
             .zip(d_vertices.iter().zip(d_joints))
@@ -368,7 +352,6 @@ impl BodyModel {
 
         // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
         for block in vertex_blocks(count) {
-            d_rest_sum.fill(DVec3::ZERO);
             for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
                 let a = &mut acc[n];
                 let rest = &shapes.rest_of(n)[block.clone()];
@@ -388,13 +371,9 @@ impl BodyModel {
                         a.skin_t[k] += g * w;
                     }
                     let dp = r.transpose() * g;
-                    if shared_betas.is_some() {
-                        d_rest_sum[i - block.start] += dp;
-                    } else {
-                        let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
-                        for (k, d) in a.betas.iter_mut().enumerate() {
-                            *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
-                        }
+                    let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
+                    for (k, d) in a.betas.iter_mut().enumerate() {
+                        *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
                     }
                     if let (Some(posedirs), Some(df)) = (&self.posedirs, a.feature.as_mut()) {
                         let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
@@ -403,18 +382,6 @@ impl BodyModel {
                         for (m, d) in df.iter_mut().enumerate() {
                             *d += px[m] * dp.x + py[m] * dp.y + pz[m] * dp.z;
                         }
-                    }
-                }
-            }
-            if let Some(total) = shared_betas.as_deref_mut() {
-                for (i, &dp) in block.clone().zip(&d_rest_sum) {
-                    if dp == DVec3::ZERO {
-                        continue;
-                    }
-                    let v = vertices.id(i);
-                    let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
-                    for (k, d) in total.iter_mut().enumerate() {
-                        *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
                     }
                 }
             }
@@ -573,15 +540,6 @@ fn blend(model: &BodyModel, betas: &[f64], vertices: Vertices<'_>) -> Vec<DVec3>
 pub struct ShapedRest {
     betas: Vec<f64>,
     vertices: Vec<DVec3>,
-}
-
-/// The gradient of bodies that share one β ([`BodyModel::backward_shaped`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SharedShapeGradient {
-    /// Per body, with empty `betas`.
-    pub bodies: Vec<BodyGradient>,
-    /// dL/dβ of all the bodies together.
-    pub betas: Vec<f64>,
 }
 
 /// Bodies per chunk in the batched passes: enough to reuse each vertex's rows, few enough that

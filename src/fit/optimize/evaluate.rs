@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::layout::chain_scale;
 use super::problem::{Chunk, IterationState, Problem};
-use crate::body::{BodyGradient, BodyParams, PosedBody, ShapedRest, SharedShapeGradient, Vertices};
+use crate::body::{BodyGradient, BodyParams, PosedBody, ShapedRest, Vertices};
 use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
@@ -122,15 +122,12 @@ impl Active<'static> {
 }
 
 /// One chunk's contribution: each term's value (in `TERMS` order), each posed body's gradient
-/// (by frame index, the frame before the chunk included when it was posed), dL/dβ of the bodies
-/// together where their gradients leave it out (the CPU pass sums it over the chunk), the
-/// depth-range gradient per video frame, and freshly rasterised fragments (by person-frame
-/// index).
+/// (by frame index, the frame before the chunk included when it was posed), the depth-range
+/// gradient per video frame, and freshly rasterised fragments (by person-frame index).
 struct ChunkResult {
     values: Vec<f64>,
     times: PartTimes,
     bodies: Vec<(usize, BodyGradient)>,
-    betas: Vec<f64>,
     range: Vec<(usize, depth::RangeGradient)>,
     fragments: Vec<(usize, Vec<Fragment>)>,
 }
@@ -339,7 +336,7 @@ fn evaluate_chunk(
     lap.charge(&mut pose_seconds);
     let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed);
     let mut lap = Laps::start();
-    let SharedShapeGradient { bodies: mut gradients, betas } = model.backward_shaped(
+    let mut gradients = model.backward_shaped(
         &params,
         problem.vertices(),
         &shape.posed,
@@ -351,11 +348,11 @@ fn evaluate_chunk(
         let temporal = Vertices::Subset(&problem.subset.temporal_ids);
         let rest = shape.temporal.as_ref().expect("shaped at the temporal vertices when the term runs");
         let pose = model.backward_shaped(&params, temporal, rest, &slices(d_pose_only), &no_joints);
-        add_pose_only(&mut gradients, &pose.bodies);
+        add_pose_only(&mut gradients, &pose);
     }
     let mut backward_seconds = 0.0;
     lap.charge(&mut backward_seconds);
-    let mut result = scored.finish(gradients, betas);
+    let mut result = scored.finish(gradients);
     result.times.pose += pose_seconds;
     result.times.backward += backward_seconds;
     result
@@ -371,15 +368,13 @@ fn add_pose_only(gradients: &mut [BodyGradient], pose_only: &[BodyGradient]) {
 }
 
 impl Scored {
-    /// The chunk's result once its bodies' gradients (in `indices` order) and the dL/dβ they
-    /// leave out are known.
-    fn finish(self, gradients: Vec<BodyGradient>, betas: Vec<f64>) -> ChunkResult {
+    /// The chunk's result once its bodies' gradients (in `indices` order) are known.
+    fn finish(self, gradients: Vec<BodyGradient>) -> ChunkResult {
         let bodies = self.indices.iter().copied().zip(gradients).collect();
         ChunkResult {
             values: self.values,
             times: self.times,
             bodies,
-            betas,
             range: self.range,
             fragments: self.fragments,
         }
@@ -466,7 +461,7 @@ fn evaluate_pass_on_gpu(
         .into_iter()
         .map(|s| {
             let mine = gradients.by_ref().take(s.indices.len()).collect();
-            s.finish(mine, Vec::new())
+            s.finish(mine)
         })
         .collect())
 }
@@ -556,9 +551,6 @@ pub fn evaluate(
                 *a += d;
             }
             grad[layout.scale(n)] += chain_scale(g.scale, s);
-        }
-        for (a, d) in grad[layout.betas(n)].iter_mut().zip(&r.betas) {
-            *a += d;
         }
         for (t, d) in r.range {
             range_grad[t].0 += d.z_near;
