@@ -350,7 +350,8 @@ impl BodyModel {
         let mut acc: Vec<Accumulators> =
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
 
-        // Step 5 backwards, then 3 and 1, vertex by vertex (i indexes every body's gradients).
+        // Step 5 backwards, then 3 and 1, vertex by vertex within each block, body by body (each
+        // body's sums still run over its vertices in order, so the bits are those of one body alone).
         for block in vertex_blocks(count) {
             for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
                 let a = &mut acc[n];

@@ -1,6 +1,7 @@
 //! Which pixels a span of the image covers: the integer rounding the raster, the outline and its
-//! distance band share, written without the library's `floor` and `ceil` (libm calls on baseline
-//! x86-64, where most of the fit's triangles, under a pixel across, spend their time in them).
+//! distance band share, written without the library's `floor` and `ceil`: those are libm calls on
+//! baseline x86-64, and for the fit's triangles, most under a pixel across, they were a third of
+//! the raster's instructions.
 
 /// ⌊x⌋ as an integer, saturating (NaN gives 0).
 #[inline]
