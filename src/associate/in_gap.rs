@@ -91,7 +91,7 @@ fn between(a: &Keypoints, b: &Keypoints, f: f64, threshold: f32) -> Keypoints {
 
 /// The median colours of the described poses nearest detection `at` (at most `window` of them,
 /// from `at` backwards and forwards alike).
-fn colours(appearances: &[Option<Appearance>], at: usize, window: usize) -> Option<Appearance> {
+pub(super) fn colours(appearances: &[Option<Appearance>], at: usize, window: usize) -> Option<Appearance> {
     let mut near: Vec<(usize, &Appearance)> =
         appearances.iter().enumerate().filter_map(|(i, a)| a.as_ref().map(|a| (i.abs_diff(at), a))).collect();
     near.sort_by_key(|&(d, _)| d);

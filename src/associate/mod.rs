@@ -39,6 +39,7 @@ pub mod bodies;
 mod config;
 mod error;
 mod in_gap;
+mod interleaved;
 mod masks;
 pub mod poses;
 mod refine;

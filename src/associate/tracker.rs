@@ -291,7 +291,11 @@ pub(crate) fn track(frames: &[Vec<Candidate>], config: &AssociateConfig, fps: f6
         tracks.into_iter().flat_map(|t| split_where_colours_change(t.record, window, config)).collect();
     let colour_splits = records.len() - tracks_before;
     let (records, doubles) = without_duplicate_fragments(records, config);
-    let mut tracks = super::in_gap::fill_gaps(stitch(records, config, window, fps), config, window);
+    let tracks = super::in_gap::fill_gaps(stitch(records, config, window, fps), config, window);
+    let (mut tracks, handed_over) = super::interleaved::join_interleaved(tracks, config, window);
+    if handed_over > 0 {
+        log::debug!("{handed_over} tracks joined where the tracker had handed one person back and forth");
+    }
     if config.unswap_left_right {
         let turned: usize = tracks.iter_mut().map(|t| super::sides::vote_sides(t, fps)).sum();
         if turned > 0 {
