@@ -115,6 +115,50 @@ fn each_error_moves_its_metric() {
 }
 
 #[test]
+fn the_root_error_splits_along_and_across_the_ray_and_the_floor_error_is_reported() {
+    let (truth, model, _dir) = scene();
+    // Person 0 scaled by 1.1 about the camera: 10 % too far along their ray, nothing across it.
+    let m = evaluate(
+        &as_result(&truth, &model, |n, _, p| {
+            if n == 0 {
+                p.iter_mut().for_each(|v| *v *= 1.1)
+            }
+        }),
+        &truth,
+        &model,
+    );
+    let range_mm = 1000.0 * DVec3::from_array(truth.people[0].joints[0][0]).length();
+    let person = &m.people[0];
+    assert!(person.root_along_ray_mm > 0.09 * range_mm && person.root_along_ray_mm < 0.11 * range_mm, "{m}");
+    assert!(person.root_across_ray_mm < 1e-6, "{m}");
+    // Pushed 20 cm sideways (x): across the ray, and little along it (the people stand near the
+    // image's middle, so their rays are near z).
+    let m = evaluate(
+        &as_result(&truth, &model, |n, _, p| {
+            if n == 0 {
+                p[0] += 0.2
+            }
+        }),
+        &truth,
+        &model,
+    );
+    let person = &m.people[0];
+    assert!(person.root_across_ray_mm > 150.0 && person.root_along_ray_mm.abs() < 100.0, "{m}");
+    // No floor in the result: no floor errors; the true floor: none; one turned by 2° about the
+    // camera's x axis and 10 % lower: those errors.
+    assert_eq!((m.floor_tilt_error_deg, m.camera_height_error_pct), (None, None));
+    let mut result = as_result(&truth, &model, |_, _, _| {});
+    result.floor = Some(mocap::export::Floor { normal: truth.floor.normal, offset: truth.floor.offset });
+    let m = evaluate(&result, &truth, &model);
+    assert!(m.floor_tilt_error_deg.unwrap() < 1e-6 && m.camera_height_error_pct.unwrap().abs() < 1e-9);
+    let turned = glam::DMat3::from_rotation_x(2f64.to_radians()) * DVec3::from_array(truth.floor.normal);
+    result.floor = Some(mocap::export::Floor { normal: turned.to_array(), offset: 0.9 * truth.floor.offset });
+    let m = evaluate(&result, &truth, &model);
+    assert!((m.floor_tilt_error_deg.unwrap() - 2.0).abs() < 1e-6, "{m}");
+    assert!((m.camera_height_error_pct.unwrap() + 10.0).abs() < 1e-6, "{m}");
+}
+
+#[test]
 fn people_are_matched_whatever_their_order() {
     let (truth, model, _dir) = scene();
     let mut result = as_result(&truth, &model, |_, _, _| {});

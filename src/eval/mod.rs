@@ -41,6 +41,10 @@ pub struct PersonMetrics {
     pub height_true_m: f64,
     pub height_pred_m: f64,
     pub height_error_pct: f64,
+    /// Median signed root error along the camera's ray to the true root (+: too far), and median
+    /// root error across it. A monocular capture errs mostly along the ray; this says how much.
+    pub root_along_ray_mm: f64,
+    pub root_across_ray_mm: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -81,6 +85,12 @@ pub struct Metrics {
     /// Identity switches (CLEAR-MOT's IDSW): times a true person, matched in the frame-by-frame
     /// matching of `root_recall_25`, is matched to another predicted person than the last time.
     pub identity_switches: usize,
+    /// The result's floor against the truth's, when it has one: the angle between their normals
+    /// and the camera height above it (the plane's offset) relative to the truth's. A floor 1° off
+    /// moves a person 8 m away about 14 cm up or down, and so, under a camera looking down at 20°,
+    /// about 40 cm along their ray.
+    pub floor_tilt_error_deg: Option<f64>,
+    pub camera_height_error_pct: Option<f64>,
     pub people: Vec<PersonMetrics>,
 }
 
@@ -125,6 +135,7 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         let valid_frames: Vec<usize> = (0..truth.frames.len()).filter(|&t| gt_valid(n, t)).collect();
         gt_frames += valid_frames.len();
         let (mut person_root, mut person_rel) = (Vec::new(), Vec::new());
+        let (mut along_ray, mut across_ray) = (Vec::new(), Vec::new());
         let mut previous: Option<(usize, usize)> = None;
         for &t in &valid_frames {
             let Some(m) = pred else { break };
@@ -134,6 +145,10 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
             };
             let (g0, p0) = (gt_joint(n, t, 0), pred_joint(m, i, 0));
             person_root.push((p0 - g0).length());
+            let ray = g0.normalize_or_zero();
+            let along = (p0 - g0).dot(ray);
+            along_ray.push(along);
+            across_ray.push((p0 - g0 - ray * along).length());
             for &j in &PCK_JOINTS {
                 let (g, p) = (gt_joint(n, t, j), pred_joint(m, i, j));
                 let rel = ((p - p0) - (g - g0)).length();
@@ -165,6 +180,8 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
             height_true_m,
             height_pred_m,
             height_error_pct: 100.0 * (height_pred_m - height_true_m) / height_true_m,
+            root_along_ray_mm: median(&mut along_ray),
+            root_across_ray_mm: median(&mut across_ray),
         });
         root_errors.extend(person_root);
         rel_errors.extend(person_rel);
@@ -231,6 +248,11 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
     let root_ap_25 = root_average_precision(&truth_roots, &scored, ROOT_THRESHOLD_MM);
 
     let (accel_mm, foot_skating, floor_penetration_mm, foot_floor_mm) = motion_quality(result, truth, model);
+    let true_normal = DVec3::from_array(truth.floor.normal);
+    let floor_tilt_error_deg =
+        result.floor.as_ref().map(|f| DVec3::from_array(f.normal).angle_between(true_normal).to_degrees());
+    let camera_height_error_pct =
+        result.floor.as_ref().map(|f| 100.0 * (f.offset - truth.floor.offset) / truth.floor.offset);
     Metrics {
         mrpe_mm: mean(&root_errors),
         mpjpe_rel_mm: mean(&rel_errors),
@@ -248,6 +270,8 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         phantom_observed,
         phantom_filled,
         identity_switches,
+        floor_tilt_error_deg,
+        camera_height_error_pct,
         people,
     }
 }
@@ -438,13 +462,19 @@ impl fmt::Display for Metrics {
         writeln!(f, "{:<22}{:>10}", "phantom, observed", self.phantom_observed)?;
         writeln!(f, "{:<22}{:>10}", "phantom, filled", self.phantom_filled)?;
         writeln!(f, "{:<22}{:>10}", "identity switches", self.identity_switches)?;
+        if let (Some(tilt), Some(height)) = (self.floor_tilt_error_deg, self.camera_height_error_pct) {
+            writeln!(f, "{:<22}{:>10.1}", "floor tilt error (°)", tilt)?;
+            writeln!(f, "{:<22}{:>+10.1}", "camera height err. (%)", height)?;
+        }
         for p in &self.people {
             writeln!(
                 f,
-                "person {} ({}): MRPE {:.0} mm, MPJPE {:.0} mm, height {:.2} m vs {:.2} m ({:+.1} %), {} frames",
+                "person {} ({}): MRPE {:.0} mm ({:+.0} along the ray, {:.0} across), MPJPE {:.0} mm, height {:.2} m vs {:.2} m ({:+.1} %), {} frames",
                 p.truth_id,
                 p.preset,
                 p.mrpe_mm,
+                p.root_along_ray_mm,
+                p.root_across_ray_mm,
                 p.mpjpe_rel_mm,
                 p.height_pred_m,
                 p.height_true_m,
