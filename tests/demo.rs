@@ -14,6 +14,8 @@ fn person(truth_id: usize, preset: &str, height_error_pct: f64) -> PersonMetrics
         height_true_m: 1.0,
         height_pred_m: 1.0,
         height_error_pct,
+        root_along_ray_mm: 0.0,
+        root_across_ray_mm: 0.0,
     }
 }
 

@@ -47,6 +47,15 @@ fn as_result(truth: &Truth, model: &BodyModel, edit: impl Fn(usize, usize, &mut 
     result
 }
 
+/// `edit` applied to person 0's joints and translation only.
+fn person_0(edit: impl Fn(&mut [f64; 3])) -> impl Fn(usize, usize, &mut [f64; 3]) {
+    move |n, _, p| {
+        if n == 0 {
+            edit(p)
+        }
+    }
+}
+
 #[test]
 fn the_truth_scores_perfectly() {
     let (truth, model, _dir) = scene();
@@ -70,28 +79,12 @@ fn the_truth_scores_perfectly() {
 fn each_error_moves_its_metric() {
     let (truth, model, _dir) = scene();
     // Person 0 pushed 10 cm away: MRPE 100 mm for them, root-relative metrics untouched.
-    let m = evaluate(
-        &as_result(&truth, &model, |n, _, p| {
-            if n == 0 {
-                p[2] += 0.1
-            }
-        }),
-        &truth,
-        &model,
-    );
+    let m = evaluate(&as_result(&truth, &model, person_0(|p| p[2] += 0.1)), &truth, &model);
     assert!((m.people[0].mrpe_mm - 100.0).abs() < 1e-6 && m.people[1].mrpe_mm < 1e-9, "{m}");
     assert!(m.mpjpe_rel_mm < 1e-9 && m.pck_rel_150 == 1.0);
     assert_eq!(m.root_recall_25, 1.0);
     // 30 cm: the root is no longer detected at 25 cm, and absolute PCK drops.
-    let m = evaluate(
-        &as_result(&truth, &model, |n, _, p| {
-            if n == 0 {
-                p[2] += 0.3
-            }
-        }),
-        &truth,
-        &model,
-    );
+    let m = evaluate(&as_result(&truth, &model, person_0(|p| p[2] += 0.3)), &truth, &model);
     assert!(m.root_recall_25 < 0.75 && m.root_recall_25 > 0.5, "{m}");
     assert!(m.pck_abs_150 < 0.75, "{m}");
     // Jitter: alternating ±1 cm moves e_smooth and acceleration, not MRPE much.
@@ -119,11 +112,7 @@ fn the_root_error_splits_along_and_across_the_ray_and_the_floor_error_is_reporte
     let (truth, model, _dir) = scene();
     // Person 0 scaled by 1.1 about the camera: 10 % too far along their ray, nothing across it.
     let m = evaluate(
-        &as_result(&truth, &model, |n, _, p| {
-            if n == 0 {
-                p.iter_mut().for_each(|v| *v *= 1.1)
-            }
-        }),
+        &as_result(&truth, &model, person_0(|p| p.iter_mut().for_each(|v| *v *= 1.1))),
         &truth,
         &model,
     );
@@ -133,15 +122,7 @@ fn the_root_error_splits_along_and_across_the_ray_and_the_floor_error_is_reporte
     assert!(person.root_across_ray_mm < 1e-6, "{m}");
     // Pushed 20 cm sideways (x): across the ray, and little along it (the people stand near the
     // image's middle, so their rays are near z).
-    let m = evaluate(
-        &as_result(&truth, &model, |n, _, p| {
-            if n == 0 {
-                p[0] += 0.2
-            }
-        }),
-        &truth,
-        &model,
-    );
+    let m = evaluate(&as_result(&truth, &model, person_0(|p| p[0] += 0.2)), &truth, &model);
     let person = &m.people[0];
     assert!(person.root_across_ray_mm > 150.0 && person.root_along_ray_mm.abs() < 100.0, "{m}");
     // No floor in the result: no floor errors; the true floor: none; one turned by 2° about the

@@ -5,7 +5,8 @@
 //! just reversed) starts a new track, and the next pose, like the old one again, goes back to
 //! the old track. The stitch cannot join them (its ends do not follow each other in time, and
 //! their velocities disagree at a turn); here what decides is that the poses, in the order they
-//! were seen, follow each other as the tracker's own matching asks, and that the colours agree.
+//! were seen, each lie on the one before (their boxes overlap: [`MIN_LINK_IOU`]), and that the
+//! colours agree.
 //!
 //! On the street clip a bald man who walks up the street and turns at its far end was two
 //! people: his track held frames 41–163, 165 and 166, the new one 164 and 167–343.

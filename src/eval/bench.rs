@@ -98,6 +98,8 @@ mod tests {
             phantom_observed: 0,
             phantom_filled: 0,
             identity_switches: 0,
+            floor_tilt_error_deg: None,
+            camera_height_error_pct: None,
             people: Vec::new(),
         };
         BenchRow { scene: "captured".into(), seed, held_out, variant: "full".into(), seconds: 1.0, metrics }
