@@ -9,9 +9,9 @@
 # 60 iterations are enough for every structure to exist (the scene from 30, the temporal targets
 # from 50); memory does not grow with more.
 #
-# DEVICE=cpu|gpu|auto is the fit's `--device` (default: auto, the CPU where there is no real GPU). On Mesa's lavapipe the device's
-# buffers are host memory, so the difference from a cpu run is what the GPU path holds (slow: a
-# few minutes for 10 iterations of 300 frames on 2 cores).
+# DEVICE=cpu|gpu|auto is the fit's `--device` (default: auto, the CPU where there is no real
+# GPU). On Mesa's lavapipe the device's buffers are host memory, so the difference from a cpu run
+# is what the GPU path holds (slow: a few minutes for 10 iterations of 300 frames on 2 cores).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 iterations=${1:-60}
