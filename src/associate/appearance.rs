@@ -23,6 +23,63 @@ pub(crate) fn distance(a: &Appearance, b: &Appearance) -> f64 {
     (1.0 - overlap).clamp(0.0, 1.0)
 }
 
+/// How unlike two descriptors' legs are: the distance of their second halves, each taken as a
+/// histogram of its own (a half with nothing in it — a median of scattered frames — tells
+/// nothing and counts 0). Trousers look the same from the front and the back, while a person
+/// turning round shows the other side of their jacket (at one turn on the street clip 0.28 for
+/// the torso alone, 0.16 for the whole descriptor, 0.03 for the legs); and under alike dark
+/// jackets the legs are what differs, which the whole descriptor's [`distance`] halves (on the
+/// street clip at frame 60, a man in a black coat and a man in jeans: 0.22 for the whole, 0.35
+/// for the legs).
+pub(crate) fn legs_distance(a: &Appearance, b: &Appearance) -> f64 {
+    let legs = APPEARANCE_BINS / 2..APPEARANCE_BINS;
+    let (sa, sb): (f32, f32) = (a[legs.clone()].iter().sum(), b[legs.clone()].iter().sum());
+    if sa <= 0.0 || sb <= 0.0 {
+        return 0.0;
+    }
+    let overlap: f64 = a[legs.clone()]
+        .iter()
+        .zip(&b[legs])
+        .map(|(&x, &y)| (f64::from(x / sa) * f64::from(y / sb)).sqrt())
+        .sum();
+    (1.0 - overlap).clamp(0.0, 1.0)
+}
+
+/// How unlike two stretches of one person's poses seen apart in time are (two tracks' ends, a
+/// track moved into another's gap, tracks handed over): the larger of the whole descriptors'
+/// [`distance`] and the legs' ([`legs_distance`]). Nothing but motion and colours links them, so
+/// other trousers under an alike jacket are someone else too.
+pub(crate) fn distance_apart(a: &Appearance, b: &Appearance) -> f64 {
+    distance(a, b).max(legs_distance(a, b))
+}
+
+/// The detections (indices, ascending) where a track resumes after frames unseen
+/// (`frames[i]` more than one after `frames[i - 1]`) on other legs than before: the medians of
+/// the `window` described poses on either side (at least [`MIN_WINDOW`] each) differ by more
+/// than `threshold` in [`legs_distance`]. The online pass bridged the gap to someone else: the
+/// person it followed walked on unseen, and another, standing where the prediction had carried
+/// the track, was taken for them. (Not the whole descriptor: across a gap the person may have
+/// turned round, which [`change_points`] allows for.)
+pub(crate) fn gap_change_points(
+    appearances: &[Option<Appearance>],
+    frames: &[usize],
+    window: usize,
+    threshold: f64,
+) -> Vec<usize> {
+    let window = window.max(MIN_WINDOW);
+    let other_legs = |i: usize| {
+        let before: Vec<&Appearance> = appearances[..i].iter().rev().flatten().take(window).collect();
+        let after: Vec<&Appearance> = appearances[i..].iter().flatten().take(window).collect();
+        match (median(&before), median(&after)) {
+            (Some(b), Some(a)) if before.len() >= MIN_WINDOW && after.len() >= MIN_WINDOW => {
+                legs_distance(&b, &a) > threshold
+            }
+            _ => false,
+        }
+    };
+    (1..frames.len()).filter(|&i| frames[i] > frames[i - 1] + 1 && other_legs(i)).collect()
+}
+
 /// The bin-wise median of `samples`, each half rescaled to 0.5 again; `None` when empty.
 pub(crate) fn median(samples: &[&Appearance]) -> Option<Appearance> {
     if samples.is_empty() {
@@ -111,6 +168,53 @@ pub(crate) mod tests {
         a[torso_bin] = 0.5;
         a[12 + legs_bin] = 0.5;
         a
+    }
+
+    /// A descriptor with the torso and the legs spread over bins as given (bin of 12, share of
+    /// the part).
+    pub(crate) fn described(torso: &[(usize, f32)], legs: &[(usize, f32)]) -> Appearance {
+        let mut a = [0.0; APPEARANCE_BINS];
+        for (offset, part) in [(0, torso), (12, legs)] {
+            for &(bin, share) in part {
+                a[offset + bin] = 0.5 * share;
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn the_legs_tell_apart_other_trousers_under_alike_jackets() {
+        let (jeans, coat) = (dressed(0, 5), described(&[(0, 1.0)], &[(5, 0.35), (8, 0.65)]));
+        // The legs share √0.35 of their colours: 0.41 apart; the whole descriptor half that.
+        assert!((legs_distance(&jeans, &coat) - (1.0 - 0.35f64.sqrt())).abs() < 1e-6);
+        assert!((distance(&jeans, &coat) - 0.5 * (1.0 - 0.35f64.sqrt())).abs() < 1e-6);
+        assert!((distance_apart(&jeans, &coat) - legs_distance(&jeans, &coat)).abs() < 1e-12);
+        // Another jacket over the same trousers: the legs alike, the whole descriptor not.
+        let turned = dressed(3, 5);
+        assert!(legs_distance(&jeans, &turned).abs() < 1e-6);
+        assert!((distance_apart(&jeans, &turned) - 0.5).abs() < 1e-6);
+        // Legs with nothing in them (a median of scattered frames) say nothing.
+        assert_eq!(legs_distance(&jeans, &described(&[(0, 1.0)], &[])), 0.0);
+    }
+
+    #[test]
+    fn a_track_is_split_where_it_resumes_after_a_gap_on_other_legs() {
+        let (jeans, coat) = (dressed(0, 5), described(&[(0, 1.0)], &[(5, 0.35), (8, 0.65)]));
+        // Frames 0–19, unseen 20–27, then 28–47 in the other trousers.
+        let frames: Vec<usize> = (0..20).chain(28..48).collect();
+        let colours = |after: Appearance| -> Vec<Option<Appearance>> {
+            (0..40).map(|i| Some(if i < 20 { jeans } else { after })).collect()
+        };
+        assert_eq!(gap_change_points(&colours(coat), &frames, 8, 0.25), vec![20]);
+        // The same trousers after the gap (the person turned round: another side of the jacket),
+        // or the change without a gap: no split here.
+        assert!(gap_change_points(&colours(dressed(3, 5)), &frames, 8, 0.25).is_empty());
+        let seen_throughout: Vec<usize> = (0..40).collect();
+        assert!(gap_change_points(&colours(coat), &seen_throughout, 8, 0.25).is_empty());
+        // Too few described poses after the gap to judge.
+        let mut few = colours(coat);
+        few[22..].iter_mut().for_each(|a| *a = None);
+        assert!(gap_change_points(&few, &frames, 8, 0.25).is_empty());
     }
 
     #[test]

@@ -55,7 +55,7 @@ fn fits(
     let (t0, t1) = (host.detections[after - 1].0 as f64, host.detections[after].0 as f64);
     if let (Some(a), Some(b)) =
         (colours(&host.appearances, after, window), colours(&guest.appearances, 0, window))
-        && appearance::distance(&a, &b) > config.appearance_change
+        && appearance::distance_apart(&a, &b) > config.appearance_change
     {
         return None;
     }

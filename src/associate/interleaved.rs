@@ -1,15 +1,19 @@
 //! After stitching: two tracks whose ends interleave are one person. The later track starts a
-//! few poses before the earlier one ends, no frame has a pose in both, and taken in frame order
-//! the poses of the two go on from one to the next as one person's do. The online tracker handed
+//! few poses before the earlier one ends (or in the frame it ends), and taken in frame order the
+//! poses of the two go on from one to the next as one person's do. The online tracker handed
 //! that person back and forth: at a turn a pose unlike the track's prediction (the velocity has
 //! just reversed) starts a new track, and the next pose, like the old one again, goes back to
-//! the old track. The stitch cannot join them (its ends do not follow each other in time, and
+//! the old track. A frame with a pose in both is one person detected twice (two overlapping
+//! poses of one size, [`MIN_LINK_IOU`] and [`MAX_SHARED_HEIGHT_RATIO`]); the joined track keeps
+//! the earlier track's pose there. The stitch cannot join them (its ends do not follow each other in time, and
 //! their velocities disagree at a turn); here what decides is that the poses, in the order they
 //! were seen, each lie on the one before (their boxes overlap: [`MIN_LINK_IOU`]), and that the
 //! colours agree.
 //!
 //! On the street clip a bald man who walks up the street and turns at its far end was two
-//! people: his track held frames 41–163, 165 and 166, the new one 164 and 167–343.
+//! people: his track held frames 41–163, 165 and 166, the new one 164 and 167–343. And a man
+//! standing by the sign board was two: his track ended at frame 60, where he was posed twice, and
+//! the other pose of that frame began the track that holds him after it.
 
 use super::AssociateConfig;
 use super::appearance;
@@ -28,6 +32,16 @@ const MAX_INTERLEAVED_POSES: usize = 4;
 /// that started the later track is the one the tracker found unlike its person (on the street
 /// clip 0.12–0.20 against the 0.2 it asks), while its box still lies on theirs (IoU 0.33–0.66).
 const MIN_LINK_IOU: f64 = 0.3;
+
+/// The two poses of a frame both tracks have must be about one size (the taller's keypoint box
+/// at most this many times the other's height): someone near the camera walking in front of
+/// another is taller in the picture.
+const MAX_SHARED_HEIGHT_RATIO: f64 = 1.25;
+
+/// The two poses of a shared frame are compared by their keypoints' boxes grown by this fraction
+/// of their height on each side (as perception follows a person's box: the keypoints stop at the
+/// eyes and the ankles, and a side view's are a few pixels wide).
+const SHARED_MARGIN: f64 = 0.1;
 
 /// `tracks` with every pair whose ends interleave (see the module documentation) joined, and how
 /// many joins that made; `window` is the colour window in detections.
@@ -61,23 +75,31 @@ fn interleave(
 ) -> Option<bool> {
     let (start, end) = (later.detections.first()?.0, earlier.detections.last()?.0);
     let first = earlier.detections.first()?.0;
-    if !(first < start && start < end && end < later.detections.last()?.0) {
+    if !(first < start && start <= end && end < later.detections.last()?.0) {
         return None;
     }
-    let earlier_after = earlier.detections.iter().filter(|d| d.0 > start).count();
-    let later_before = later.detections.iter().filter(|d| d.0 < end).count();
+    let earlier_after = earlier.detections.iter().filter(|d| d.0 >= start).count();
+    let later_before = later.detections.iter().filter(|d| d.0 <= end).count();
     if earlier_after + later_before > MAX_INTERLEAVED_POSES {
         return None;
     }
-    if later.detections.iter().any(|d| earlier.detections.binary_search_by_key(&d.0, |e| e.0).is_ok()) {
-        return None;
+    // A frame in both must be one person posed twice: two poses of one size (and, below, lying
+    // on each other).
+    let height = |k: &Keypoints| extent(k, config.joint_confidence).map(|b| f64::from(b[3] - b[1]));
+    for (d, k) in later.detections.iter().zip(&later.keypoints).take_while(|(d, _)| d.0 <= end) {
+        if let Ok(e) = earlier.detections.binary_search_by_key(&d.0, |e| e.0) {
+            let (a, b) = (height(&earlier.keypoints[e])?, height(k)?);
+            if a.max(b) > MAX_SHARED_HEIGHT_RATIO * a.min(b) {
+                return None;
+            }
+        }
     }
     // The colours of the earlier track before the hand-over and of the later one after it.
-    let before = earlier.detections.iter().position(|d| d.0 > start)?;
+    let before = earlier.detections.iter().position(|d| d.0 >= start)?;
     let after = later.detections.iter().position(|d| d.0 > end)?;
     if let (Some(a), Some(b)) =
         (colours(&earlier.appearances, before - 1, window), colours(&later.appearances, after, window))
-        && appearance::distance(&a, &b) > config.appearance_change
+        && appearance::distance_apart(&a, &b) > config.appearance_change
     {
         return None;
     }
@@ -100,13 +122,32 @@ fn interleave(
         )
         .collect();
     stretch.sort_by_key(|&(frame, _)| frame);
-    let boxes: Option<Vec<Bbox>> =
-        stretch.iter().map(|(_, k)| extent(k, config.joint_confidence).map(|b| b.map(f64::from))).collect();
-    boxes?.windows(2).all(|pair| iou(&pair[0], &pair[1]) >= MIN_LINK_IOU).then_some(mirror)
+    let boxes: Option<Vec<(usize, Bbox)>> = stretch
+        .iter()
+        .map(|(frame, k)| extent(k, config.joint_confidence).map(|b| (*frame, b.map(f64::from))))
+        .collect();
+    boxes?
+        .windows(2)
+        .all(|pair| {
+            let ((f0, a), (f1, b)) = (pair[0], pair[1]);
+            // Two poses of one frame are compared with a margin: a side view's keypoints are a
+            // few pixels wide, and two poses of one person a few pixels apart (on the street clip
+            // the two of the man by the sign board lie 11 px apart on a 12-px wide body, their
+            // heads on each other).
+            let (a, b) = if f0 == f1 { (grown(a), grown(b)) } else { (a, b) };
+            iou(&a, &b) >= MIN_LINK_IOU
+        })
+        .then_some(mirror)
+}
+
+/// A keypoint box grown on every side by [`SHARED_MARGIN`] of its height.
+fn grown(b: Bbox) -> Bbox {
+    let margin = SHARED_MARGIN * (b[3] - b[1]);
+    [b[0] - margin, b[1] - margin, b[2] + margin, b[3] + margin]
 }
 
 /// `later`'s detections put into `earlier`, in frame order, with its sides turned to
-/// `earlier`'s where `mirror`.
+/// `earlier`'s where `mirror`; in a frame both have, `earlier`'s pose stays.
 fn merge(earlier: &mut TrackRecord, later: TrackRecord, mirror: bool) {
     let mut all: Vec<_> = std::mem::take(&mut earlier.detections)
         .into_iter()
@@ -122,7 +163,9 @@ fn merge(earlier: &mut TrackRecord, later: TrackRecord, mirror: bool) {
                 .zip(later.appearances),
         )
         .collect();
+    // Stable: in a frame both have, `earlier`'s pose comes first and is the one kept.
     all.sort_by_key(|(((d, _), _), _)| d.0);
+    all.dedup_by_key(|(((d, _), _), _)| d.0);
     for (((detection, keypoints), mirrored), appearance) in all {
         earlier.detections.push(detection);
         earlier.keypoints.push(keypoints);
@@ -177,6 +220,28 @@ mod tests {
         assert_eq!(joined[0].gaps_bridged, 0);
     }
 
+    /// Someone standing at x = 150: one track on frames 0–30; in frame 30 posed twice, the second
+    /// pose `height` px tall and 8 px to the right (a side view 48 px tall is 10 px wide), and
+    /// followed on frames 30–59 from that pose, which the next poses bring back to 150.
+    fn posed_twice(height: f32) -> Vec<TrackRecord> {
+        let earlier = seen(&(0..=30).collect::<Vec<_>>(), |_| 150.0, 2);
+        let mut later = seen(&(30..60).collect::<Vec<_>>(), |t| (188.0 - t as f32).max(150.0), 2);
+        later.keypoints[0] = walker(158.0, 200.0, height, 0.0);
+        vec![earlier, later]
+    }
+
+    #[test]
+    fn one_person_posed_twice_where_one_track_ends_and_another_begins_is_one() {
+        let c = AssociateConfig::default();
+        let (joined, joins) = join_interleaved(posed_twice(48.0), &c, 8);
+        assert_eq!((joined.len(), joins), (1, 1));
+        assert_eq!(joined[0].detections.iter().map(|d| d.0).collect::<Vec<_>>(), (0..60).collect::<Vec<_>>());
+        // Frame 30 keeps the earlier track's pose.
+        assert_eq!(joined[0].keypoints[30], walker(150.0, 200.0, 48.0, 0.0));
+        // Someone taller in the picture (nearer, walking in front): two people.
+        assert_eq!(join_interleaved(posed_twice(64.0), &c, 8).1, 0);
+    }
+
     #[test]
     fn tracks_that_are_not_one_person_handed_over_stay_apart() {
         let c = AssociateConfig::default();
@@ -188,9 +253,10 @@ mod tests {
         // Handed back and forth for too long: two people seen in turns.
         let long: Vec<usize> = (0..30).chain([31, 33, 35, 37]).collect();
         assert_eq!(join_interleaved(turn(&long, at, 2), &c, 8).1, 0);
-        // A frame in both: two people (the second track's pose of frame 31 added).
+        // A frame in both, its two poses apart: two people (the second track's pose of frame 31
+        // added, 40 px away).
         let mut tracks = turn(&old, at, 2);
-        let both = seen(&[31], at, 2);
+        let both = seen(&[31], |t| at(t) + 40.0, 2);
         tracks[1].detections.insert(1, both.detections[0]);
         tracks[1].keypoints.insert(1, both.keypoints[0]);
         tracks[1].mirrored.insert(1, false);

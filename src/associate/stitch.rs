@@ -128,7 +128,7 @@ pub(super) fn stitch(
                         return (0.0, false);
                     }
                     if let (Some(a), Some(b)) = (&end.appearance, &start.appearance)
-                        && appearance::distance(a, b) > config.appearance_change
+                        && appearance::distance_apart(a, b) > config.appearance_change
                     {
                         return (0.0, false); // other clothes: someone else
                     }

@@ -12,7 +12,8 @@
 //!    matched or started (two detections of one person).
 //!
 //! Then tracks are split where their colours change for good (the online pass went on with
-//! someone else after a crossing), fragments of a pose or two that lie on a longer track's poses
+//! someone else after a crossing) and where they resume after frames unseen on other legs (it
+//! bridged the gap to someone else), fragments of a pose or two that lie on a longer track's poses
 //! are dropped as second detections of that person (`without_duplicate_fragments`), tracks are
 //! stitched where an end and a later start agree (`stitch`), and a short track seen only in
 //! another's gap, where that one would have been, is moved into it (`in_gap`).
@@ -347,13 +348,23 @@ fn without_duplicate_fragments(
 }
 
 /// The track in pieces at the detections where its colours change for good
-/// ([`appearance::change_points`]): the online pass went on with someone else there.
+/// ([`appearance::change_points`]) and where it resumes after frames unseen in other clothes
+/// ([`appearance::gap_change_points`]): the online pass went on with someone else there.
 fn split_where_colours_change(
     record: TrackRecord,
     window: usize,
     config: &AssociateConfig,
 ) -> Vec<TrackRecord> {
-    let points = appearance::change_points(&record.appearances, window, config.appearance_change);
+    let frames: Vec<usize> = record.detections.iter().map(|d| d.0).collect();
+    let mut points = appearance::change_points(&record.appearances, window, config.appearance_change);
+    points.extend(appearance::gap_change_points(
+        &record.appearances,
+        &frames,
+        window,
+        config.appearance_change,
+    ));
+    points.sort_unstable();
+    points.dedup();
     if points.is_empty() {
         return vec![record];
     }
@@ -630,6 +641,31 @@ mod tests {
                 vec![c]
             })
             .collect()
+    }
+
+    #[test]
+    fn a_track_resumed_after_a_gap_on_other_legs_is_two_people() {
+        use super::super::appearance::tests::{described, dressed};
+        let c = AssociateConfig::default();
+        // A dark jacket throughout, unseen on frames 30–37, and after the gap another's trousers:
+        // alike enough as a whole not to split a track seen throughout.
+        let (jeans, coat) = (dressed(0, 5), described(&[(0, 1.0)], &[(5, 0.35), (8, 0.65)]));
+        assert!(appearance::distance(&jeans, &coat) < c.appearance_change);
+        let with_gap = |after: Appearance| {
+            let mut frames = walker_in(0..80, |t| Some(if t < 30 { jeans } else { after }));
+            frames[30..38].iter_mut().for_each(Vec::clear);
+            frames
+        };
+        let tracking = track(&with_gap(coat), &c, FPS);
+        assert_eq!((tracking.tracks.len(), tracking.colour_splits), (2, 1));
+        assert_eq!(tracking.tracks[1].detections[0].0, 38);
+        // The same trousers after the gap (turned round, another side of the jacket shows), or
+        // the other trousers seen throughout: one track.
+        let turned = described(&[(0, 0.6), (3, 0.4)], &[(5, 1.0)]);
+        let tracking = track(&with_gap(turned), &c, FPS);
+        assert_eq!((tracking.tracks.len(), tracking.colour_splits), (1, 0));
+        let throughout = walker_in(0..80, |t| Some(if t < 30 { jeans } else { coat }));
+        assert_eq!(track(&throughout, &c, FPS).tracks.len(), 1);
     }
 
     #[test]
