@@ -73,6 +73,13 @@ pub struct AssociateConfig {
     /// video 1/8 of it is far more than the few seconds a pedestrian takes to walk through (a
     /// minute at 30 fps would drop everyone seen for under 7.5 s). Ours: 2 s.
     pub min_track_seconds: f64,
+    /// ... and a track must be observed in at least this fraction of the frames from its first
+    /// pose to its last: the fit fills the frames between, and a track seen less than that is a
+    /// chain of fragments the stitch joined across seconds, most of it invented (on the street
+    /// clip 22 poses over 108 frames: a walker's first second, a pose spanning two overlapping
+    /// men and the walker's exit). The hard synthetic scenes' people, through their bursts of
+    /// misses and occlusions, are seen in at least 0.47 of theirs. Ours: 1/3.
+    pub min_track_density: f64,
 
     // ---- Regressor bodies ↔ people ----
     /// A body matches a person only if the mean distance between the body's projected COCO
@@ -148,6 +155,7 @@ impl Default for AssociateConfig {
             unswap_left_right: true,
             min_track_fraction: 1.0 / 8.0,
             min_track_seconds: 2.0,
+            min_track_density: 1.0 / 3.0,
             max_body_distance: 0.3,
             betas_max_distance: 0.15,
             min_shared_joints: 4,

@@ -70,6 +70,17 @@ fn min_track_frames(config: &AssociateConfig, num_frames: usize, fps: f64) -> us
     (of_video.min(of_seconds) as usize).max(1)
 }
 
+/// Whether a track is observed in at least `min_track_density` of the frames from its first
+/// pose to its last.
+fn dense_enough(track: &tracker::TrackRecord, config: &AssociateConfig) -> bool {
+    match (track.detections.first(), track.detections.last()) {
+        (Some(first), Some(last)) => {
+            track.detections.len() as f64 >= config.min_track_density * (last.0 - first.0 + 1) as f64
+        }
+        _ => false,
+    }
+}
+
 /// Tracks the people of a video and gives each, per frame, 2D keypoints, a regressor body and
 /// mask instances. Bodies and masks may be absent from the cache; 2D poses may not.
 pub fn associate(
@@ -90,7 +101,8 @@ pub fn associate(
     let colour_splits = tracking.colour_splits;
     let (all_tracks, poses_rejected) = (tracking.tracks, poses_rejected + tracking.duplicates);
     let min_frames = min_track_frames(config, num_frames, obs.meta.fps);
-    let (kept, short): (Vec<_>, Vec<_>) = all_tracks.iter().partition(|t| t.detections.len() >= min_frames);
+    let (kept, short): (Vec<_>, Vec<_>) =
+        all_tracks.iter().partition(|t| t.detections.len() >= min_frames && dense_enough(t, config));
     let observed: Vec<Observed> = kept
         .iter()
         .map(|track| {
@@ -260,5 +272,21 @@ mod tests {
         // A minute at 30 fps: two seconds, not 7.5.
         assert_eq!(min_track_frames(&config, 1800, 30.0), 60);
         assert_eq!(min_track_frames(&config, 1, 30.0), 1);
+    }
+
+    #[test]
+    fn a_track_seen_in_under_a_third_of_its_span_is_not_kept() {
+        let config = AssociateConfig::default();
+        let seen = |frames: &[usize]| tracker::TrackRecord {
+            detections: frames.iter().map(|&t| (t, 0)).collect(),
+            ..Default::default()
+        };
+        // 22 poses over 108 frames (the street clip's chain of fragments): not a person.
+        let chain: Vec<usize> = (40..52).chain(103..106).chain(141..148).collect();
+        assert!(!dense_enough(&seen(&chain), &config));
+        // Seen in half of its frames (bursts of misses), or throughout: kept.
+        assert!(dense_enough(&seen(&(0..100).step_by(2).collect::<Vec<_>>()), &config));
+        assert!(dense_enough(&seen(&(10..30).collect::<Vec<_>>()), &config));
+        assert!(!dense_enough(&seen(&[]), &config));
     }
 }
