@@ -3,12 +3,12 @@
 //! poses of the two go on from one to the next as one person's do. The online tracker handed
 //! that person back and forth: at a turn a pose unlike the track's prediction (the velocity has
 //! just reversed) starts a new track, and the next pose, like the old one again, goes back to
-//! the old track. A frame with a pose in both is one person detected twice (two overlapping
-//! poses of one size, [`MIN_LINK_IOU`] and [`MAX_SHARED_HEIGHT_RATIO`]); the joined track keeps
-//! the earlier track's pose there. The stitch cannot join them (its ends do not follow each other in time, and
+//! the old track. The stitch cannot join them (its ends do not follow each other in time, and
 //! their velocities disagree at a turn); here what decides is that the poses, in the order they
 //! were seen, each lie on the one before (their boxes overlap: [`MIN_LINK_IOU`]), and that the
-//! colours agree.
+//! colours agree. A frame with a pose in both is one person posed twice: the two poses must be of
+//! one size ([`MAX_SHARED_HEIGHT_RATIO`]) and lie on each other (their boxes grown by
+//! [`SHARED_MARGIN`]); the joined track keeps the earlier track's pose there.
 //!
 //! On the street clip a bald man who walks up the street and turns at its far end was two
 //! people: his track held frames 41–163, 165 and 166, the new one 164 and 167–343. And a man
