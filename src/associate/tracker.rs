@@ -348,7 +348,7 @@ fn without_duplicate_fragments(
 }
 
 /// The track in pieces at the detections where its colours change for good
-/// ([`appearance::change_points`]) and where it resumes after frames unseen in other clothes
+/// ([`appearance::change_points`]) and where it resumes after frames unseen on other legs
 /// ([`appearance::gap_change_points`]): the online pass went on with someone else there.
 fn split_where_colours_change(
     record: TrackRecord,

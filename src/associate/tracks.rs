@@ -98,7 +98,8 @@ pub struct Counts {
     /// in one frame (duplicates).
     pub poses_rejected: usize,
     pub tracks: usize,
-    /// Tracks observed in too few frames.
+    /// Tracks observed in too few frames, or in too few of those from their first pose to their
+    /// last (`min_track_density`).
     pub tracks_dropped: usize,
     /// Poses that belonged to the dropped tracks.
     pub poses_in_dropped_tracks: usize,
@@ -129,7 +130,7 @@ impl Tracks {
             );
         }
         line += &format!(
-            "; dropped {} short tracks (of {}, {} poses), {} of {} poses rejected, {} of {} bodies, {} of {} mask instances",
+            "; dropped {} short or sparse tracks (of {}, {} poses), {} of {} poses rejected, {} of {} bodies, {} of {} mask instances",
             c.tracks_dropped,
             c.tracks,
             c.poses_in_dropped_tracks,
