@@ -19,6 +19,8 @@
 //! grows with the triangles (see the ignored `timing` tests here and in
 //! `crate::fit::energy::silhouette`), so the fit draws a decimated render mesh, not the full body.
 
+use std::sync::Mutex;
+
 use glam::{DVec2, DVec3};
 
 use super::edges::MeshEdges;
@@ -70,8 +72,17 @@ pub(crate) struct Outline {
     pub(crate) nearest: Vec<u32>,
 }
 
+/// What an earlier outline of the same body found covering its rim edges: per rim edge it found
+/// wholly covered (by mesh edge, ascending), the face that covered the last of it. From one
+/// iteration of a fit to the next the body hardly moves, and one face mostly covers such an edge
+/// alone again: testing it first spares the edge the grid search. The outline does not depend
+/// on the hints — whether an edge is covered does not depend on the order its faces are tested
+/// in — so a stale one costs only its test.
+#[derive(Debug, Default)]
+pub struct RimHints(Mutex<Vec<(u32, u32)>>);
+
 /// A search for the (rim edge, face) overlaps.
-type Search = fn(&Outline, &MeshEdges, &[Face], &[Rim]) -> (Vec<Cut>, Vec<bool>);
+type Search = fn(&Outline, &MeshEdges, &[Face], &[Rim], Option<&RimHints>) -> (Vec<Cut>, Vec<bool>);
 
 /// A face that takes part (all three vertices in front, non-zero projected area, near the grid):
 /// the sign of its projected area and the window pixels its bounding box touches (inclusive).
@@ -84,6 +95,8 @@ struct Face {
 /// A rim or open edge: its vertices, bounding box and the window pixels that box touches.
 #[derive(Debug, Clone, Copy)]
 struct Rim {
+    /// The mesh edge.
+    edge: u32,
     i: u32,
     j: u32,
     lo: DVec2,
@@ -135,10 +148,25 @@ impl Outline {
         height: usize,
         sigma: f64,
     ) -> Self {
-        Self::with_search(vertices, mesh, k, width, height, sigma, Self::cuts)
+        Self::with_search(vertices, mesh, k, width, height, sigma, None, Self::cuts)
+    }
+
+    /// [`Outline::new`] for a body drawn again and again (a fit's iterations): `hints` carries
+    /// what covered its rim edges from one call to the next ([`RimHints`]). The same outline.
+    pub(crate) fn hinted(
+        vertices: &[DVec3],
+        mesh: &MeshEdges,
+        k: &Intrinsics,
+        width: usize,
+        height: usize,
+        sigma: f64,
+        hints: &RimHints,
+    ) -> Self {
+        Self::with_search(vertices, mesh, k, width, height, sigma, Some(hints), Self::cuts)
     }
 
     /// [`Outline::new`] with the (rim edge, face) pair search given (tests compare searches).
+    #[allow(clippy::too_many_arguments)]
     fn with_search(
         vertices: &[DVec3],
         mesh: &MeshEdges,
@@ -146,6 +174,7 @@ impl Outline {
         width: usize,
         height: usize,
         sigma: f64,
+        hints: Option<&RimHints>,
         search: Search,
     ) -> Self {
         let reach = (CUTOFF * sigma).sqrt();
@@ -183,7 +212,7 @@ impl Outline {
         let faces = outline.cover(mesh, reach);
         let rims = outline.rims(mesh, &faces);
         if !rims.is_empty() {
-            let (cuts, covered) = search(&outline, mesh, &faces, &rims);
+            let (cuts, covered) = search(&outline, mesh, &faces, &rims, hints);
             outline.clip(&rims, &cuts, &covered);
             outline.stamp(reach);
         }
@@ -261,7 +290,7 @@ impl Outline {
             if left != right {
                 let (a, b) = (self.vertex(i), self.vertex(j));
                 let (lo, hi) = (a.min(b), a.max(b));
-                rims.push(Rim { i, j, lo, hi, cells: self.cells(lo, hi) });
+                rims.push(Rim { edge: e as u32, i, j, lo, hi, cells: self.cells(lo, hi) });
             }
         }
         rims
@@ -277,7 +306,16 @@ impl Outline {
     /// `MIN_PIECE`, whatever the order of the cuts (only which of two cuts ending at the very
     /// same point names a piece's end depends on it, and surviving edges are clipped in face
     /// order).
-    fn cuts(&self, mesh: &MeshEdges, faces: &[Face], rims: &[Rim]) -> (Vec<Cut>, Vec<bool>) {
+    ///
+    /// With `hints`, a rim edge's face from the last call is tested first, and an edge it covers
+    /// alone is done; the hints are then replaced by this call's.
+    fn cuts(
+        &self,
+        mesh: &MeshEdges,
+        faces: &[Face],
+        rims: &[Rim],
+        hints: Option<&RimHints>,
+    ) -> (Vec<Cut>, Vec<bool>) {
         // A rim edge and a face whose boxes overlap share a block of cells; the pair is taken in
         // the first of them, (max of the first columns, max of the first rows). So each cell
         // lists its faces in four groups, by whether the face's box starts in the cell's column
@@ -300,6 +338,7 @@ impl Outline {
             rhi = rhi.max(rim.hi);
         }
         let mut active: Vec<Lines> = Vec::new();
+        let mut active_of = vec![u32::MAX; faces.len()];
         let cells = self.w * self.h;
         let mut start = vec![0u32; 4 * cells + 1];
         for (f, face) in faces.iter().enumerate() {
@@ -330,6 +369,7 @@ impl Outline {
                 }
             }
             let centre = (v[0] + v[1] + v[2]) / 3.0;
+            active_of[f] = active.len() as u32;
             active.push(Lines { lo, hi, centre, face: f as u32, cells: face.cells, edges });
         }
         for i in 1..start.len() {
@@ -357,8 +397,21 @@ impl Outline {
         // What is left of the current edge: (t0, t1) pieces.
         let mut open: Vec<(f64, f64)> = Vec::new();
         let mut next: Vec<(f64, f64)> = Vec::new();
+        // Last call's hints, and this call's (rims come in mesh-edge order, as the hints).
+        let mut guard = hints.map(|h| h.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner));
+        let last = guard.as_deref_mut().map(std::mem::take).unwrap_or_default();
+        let (mut hint, mut covering) = (last.iter().peekable(), Vec::new());
         for (r, rim) in rims.iter().enumerate() {
             let (a, b) = (self.vertex(rim.i), self.vertex(rim.j));
+            while hint.next_if(|h| h.0 < rim.edge).is_some() {}
+            if let Some(&&(_, face)) = hint.peek().filter(|h| h.0 == rim.edge)
+                && let Some(lines) = active.get(active_of[face as usize] as usize)
+                && covers(lines, rim, a, b)
+            {
+                dead[r] = true;
+                covering.push((rim.edge, face));
+                continue;
+            }
             let [x0, y0, x1, y1] = rim.cells.map(|c| c as usize);
             // The faces whose boxes overlap the edge's, gathered without a branch each (whether
             // a box overlaps is a coin toss the branch predictor loses).
@@ -395,6 +448,7 @@ impl Outline {
             found.clear();
             open.clear();
             open.push((0.0, 1.0));
+            let mut last_face = u32::MAX;
             for &m in &hits[..n] {
                 let face = &active[m as usize];
                 // A face the rim edge is an edge of needs no test of its own: its canonical line
@@ -424,11 +478,13 @@ impl Outline {
                 }
                 std::mem::swap(&mut open, &mut next);
                 if open.is_empty() {
+                    last_face = face.face;
                     break;
                 }
             }
             if open.is_empty() {
                 dead[r] = true;
+                covering.push((rim.edge, last_face));
                 continue;
             }
             // Few cuts per edge: an insertion sort (stable) into face order.
@@ -441,12 +497,21 @@ impl Outline {
             }
             cuts.extend(found.iter().map(|&(_, cut)| cut));
         }
+        if let Some(guard) = guard.as_deref_mut() {
+            *guard = covering;
+        }
         (cuts, dead)
     }
 
     /// The previous pair search, kept as the reference that `cuts` must reproduce exactly.
     #[cfg(test)]
-    fn cuts_reference(&self, mesh: &MeshEdges, faces: &[Face], rims: &[Rim]) -> (Vec<Cut>, Vec<bool>) {
+    fn cuts_reference(
+        &self,
+        mesh: &MeshEdges,
+        faces: &[Face],
+        rims: &[Rim],
+        _: Option<&RimHints>,
+    ) -> (Vec<Cut>, Vec<bool>) {
         // A face and a rim edge whose boxes overlap share a block of cells; the pair is taken in
         // the first of them, (max of the first columns, max of the first rows). So each cell
         // lists its rim edges in four groups, by whether the edge's box starts in the cell's
@@ -632,6 +697,25 @@ fn inside(edges: &[(DVec2, DVec2, f64, End); 3], rim: u32, a: DVec2, b: DVec2) -
     (cut.lo < cut.hi).then_some(cut)
 }
 
+/// Whether the face of `lines` alone leaves nothing of the rim edge a → b: the search's own
+/// test of that face (its box against the edge's, its edge lines, its cut) and what its cut
+/// leaves of the whole edge, as [`Outline::cuts`] computes it.
+fn covers(lines: &Lines, rim: &Rim, a: DVec2, b: DVec2) -> bool {
+    let (lo, hi) = (lines.lo, lines.hi);
+    if (hi.x < rim.lo.x) | (hi.y < rim.lo.y) | (lo.x > rim.hi.x) | (lo.y > rim.hi.y) {
+        return false;
+    }
+    let (g, outside) = edge_values(&lines.edges, a, b);
+    if outside {
+        return false;
+    }
+    let (cut, true) = cut_of(&g, &lines.edges, 0) else {
+        return false;
+    };
+    let (t0, t1) = (0.0, 1.0);
+    !(cut.hi <= t0 || cut.lo >= t1) && cut.lo - t0 <= MIN_PIECE && t1 - cut.hi <= MIN_PIECE
+}
+
 /// The canonical edge lines of a face (a point on the line, its direction, the sign that makes it
 /// positive inside the face, the edge; see [`Outline::cuts`]) at the ends a, b of a rim edge,
 /// and whether the rim edge lies wholly on the outside of one of them.
@@ -707,6 +791,7 @@ mod tests {
             let render = decimate(&model, cell_m);
             let mesh = MeshEdges::new(&render.faces);
             let mut rims = 0;
+            let (hints, mut hinted_edges) = (RimHints::default(), 0);
             for n in 0..12 {
                 let mut pose = named_pose(POSE_NAMES[n % POSE_NAMES.len()]).expect("a named pose");
                 pose[0] = std::f64::consts::PI;
@@ -721,11 +806,19 @@ mod tests {
                 let sigma = [1.0, 0.5, 2.0][n % 3];
                 let new = Outline::new(&vertices, &mesh, &k, w, h, sigma);
                 let reference =
-                    Outline::with_search(&vertices, &mesh, &k, w, h, sigma, Outline::cuts_reference);
+                    Outline::with_search(&vertices, &mesh, &k, w, h, sigma, None, Outline::cuts_reference);
                 assert!(same_outline(&new, &reference), "{cell_m} m cells, pose {n}");
+                // With the hints of the pose before (a stale body, mostly wrong), then with its own
+                // (every covered edge's face right): the same outline.
+                for _ in 0..2 {
+                    let hinted = Outline::hinted(&vertices, &mesh, &k, w, h, sigma, &hints);
+                    assert!(same_outline(&hinted, &reference), "hinted: {cell_m} m cells, pose {n}");
+                }
+                hinted_edges += hints.0.lock().expect("not poisoned").len();
                 rims += new.pieces.len();
             }
             assert!(rims > 12 * 50, "{rims} outline pieces");
+            assert!(hinted_edges > 12 * 50, "{hinted_edges} covered rim edges hinted");
         }
     }
 
@@ -754,7 +847,7 @@ mod tests {
                 for (n, search) in [Outline::cuts as Search, Outline::cuts_reference].into_iter().enumerate()
                 {
                     let start = std::time::Instant::now();
-                    let outline = Outline::with_search(&vertices, &mesh, &k, w, h, 1.0, search);
+                    let outline = Outline::with_search(&vertices, &mesh, &k, w, h, 1.0, None, search);
                     searches[n].push(start.elapsed().as_secs_f64() * 1e6);
                     std::hint::black_box(outline);
                 }

@@ -32,7 +32,7 @@ use glam::{DVec2, DVec3};
 
 use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Term};
 use crate::render::edges::MeshEdges;
-use crate::render::outline::Outline;
+use crate::render::outline::{Outline, RimHints};
 use crate::render::soft_silhouette::soft;
 use crate::video::Intrinsics;
 
@@ -64,9 +64,34 @@ pub fn energy(
     weight: f64,
     d_vertices: &mut [DVec3],
 ) -> f64 {
+    hinted(
+        vertices, mesh, k, width, height, target, excluded, normaliser, sigma_px2, weight, None, d_vertices,
+    )
+}
+
+/// [`energy`] for a body drawn again and again (a fit's iterations): `hints` are its
+/// [`RimHints`] from its last outline (they speed the outline up and do not change it).
+#[allow(clippy::too_many_arguments)]
+fn hinted(
+    vertices: &[DVec3],
+    mesh: &MeshEdges,
+    k: &Intrinsics,
+    width: usize,
+    height: usize,
+    target: &[bool],
+    excluded: &[bool],
+    normaliser: f64,
+    sigma_px2: f64,
+    weight: f64,
+    hints: Option<&RimHints>,
+    d_vertices: &mut [DVec3],
+) -> f64 {
     let n = width * height;
     let (target, excluded) = (&target[..n], &excluded[..n]);
-    let outline = Outline::new(vertices, mesh, k, width, height, sigma_px2);
+    let outline = match hints {
+        Some(hints) => Outline::hinted(vertices, mesh, k, width, height, sigma_px2, hints),
+        None => Outline::new(vertices, mesh, k, width, height, sigma_px2),
+    };
     // Outside the window α = 0: each not-excluded mask pixel costs 1. Count the whole grid, then
     // take the window's back out as it is visited.
     let mut sum = target.iter().zip(excluded).filter(|&(&t, &x)| t && !x).count() as f64;
@@ -147,7 +172,7 @@ impl PersonFrameTerm for Silhouette {
         }
         let excluded = problem.nearer_masks(at.x, at.person, at.index, gw * gh);
         let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
-        *value += energy(
+        *value += hinted(
             &at.body.vertices,
             &problem.subset.outline,
             kg,
@@ -158,6 +183,7 @@ impl PersonFrameTerm for Silhouette {
             normaliser,
             config.silhouette_sigma_px2,
             weight * stride as f64,
+            Some(&problem.people[at.person].outline_hints[at.index]),
             grad.vertices,
         );
     }

@@ -8,6 +8,7 @@ use super::mask::{BitMask, resample};
 use crate::associate::Tracks;
 use crate::fit::init::FittedPerson;
 use crate::observe::Observations;
+use crate::render::outline::RimHints;
 use crate::video::Intrinsics;
 
 pub struct PersonData {
@@ -24,6 +25,9 @@ pub struct PersonData {
     pub sizes_px: Vec<f64>,
     pub masks: Vec<Option<BitMask>>,
     pub silhouettes: Vec<Option<BitMask>>,
+    /// Per frame: what covered the body's outline's rim edges at its last iteration (the
+    /// silhouette term's; see `RimHints`).
+    pub outline_hints: Vec<RimHints>,
     pub betas_hat: Vec<f64>,
     /// Per frame: a foot is planted (from the 2D ankles' speed), for the floor without depth.
     pub planted: Vec<bool>,
@@ -77,6 +81,7 @@ impl PersonData {
                 .map(|&t| if depth { mask_at(t, config.mask_erode_px) } else { None })
                 .collect(),
             silhouettes: frames.iter().map(|&t| mask_at(t, 0)).collect(),
+            outline_hints: frames.iter().map(|_| RimHints::default()).collect(),
             betas_hat: fitted.betas.clone(),
             planted,
             axis_planes,
