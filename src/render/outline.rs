@@ -405,7 +405,7 @@ impl Outline {
             let (a, b) = (self.vertex(rim.i), self.vertex(rim.j));
             while hint.next_if(|h| h.0 < rim.edge).is_some() {}
             if let Some(&&(_, face)) = hint.peek().filter(|h| h.0 == rim.edge)
-                && let Some(lines) = active.get(active_of[face as usize] as usize)
+                && let Some(lines) = active_of.get(face as usize).and_then(|&n| active.get(n as usize))
                 && covers(lines, rim, a, b)
             {
                 dead[r] = true;
