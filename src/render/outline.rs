@@ -140,6 +140,10 @@ pub(super) fn cross(a: DVec2, b: DVec2) -> f64 {
 }
 
 impl Outline {
+    /// The outline of the projected mesh. `hints`, for a body drawn again and again (a fit's
+    /// iterations), carry what covered its rim edges from one call to the next ([`RimHints`]):
+    /// they make it faster, not different.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         vertices: &[DVec3],
         mesh: &MeshEdges,
@@ -147,22 +151,9 @@ impl Outline {
         width: usize,
         height: usize,
         sigma: f64,
+        hints: Option<&RimHints>,
     ) -> Self {
-        Self::with_search(vertices, mesh, k, width, height, sigma, None, Self::cuts)
-    }
-
-    /// [`Outline::new`] for a body drawn again and again (a fit's iterations): `hints` carries
-    /// what covered its rim edges from one call to the next ([`RimHints`]). The same outline.
-    pub(crate) fn hinted(
-        vertices: &[DVec3],
-        mesh: &MeshEdges,
-        k: &Intrinsics,
-        width: usize,
-        height: usize,
-        sigma: f64,
-        hints: &RimHints,
-    ) -> Self {
-        Self::with_search(vertices, mesh, k, width, height, sigma, Some(hints), Self::cuts)
+        Self::with_search(vertices, mesh, k, width, height, sigma, hints, Self::cuts)
     }
 
     /// [`Outline::new`] with the (rim edge, face) pair search given (tests compare searches).
@@ -804,14 +795,14 @@ mod tests {
                 let f = 60.0 + 40.0 * uniform();
                 let k = Intrinsics { fx: f, fy: f, cx: 80.0 + uniform(), cy: 45.0 + uniform() };
                 let sigma = [1.0, 0.5, 2.0][n % 3];
-                let new = Outline::new(&vertices, &mesh, &k, w, h, sigma);
+                let new = Outline::new(&vertices, &mesh, &k, w, h, sigma, None);
                 let reference =
                     Outline::with_search(&vertices, &mesh, &k, w, h, sigma, None, Outline::cuts_reference);
                 assert!(same_outline(&new, &reference), "{cell_m} m cells, pose {n}");
                 // With the hints of the pose before (a stale body, mostly wrong), then with its own
                 // (every covered edge's face right): the same outline.
                 for _ in 0..2 {
-                    let hinted = Outline::hinted(&vertices, &mesh, &k, w, h, sigma, &hints);
+                    let hinted = Outline::new(&vertices, &mesh, &k, w, h, sigma, Some(&hints));
                     assert!(same_outline(&hinted, &reference), "hinted: {cell_m} m cells, pose {n}");
                 }
                 hinted_edges += hints.0.lock().expect("not poisoned").len();

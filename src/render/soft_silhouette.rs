@@ -49,7 +49,7 @@ pub fn alpha(
     height: usize,
     sigma_px2: f64,
 ) -> Vec<f64> {
-    let outline = Outline::new(vertices, mesh, k, width, height, sigma_px2);
+    let outline = Outline::new(vertices, mesh, k, width, height, sigma_px2, None);
     let mut out = vec![0.0; width * height];
     for wy in 0..outline.h {
         for wx in 0..outline.w {

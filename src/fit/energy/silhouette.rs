@@ -45,7 +45,9 @@ pub const DEFAULT_SIGMA_PX2: f64 = 1.0;
 /// intrinsics of the `width` × `height` working grid; `target`: the person's observed mask and
 /// `excluded`: pixels the term ignores (nearer people's masks), both [height, width] row-major;
 /// `normaliser`: N, the count of not-excluded pixels + 1; `sigma_px2`: σ, px²
-/// ([`DEFAULT_SIGMA_PX2`]); `weight`: λ.
+/// ([`DEFAULT_SIGMA_PX2`]); `weight`: λ; `hints`: for a body drawn again and again (a fit's
+/// iterations), its [`RimHints`] from its last outline (they speed the outline up and do not
+/// change it).
 ///
 /// # Panics
 /// If `target` or `excluded` is shorter than `width × height`, or `d_vertices` than `vertices`
@@ -62,36 +64,12 @@ pub fn energy(
     normaliser: f64,
     sigma_px2: f64,
     weight: f64,
-    d_vertices: &mut [DVec3],
-) -> f64 {
-    hinted(
-        vertices, mesh, k, width, height, target, excluded, normaliser, sigma_px2, weight, None, d_vertices,
-    )
-}
-
-/// [`energy`] for a body drawn again and again (a fit's iterations): `hints` are its
-/// [`RimHints`] from its last outline (they speed the outline up and do not change it).
-#[allow(clippy::too_many_arguments)]
-fn hinted(
-    vertices: &[DVec3],
-    mesh: &MeshEdges,
-    k: &Intrinsics,
-    width: usize,
-    height: usize,
-    target: &[bool],
-    excluded: &[bool],
-    normaliser: f64,
-    sigma_px2: f64,
-    weight: f64,
     hints: Option<&RimHints>,
     d_vertices: &mut [DVec3],
 ) -> f64 {
     let n = width * height;
     let (target, excluded) = (&target[..n], &excluded[..n]);
-    let outline = match hints {
-        Some(hints) => Outline::hinted(vertices, mesh, k, width, height, sigma_px2, hints),
-        None => Outline::new(vertices, mesh, k, width, height, sigma_px2),
-    };
+    let outline = Outline::new(vertices, mesh, k, width, height, sigma_px2, hints);
     // Outside the window α = 0: each not-excluded mask pixel costs 1. Count the whole grid, then
     // take the window's back out as it is visited.
     let mut sum = target.iter().zip(excluded).filter(|&(&t, &x)| t && !x).count() as f64;
@@ -172,7 +150,7 @@ impl PersonFrameTerm for Silhouette {
         }
         let excluded = problem.nearer_masks(at.x, at.person, at.index, gw * gh);
         let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
-        *value += hinted(
+        *value += energy(
             &at.body.vertices,
             &problem.subset.outline,
             kg,
@@ -226,13 +204,14 @@ mod tests {
         let target = grid(w, h, |x, y| (x as f64 - 14.0).hypot(y as f64 - 13.0) < 6.5);
         let excluded = grid(w, h, |x, y| (20..24).contains(&x) && y < 12);
         let norm = excluded.iter().filter(|&&x| !x).count() as f64 + 1.0;
-        let value =
-            |v: &[DVec3], d: &mut [DVec3]| energy(v, &mesh, &k, w, h, &target, &excluded, norm, 1.3, 0.1, d);
+        let value = |v: &[DVec3], d: &mut [DVec3]| {
+            energy(v, &mesh, &k, w, h, &target, &excluded, norm, 1.3, 0.1, None, d)
+        };
         let mut grad = vec![DVec3::ZERO; vertices.len()];
         let e = value(&vertices, &mut grad);
         assert!(e > 0.0);
         // The gradient goes through every kind of feature: edge interiors, vertices, crossings.
-        let outline = Outline::new(&vertices, &mesh, &k, w, h, 1.3);
+        let outline = Outline::new(&vertices, &mesh, &k, w, h, 1.3, None);
         let mut kinds = [0; 3];
         for (slot, &d2) in outline.nearest_d2.iter().enumerate() {
             if d2.is_finite() {
@@ -282,7 +261,7 @@ mod tests {
         let norm = (w * h) as f64 + 1.0;
         let e = |target: &[bool]| {
             let mut d = vec![DVec3::ZERO; 4];
-            energy(&vertices, &mesh, &k, w, h, target, &none, norm, 1.0, 1.0, &mut d) * norm
+            energy(&vertices, &mesh, &k, w, h, target, &none, norm, 1.0, 1.0, None, &mut d) * norm
         };
         let (e_own, e_shifted) = (e(&own), e(&shifted));
         // Per pixel of outline: 2 · ((1 − S(¼))² + (1 − S(9/4))² + …) ≈ 0.40 px.
@@ -302,7 +281,7 @@ mod tests {
         let px = 2.0 / 80.0;
         let mut offset = DVec3::new(3.0 * px, -2.0 * px, 0.0);
         let value = |o: DVec3, d: &mut [DVec3]| {
-            energy(&square(o.x, o.y, 0.5), &mesh, &k, w, h, &target, &none, norm, 1.0, 0.1, d)
+            energy(&square(o.x, o.y, 0.5), &mesh, &k, w, h, &target, &none, norm, 1.0, 0.1, None, d)
         };
         let e0 = value(offset, &mut [DVec3::ZERO; 4]);
         let mut step = 0.25 * px;
@@ -345,7 +324,7 @@ mod tests {
         }
         let run = |mesh: &MeshEdges, target: &[bool]| {
             let mut d = vec![DVec3::ZERO; 7];
-            let e = energy(&vertices, mesh, &k, w, h, target, &excluded, norm, 1.0, 0.1, &mut d);
+            let e = energy(&vertices, mesh, &k, w, h, target, &excluded, norm, 1.0, 0.1, None, &mut d);
             (e, d)
         };
         let (e, d) = run(&with, &target);
@@ -368,7 +347,7 @@ mod tests {
         let target: Vec<bool> = (0..w * h).map(|i| i + w < w * h && covered[i + w]).collect();
         let none = vec![false; w * h];
         let value =
-            |v: &[DVec3], d: &mut [DVec3]| energy(v, &mesh, &k, w, h, &target, &none, 1e3, 1.0, 1.0, d);
+            |v: &[DVec3], d: &mut [DVec3]| energy(v, &mesh, &k, w, h, &target, &none, 1e3, 1.0, 1.0, None, d);
         let mut grad = vec![DVec3::ZERO; vertices.len()];
         value(&vertices, &mut grad);
         let mut entries: Vec<(usize, usize)> =
@@ -399,7 +378,8 @@ mod tests {
         let target: Vec<bool> = (0..w * h).map(|i| i % w + 1 < w && covered[i + 1]).collect();
         let none = vec![false; w * h];
         let mut d = vec![DVec3::ZERO; vertices.len()];
-        let e = energy(&vertices, &mesh, &k, w, h, &target, &none, (w * h) as f64 + 1.0, 1.0, 0.1, &mut d);
+        let e =
+            energy(&vertices, &mesh, &k, w, h, &target, &none, (w * h) as f64 + 1.0, 1.0, 0.1, None, &mut d);
         assert!(e.is_finite() && e > 0.0, "{e}");
         assert!(d.iter().all(|g| g.is_finite()));
         // The body is too far right: the gradient moves it left (−x).
@@ -430,7 +410,7 @@ mod tests {
                 (0..w * h).map(|i| i % w + 1 < w && covered[i + 1]).collect()
             };
             let none = vec![false; w * h];
-            let outline = Outline::new(&vertices, &mesh, &k, w, h, DEFAULT_SIGMA_PX2);
+            let outline = Outline::new(&vertices, &mesh, &k, w, h, DEFAULT_SIGMA_PX2, None);
             let band = outline.nearest_d2.iter().filter(|d| d.is_finite()).count();
             let mut d = vec![DVec3::ZERO; vertices.len()];
             let mut e = 0.0;
@@ -449,6 +429,7 @@ mod tests {
                         (w * h) as f64 + 1.0,
                         1.0,
                         0.1,
+                        None,
                         &mut d,
                     );
                     start.elapsed().as_secs_f64() * 1e6
