@@ -390,6 +390,18 @@ fn find_missed(
     lifter: Option<&lift::Lifter>,
 ) -> Result<(), PerceiveError> {
     let detected = state.detector_ran.then_some(state.boxes.as_slice());
+    if let Some(boxes) = detected {
+        let listed: Vec<String> = boxes
+            .iter()
+            .map(|b| {
+                format!(
+                    "[{:.0}, {:.0}, {:.0}, {:.0}] {:.2}",
+                    b.bbox[0], b.bbox[1], b.bbox[2], b.bbox[3], b.score
+                )
+            })
+            .collect();
+        log::trace!("frame {}: detector boxes {}", frame.index, listed.join(", "));
+    }
     let min_height = model.missed.min_extent * f64::from(frame.video.0.min(frame.video.1));
     let mut candidates = model.missed.candidates(&state.detections.poses, detected, min_height);
     candidates.truncate(frame.max_people.saturating_sub(state.detections.poses.len()));
