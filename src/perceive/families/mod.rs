@@ -390,7 +390,7 @@ fn find_missed(
     lifter: Option<&lift::Lifter>,
 ) -> Result<(), PerceiveError> {
     let detected = state.detector_ran.then_some(state.boxes.as_slice());
-    if let Some(boxes) = detected {
+    if let Some(boxes) = detected.filter(|_| log::log_enabled!(log::Level::Trace)) {
         let listed: Vec<String> = boxes
             .iter()
             .map(|b| {
