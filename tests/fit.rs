@@ -331,6 +331,25 @@ fn no_weight_in_metres_changes_the_scenes_size() {
 }
 
 #[test]
+fn the_translations_follow_the_motion_without_the_jitter_of_the_papers_speed_weight() {
+    // Issue #14's hard scene 4 (correlated heavy-tailed keypoint noise, a per-frame gamma on the
+    // disparity), 1.5 s: at the paper's λ_speed = 0.05 the roots shake from frame to frame.
+    // Measured (release, 120 iterations): e_smooth 20.6 → 11.0 mm, MRPE 285 → 254 mm.
+    let s = synthesized(&SynthConfig::hard("captured", 4, 45));
+    let metrics = |speed: Option<f64>| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 120;
+        if let Some(w) = speed {
+            *config.optimize.weights.get_mut("speed").expect("a term") = w;
+        }
+        evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model)
+    };
+    let (ours, papers) = (metrics(None), metrics(Some(0.05)));
+    assert!(ours.e_smooth_mm < 0.7 * papers.e_smooth_mm, "λ 0.2:\n{ours}λ 0.05:\n{papers}");
+    assert!(ours.mrpe_mm < papers.mrpe_mm, "λ 0.2:\n{ours}λ 0.05:\n{papers}");
+}
+
+#[test]
 fn frames_filled_between_sightings_are_flagged_and_score_below_every_observed_one() {
     let mut s = scene(24, 1);
     // Hide the first person's poses in frames 8–11: unconfident keypoints, so association

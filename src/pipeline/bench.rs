@@ -47,6 +47,8 @@ pub struct Variant {
     /// depth leads where the feet and the depth disagree (the method before issue #14's hard
     /// scenes).
     pub depth_leads: bool,
+    /// E_speed at the paper's weight (0.05) instead of the fit's (see `fit::energy::speed`).
+    pub paper_speed: bool,
 }
 
 /// The variant that fits the cache without its depth.
@@ -61,13 +63,17 @@ pub const FIXED_FLOOR: &str = "fixed-floor";
 pub const REFIT_TILT: &str = "refit-tilt";
 /// The full method with the floor's tilt refitted and the depth at full weight on it.
 pub const DEPTH_LEADS: &str = "depth-leads";
+/// The full method with E_speed at the paper's weight.
+pub const PAPER_SPEED: &str = "paper-speed";
+/// The paper's λ_speed (the fit's is four times it: `fit::energy::speed`).
+const PAPER_SPEED_WEIGHT: f64 = 0.05;
 
 impl Variant {
     /// `baseline`, `full`, `no-depth-model` (the cache without depth), `robust-2d` (E_joints
     /// under the robust loss), `scene-floor` (the feet against the scene cloud), `fixed-floor`
     /// (the people's floor never refitted), `refit-tilt` (its tilt refitted too), `depth-leads`
-    /// (its tilt refitted and the depth at full weight on it), or
-    /// `no-TERM[+TERM]` (the full method without those terms).
+    /// (its tilt refitted and the depth at full weight on it), `paper-speed` (E_speed at the
+    /// paper's weight), or `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
             name: name.to_owned(),
@@ -79,16 +85,16 @@ impl Variant {
             fixed_floor: name == FIXED_FLOOR,
             refit_tilt: name == REFIT_TILT,
             depth_leads: name == DEPTH_LEADS,
+            paper_speed: name == PAPER_SPEED,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR | REFIT_TILT | DEPTH_LEADS => {
-                Ok(variant(false, Vec::new()))
-            }
+            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR | REFIT_TILT | DEPTH_LEADS
+            | PAPER_SPEED => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS}, {PAPER_SPEED} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -122,6 +128,9 @@ impl Variant {
         config.optimize.refit_floor_tilt = self.refit_tilt || self.depth_leads;
         if self.depth_leads {
             config.optimize.depth_weight_on_people_floor = 1.0;
+        }
+        if self.paper_speed {
+            *config.optimize.weights.get_mut("speed").expect("E_speed is a term") = PAPER_SPEED_WEIGHT;
         }
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
@@ -361,6 +370,11 @@ mod tests {
             Some(crate::fit::energy::joints::ROBUST_SCALE)
         );
         assert_eq!(Variant::parse("full").unwrap().config(&bench).optimize.joints_robust_scale, None);
+        let paper = Variant::parse(PAPER_SPEED).unwrap().config(&bench).optimize.weights;
+        assert_eq!(paper.get("speed"), Some(PAPER_SPEED_WEIGHT));
+        assert!(
+            Variant::parse("full").unwrap().config(&bench).optimize.weights.get("speed") > paper.get("speed")
+        );
         let scene = Variant::parse(SCENE_FLOOR).unwrap();
         assert_eq!(scene.config(&bench).optimize.floor_from, crate::fit::FloorFrom::Scene);
         assert_eq!(

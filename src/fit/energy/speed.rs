@@ -1,10 +1,28 @@
 //! E_speed = λ Σ_t ‖Γ_t − Γ_{t−1}‖² over a person's consecutive frames: translations move smoothly.
 //! Metres².
+//!
+//! **λ = 0.2 per frame pair at 30 frames/s, four times the paper's 0.05.** At the paper's weight
+//! the fitted translations shook from frame to frame: on issue #14's hard scenes (30 frames/s,
+//! keypoint noise that is correlated and heavy-tailed, a per-frame gamma on the disparity) the
+//! roots' acceleration was 30–60 mm/frame² against the truth's 1–6, along the camera rays and
+//! across them alike, and e_smooth 20 mm. The paper's weight balanced its own 2D term's scale, not
+//! this one's. README "The translations' speed" has the measurements; the `paper-speed` variant of
+//! `mocap bench fit` gives the paper's weight.
+//!
+//! **The frame rate.** A pair weighs λ · fps / 30, so the term is one integral over time,
+//! (λ / 30) ∫ ‖Γ'‖² dt, whatever the rate: a prior on the motion, where the picture terms are one
+//! observation per frame and so count more the more frames a second holds. A flat weight per pair
+//! dragged 10-frames/s walkers (feet 39 cm off the floor on the street clip), and the paper's
+//! 0.05 at 10 frames/s is close to this rule's 0.067, which did best of the weights tried there.
 
 use super::{PersonAt, PersonTerm, Scope, Term};
 use glam::DVec3;
 
-/// `frames[i]` is the video frame of `transl[i]`; only consecutive video frames are paired.
+/// The frame rate whose frame pairs weigh the term's weight (see the module's doc).
+pub const REFERENCE_FPS: f64 = 30.0;
+
+/// `frames[i]` is the video frame of `transl[i]`; only consecutive video frames are paired;
+/// `weight` is a pair's (the term's weight times fps / [`REFERENCE_FPS`]).
 pub fn energy(transl: &[DVec3], frames: &[usize], weight: f64, grad: &mut [DVec3]) -> f64 {
     let mut value = 0.0;
     for i in 1..transl.len() {
@@ -27,7 +45,7 @@ impl Term for Speed {
         "speed"
     }
     fn default_weight(&self) -> f64 {
-        0.05
+        0.2
     }
     fn scope(&self) -> Scope<'_> {
         Scope::Person(self)
@@ -40,7 +58,8 @@ impl PersonTerm for Speed {
         let frames = &at.problem.people[n].frames;
         let transl: Vec<DVec3> = (0..frames.len()).map(|i| layout.translation(at.x, n, i)).collect();
         let mut d = vec![DVec3::ZERO; transl.len()];
-        *value += energy(&transl, frames, weight, &mut d);
+        let per_pair = weight * at.problem.obs.meta.fps / REFERENCE_FPS;
+        *value += energy(&transl, frames, per_pair, &mut d);
         for (i, g) in d.iter().enumerate() {
             let o = layout.frame(n, i) + 72;
             for a in 0..3 {
