@@ -21,8 +21,13 @@ use glam::DVec3;
 /// The frame rate whose frame pairs weigh the term's weight (see the module's doc).
 pub const REFERENCE_FPS: f64 = 30.0;
 
+/// What one pair of consecutive frames weighs at `fps` frames a second, for the term's `weight`.
+pub fn pair_weight(weight: f64, fps: f64) -> f64 {
+    weight * fps / REFERENCE_FPS
+}
+
 /// `frames[i]` is the video frame of `transl[i]`; only consecutive video frames are paired;
-/// `weight` is a pair's (the term's weight times fps / [`REFERENCE_FPS`]).
+/// `weight` is a pair's ([`pair_weight`]).
 pub fn energy(transl: &[DVec3], frames: &[usize], weight: f64, grad: &mut [DVec3]) -> f64 {
     let mut value = 0.0;
     for i in 1..transl.len() {
@@ -58,8 +63,7 @@ impl PersonTerm for Speed {
         let frames = &at.problem.people[n].frames;
         let transl: Vec<DVec3> = (0..frames.len()).map(|i| layout.translation(at.x, n, i)).collect();
         let mut d = vec![DVec3::ZERO; transl.len()];
-        let per_pair = weight * at.problem.obs.meta.fps / REFERENCE_FPS;
-        *value += energy(&transl, frames, per_pair, &mut d);
+        *value += energy(&transl, frames, pair_weight(weight, at.problem.obs.meta.fps), &mut d);
         for (i, g) in d.iter().enumerate() {
             let o = layout.frame(n, i) + 72;
             for a in 0..3 {
@@ -72,6 +76,26 @@ impl PersonTerm for Speed {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_motion_costs_the_same_at_any_frame_rate() {
+        // Two seconds of walking at 1.4 m/s with a sway, sampled at 10 and at 30 frames/s.
+        let energy_at = |fps: f64| {
+            let count = (2.0 * fps) as usize + 1;
+            let path: Vec<DVec3> = (0..count)
+                .map(|i| {
+                    let t = i as f64 / fps;
+                    DVec3::new(1.4 * t, 0.0, 5.0 + 0.05 * (3.0 * t).sin())
+                })
+                .collect();
+            let frames: Vec<usize> = (0..count).collect();
+            energy(&path, &frames, pair_weight(0.2, fps), &mut vec![DVec3::ZERO; count])
+        };
+        let (slow, fast) = (energy_at(10.0), energy_at(30.0));
+        assert!((slow / fast - 1.0).abs() < 0.01, "10 frames/s: {slow}, 30: {fast}");
+        // A flat weight per pair would charge the slower video three times as much.
+        assert!((pair_weight(0.2, 30.0) - 0.2).abs() < 1e-15);
+    }
 
     #[test]
     fn gradient_matches_finite_differences() {
