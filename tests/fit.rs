@@ -301,9 +301,9 @@ fn the_gauge_sets_the_metric_scale_from_a_start_of_the_wrong_size() {
 
 #[test]
 fn no_weight_in_metres_changes_the_scenes_size() {
-    // The speed term is in metres per frame: scaled by 1/4 or 4 it once moved everyone's size
-    // (issue #14: without it, everyone 1.5 times too tall). With the gauge anchored, the
-    // heights hardly move.
+    // The paper's speed term is in metres per frame: scaled by 1/4 or 4 it once moved everyone's
+    // size (issue #14: without it, everyone 1.5 times too tall). With the gauge anchored, and the
+    // fit's speed term measured against each person's distance, the heights hardly move.
     let s = scene(20, 2);
     let heights = |speed: f64, stature: f64| -> f64 {
         let mut config = FitConfig::default();
@@ -334,13 +334,15 @@ fn no_weight_in_metres_changes_the_scenes_size() {
 fn the_translations_follow_the_motion_without_the_jitter_of_the_papers_speed_weight() {
     // Issue #14's hard scene 4 (correlated heavy-tailed keypoint noise, a per-frame gamma on the
     // disparity), 1.5 s: at the paper's λ_speed = 0.05 the roots shake from frame to frame.
-    // Measured (release, 120 iterations): e_smooth 20.6 → 11.0 mm, MRPE 285 → 254 mm.
+    // Against the paper's term (in metres, 0.05); measured (release, 120 iterations, the term in
+    // metres at 0.2): e_smooth 20.6 → 11.0 mm, MRPE 285 → 254 mm.
     let s = synthesized(&SynthConfig::hard("captured", 4, 45));
     let metrics = |speed: Option<f64>| {
         let mut config = FitConfig::default();
         config.optimize.iterations = 120;
         if let Some(w) = speed {
             *config.optimize.weights.get_mut("speed").expect("a term") = w;
+            config.optimize.speed_relative = false;
         }
         evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model)
     };

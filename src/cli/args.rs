@@ -529,9 +529,9 @@ pub struct BenchFitArgs {
     /// scene-floor (the full method with --floor-from scene), fixed-floor (the people's floor
     /// kept as found at the start, never refitted to the bodies), refit-tilt (its tilt refitted
     /// to the bodies too), depth-leads (its tilt refitted and the depth term at full weight on
-    /// it: the method before issue #14's hard scenes), paper-speed (E_speed at the paper's
-    /// weight, 0.05, not the fit's 0.2), or no-TERM[+TERM] for the full method without those
-    /// terms.
+    /// it: the method before issue #14's hard scenes), paper-speed (the paper's E_speed: in
+    /// metres, at its weight 0.05, not the fit's relative one at 0.2), or no-TERM[+TERM] for the
+    /// full method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -47,7 +47,8 @@ pub struct Variant {
     /// depth leads where the feet and the depth disagree (the method before issue #14's hard
     /// scenes).
     pub depth_leads: bool,
-    /// E_speed at the paper's weight (0.05) instead of the fit's (see `fit::energy::speed`).
+    /// E_speed as the paper's, in metres and at its weight (0.05), instead of the fit's (see
+    /// `fit::energy::speed`).
     pub paper_speed: bool,
 }
 
@@ -63,7 +64,7 @@ pub const FIXED_FLOOR: &str = "fixed-floor";
 pub const REFIT_TILT: &str = "refit-tilt";
 /// The full method with the floor's tilt refitted and the depth at full weight on it.
 pub const DEPTH_LEADS: &str = "depth-leads";
-/// The full method with E_speed at the paper's weight.
+/// The full method with the paper's E_speed (in metres, at its weight).
 pub const PAPER_SPEED: &str = "paper-speed";
 /// The paper's λ_speed (the fit's is four times it: `fit::energy::speed`).
 const PAPER_SPEED_WEIGHT: f64 = 0.05;
@@ -131,6 +132,7 @@ impl Variant {
         }
         if self.paper_speed {
             *config.optimize.weights.get_mut("speed").expect("E_speed is a term") = PAPER_SPEED_WEIGHT;
+            config.optimize.speed_relative = false;
         }
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
@@ -372,6 +374,8 @@ mod tests {
         assert_eq!(Variant::parse("full").unwrap().config(&bench).optimize.joints_robust_scale, None);
         let paper = Variant::parse(PAPER_SPEED).unwrap().config(&bench).optimize.weights;
         assert_eq!(paper.get("speed"), Some(PAPER_SPEED_WEIGHT));
+        assert!(!Variant::parse(PAPER_SPEED).unwrap().config(&bench).optimize.speed_relative);
+        assert!(Variant::parse("full").unwrap().config(&bench).optimize.speed_relative);
         assert!(
             Variant::parse("full").unwrap().config(&bench).optimize.weights.get("speed") > paper.get("speed")
         );

@@ -47,6 +47,9 @@ pub struct OptimizeConfig {
     pub scene_from: usize,
     /// The scene cloud is rebuilt from the current depth ranges every this many iterations.
     pub scene_every: usize,
+    /// E_speed's steps measured against each person's distance from the camera (`true`, the fit's)
+    /// or in metres (the paper's); see `fit::energy::speed`.
+    pub speed_relative: bool,
     /// The temporal term starts here, and its 1€-filtered targets are refreshed every
     /// `temporal_every` iterations after (the reference: 50 and 25).
     pub temporal_from: usize,
@@ -123,6 +126,7 @@ impl Default for OptimizeConfig {
             chunk_frames: 16,
             scene_from: 30,
             scene_every: 10,
+            speed_relative: true,
             temporal_from: 50,
             temporal_every: 25,
             temporal_filter: OneEuroParams { min_cutoff_hz: 0.001, beta: 0.5, d_cutoff_hz: 1.0 },
