@@ -83,7 +83,9 @@ fn baseline_places_the_adult_sized_child_too_far() {
 #[test]
 fn the_full_method_beats_the_baseline_where_it_matters() {
     let (base, _) = run_with(1.0, Method::Baseline, 20, 0).unwrap();
-    let (full, _) = run_with(1.0, Method::Full, 20, 150).unwrap();
+    // The fit's default iterations: under E_speed at 0.2 the child's size converges more slowly
+    // (at 150 iterations the girl came out +10.1 %, just over the bound below).
+    let (full, _) = run_with(1.0, Method::Full, 20, 250).unwrap();
     let child = |m: &Metrics| m.people.iter().find(|p| p.preset == "girl_6y").unwrap().clone();
     // The depth term brings the adult-sized child closer and makes it smaller.
     assert!(
@@ -307,7 +309,9 @@ fn no_weight_in_metres_changes_the_scenes_size() {
     let s = scene(20, 2);
     let heights = |speed: f64, stature: f64| -> f64 {
         let mut config = FitConfig::default();
-        config.optimize.iterations = 120;
+        // The default iterations: at 120 the sizes under a speed term four times as strong had not
+        // converged yet (adults +6.1 % against +1.5 %).
+        config.optimize.iterations = 250;
         *config.optimize.weights.get_mut("speed").expect("a term") *= speed;
         *config.optimize.weights.get_mut("stature").expect("a term") *= stature;
         let m = evaluate(&fit(&s.obs, &s.tracks, &s.model, &config).unwrap().result, &s.truth, &s.model);
