@@ -1,7 +1,8 @@
 //! The energy terms of the fit, one per file: each gives its value and its gradient with respect
 //! to what it reads directly (posed joints and vertices, the depth range, the variables), and has
 //! a finite-difference test. Weights are the paper's and the reference's (DESIGN §1) but E_speed's,
-//! four times the paper's and scaled with the frame rate (see [`speed`]).
+//! four times the paper's, scaled with the frame rate, on steps measured against each person's
+//! distance (see [`speed`]).
 
 pub mod contact;
 pub mod depth;
