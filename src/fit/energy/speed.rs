@@ -20,7 +20,7 @@
 //! `mocap bench fit` gives the paper's term and weight.
 //!
 //! **The frame rate.** A pair weighs λ · fps / 30, so the term is one integral over time,
-//! (λ / 30) ∫ ‖Γ'‖² dt, whatever the rate: a prior on the motion, where the picture terms are one
+//! (λ R² / 30) ∫ ‖Γ'‖² dt / mean ‖Γ‖², whatever the rate: a prior on the motion, where the picture terms are one
 //! observation per frame and so count more the more frames a second holds. A flat weight per pair
 //! dragged 10-frames/s walkers (feet 39 cm off the floor on the street clip), and the paper's
 //! 0.05 at 10 frames/s is close to this rule's 0.067, which did best of the weights tried there.
