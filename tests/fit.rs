@@ -539,3 +539,23 @@ fn walkers_feet_thickened_by_steep_rays_still_give_the_floor() {
         assert!(error < 2.5, "seed {seed}: the floor {error:.2}° off");
     }
 }
+
+#[test]
+fn the_floor_looked_at_again_from_the_fitted_bodies_is_nearer_the_truth() {
+    // Hard seed 10 (a camera tilted 19° down): the start's floor, from bodies placed frame by frame
+    // by their apparent size, is 7.4° off. At iteration 30 (`scene_from`), before the floor holds
+    // the feet, energy I has fitted each person's one shape to the whole clip, and the same feet
+    // give it within 3°. The tilt is never refitted with depth, so 31 iterations show the final
+    // normal.
+    let s = synthesized(&SynthConfig::hard("captured", 10, 90));
+    let error = |second_look: bool| {
+        let mut config = FitConfig::default();
+        config.optimize.iterations = 31;
+        config.optimize.second_floor_look = second_look;
+        let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+        let found = glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal);
+        found.angle_between(glam::DVec3::from_array(s.truth.floor.normal)).to_degrees()
+    };
+    let (once, twice) = (error(false), error(true));
+    assert!(twice < 4.0 && twice < 0.6 * once, "looked at again {twice:.2}° off, once {once:.2}°");
+}

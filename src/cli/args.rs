@@ -530,8 +530,9 @@ pub struct BenchFitArgs {
     /// kept as found at the start, never refitted to the bodies), refit-tilt (its tilt refitted
     /// to the bodies too), depth-leads (its tilt refitted and the depth term at full weight on
     /// it: the method before issue #14's hard scenes), paper-speed (the paper's E_speed: in
-    /// metres, at its weight 0.05, not the fit's relative one at 0.2), or no-TERM[+TERM] for the
-    /// full method without those terms.
+    /// metres, at its weight 0.05, not the fit's relative one at 0.2), one-floor-look (with depth,
+    /// the people's floor's normal only as found at the start, not looked at again from the
+    /// fitted bodies), or no-TERM[+TERM] for the full method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -411,6 +411,44 @@ pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
     let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();
     let normal = normal_from_walkers(&feet, &axes, FeetFrom::ApparentSize)?;
+    size_with_normal(people, normal, gauge)
+}
+
+/// Whether people's planted feet spread across their walk far enough ([`AXES_UNNEEDED_SPREAD_M`],
+/// the pooled second standard deviation) to settle the floor's tilt by the rays alone, without
+/// the image's verticals.
+pub fn feet_settle_the_tilt(people: &[SizedPerson]) -> bool {
+    let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).filter(|f| f.len() >= 3).collect();
+    if feet.is_empty() {
+        return false;
+    }
+    let values = super::scene::symmetric_eigenvalues(pooled_spread(&feet));
+    values[1] >= AXES_UNNEEDED_SPREAD_M.powi(2)
+}
+
+/// The floor's normal looked at again from bodies the fit has placed by the whole picture, before
+/// the floor holds their feet ([`normal_from_walkers`] by the rays, without the image's verticals;
+/// `OptimizeConfig::second_floor_look`).
+///
+/// At the start each body is placed frame by frame by its apparent size alone, and its range errs
+/// by 4–8 % from one frame to the next (issue #14's hard scenes). Each person's feet span only a
+/// few degrees of the camera's view below the horizon, so those errors leave the tilt loose: on
+/// hard seeds 2, 4–10 and 17–32 the start's floor was 3.2° off on average, up to 10.6°. Energy I
+/// then fits every person with one shape over the whole clip to all their keypoints, which takes
+/// the ranges' errors down to 1–2 %; the same feet then give the floor within 2.1° on average.
+/// The verticals stay out: their planes converge too weakly at these fields of view (alone they
+/// put the tilt 49° to 65° off either way on those clips), and the fitted feet, less noisy, spread
+/// thinner across the walk, so [`normal_from_walkers`]' rule would call on them more, which turned
+/// one floor 37° off. Where the start's feet spread too little across the walk to do without the
+/// verticals ([`feet_settle_the_tilt`]), the fit keeps the start's normal instead.
+pub fn second_look_normal(people: &[SizedPerson]) -> Option<DVec3> {
+    let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
+    normal_from_walkers(&feet, &[], FeetFrom::ApparentSize)
+}
+
+/// The floor with a given normal under people's planted feet at their current sizes, and each
+/// person's size factor on it ([`size_from_floor`] past its normal).
+pub fn size_with_normal(people: &[SizedPerson], normal: DVec3, gauge: Gauge) -> Option<Sizing> {
     // k_p for a floor at distance 1.
     let unit: Vec<Option<f64>> = people
         .iter()
@@ -577,6 +615,32 @@ mod tests {
         for (k, h) in sizing.factors.iter().zip(heights) {
             assert!((1.586 * k - h).abs() / h < 0.005, "{:?}", sizing.factors);
         }
+    }
+
+    #[test]
+    fn the_second_look_is_taken_only_where_the_feet_span_the_floor() {
+        let truth = floor();
+        let walker = |heading_deg: f64, offset: f64| {
+            let heading = heading_deg.to_radians();
+            let feet = (0..20)
+                .map(|t| {
+                    let step = 0.2 * t as f64;
+                    on_plane(&truth, offset + step * heading.cos(), 5.0 + offset + step * heading.sin())
+                })
+                .collect();
+            SizedPerson { feet, height_m: 1.7, axes: Vec::new() }
+        };
+        // Two walks at right angles spread the feet about 0.8 m (the second standard deviation)
+        // across either; two walks along parallel lines, each person's feet about their own
+        // mean, spread them not at all across: there the verticals must settle the tilt.
+        let crossing = [walker(40.0, 0.0), walker(130.0, 1.0)];
+        let side_by_side = [walker(40.0, 0.0), walker(40.0, 0.5)];
+        assert!(feet_settle_the_tilt(&crossing));
+        assert!(!feet_settle_the_tilt(&side_by_side));
+        assert!(!feet_settle_the_tilt(&[]));
+        // By the rays alone, exact feet give the true floor back.
+        let found = second_look_normal(&crossing).expect("a floor");
+        assert!(found.angle_between(truth.normal) < 1e-6, "{found}");
     }
 
     #[test]

@@ -50,6 +50,9 @@ pub struct Variant {
     /// E_speed as the paper's, in metres and at its weight (0.05), instead of the fit's (see
     /// `fit::energy::speed`).
     pub paper_speed: bool,
+    /// With depth, the people's floor's normal only as found at the start, not looked at again
+    /// from the bodies energy I has fitted (`OptimizeConfig::second_floor_look`).
+    pub one_floor_look: bool,
 }
 
 /// The variant that fits the cache without its depth.
@@ -66,6 +69,8 @@ pub const REFIT_TILT: &str = "refit-tilt";
 pub const DEPTH_LEADS: &str = "depth-leads";
 /// The full method with the paper's E_speed (in metres, at its weight).
 pub const PAPER_SPEED: &str = "paper-speed";
+/// The full method with the people's floor's normal only as found at the start.
+pub const ONE_FLOOR_LOOK: &str = "one-floor-look";
 /// The paper's λ_speed (the fit's is four times it: `fit::energy::speed`).
 const PAPER_SPEED_WEIGHT: f64 = 0.05;
 
@@ -74,7 +79,8 @@ impl Variant {
     /// under the robust loss), `scene-floor` (the feet against the scene cloud), `fixed-floor`
     /// (the people's floor never refitted), `refit-tilt` (its tilt refitted too), `depth-leads`
     /// (its tilt refitted and the depth at full weight on it), `paper-speed` (E_speed at the
-    /// paper's weight), or `no-TERM[+TERM]` (the full method without those terms).
+    /// paper's weight), `one-floor-look` (the floor's normal only from the start), or
+    /// `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
             name: name.to_owned(),
@@ -87,15 +93,16 @@ impl Variant {
             refit_tilt: name == REFIT_TILT,
             depth_leads: name == DEPTH_LEADS,
             paper_speed: name == PAPER_SPEED,
+            one_floor_look: name == ONE_FLOOR_LOOK,
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
             "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR | REFIT_TILT | DEPTH_LEADS
-            | PAPER_SPEED => Ok(variant(false, Vec::new())),
+            | PAPER_SPEED | ONE_FLOOR_LOOK => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS}, {PAPER_SPEED} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS}, {PAPER_SPEED}, {ONE_FLOOR_LOOK} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -134,6 +141,7 @@ impl Variant {
             *config.optimize.weights.get_mut("speed").expect("E_speed is a term") = PAPER_SPEED_WEIGHT;
             config.optimize.speed_relative = false;
         }
+        config.optimize.second_floor_look = !self.one_floor_look;
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
         }
@@ -379,6 +387,8 @@ mod tests {
         assert!(
             Variant::parse("full").unwrap().config(&bench).optimize.weights.get("speed") > paper.get("speed")
         );
+        assert!(!Variant::parse(ONE_FLOOR_LOOK).unwrap().config(&bench).optimize.second_floor_look);
+        assert!(Variant::parse("full").unwrap().config(&bench).optimize.second_floor_look);
         let scene = Variant::parse(SCENE_FLOOR).unwrap();
         assert_eq!(scene.config(&bench).optimize.floor_from, crate::fit::FloorFrom::Scene);
         assert_eq!(

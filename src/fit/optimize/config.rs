@@ -76,6 +76,12 @@ pub struct OptimizeConfig {
     /// a depth map's spatial errors turned the refitted floor by up to 10° (the bench variant
     /// `refit-tilt`: README "The people's floor's tilt, kept as found").
     pub refit_floor_tilt: bool,
+    /// With depth, where the tilt is kept (`refit_floor_tilt` off) and the start's feet settle it
+    /// without the image's verticals: at `scene_from`, before the floor first holds the feet, its
+    /// normal is found again from the bodies energy I has fitted and everyone is resized on it
+    /// (`fit::floor::second_look_normal`); off, the start's normal stays (the bench variant
+    /// `one-floor-look`).
+    pub second_floor_look: bool,
     /// Where the people give a floor and the cache has depth, the depth term's weight is
     /// multiplied by this: feet on a floor fix each person's distance along their ray, and the
     /// depth map, whose errors vary across the picture, only refines it (the bench variant
@@ -136,6 +142,7 @@ impl Default for OptimizeConfig {
             floor_zeta_m: 0.5,
             refit_floor: true,
             refit_floor_tilt: false,
+            second_floor_look: true,
             depth_weight_on_people_floor: 0.2,
             camera_height_m: None,
             silhouette_sigma_px2: 1.0,

@@ -47,7 +47,10 @@ pub use problem::{IterationState, Problem};
 use self::layout::scale_variable;
 use self::rmsprop::RmsProp;
 use super::energy::Weights;
-use super::floor::{FeetFrom, Gauge, normal_from_walkers, plane_with_normal, size_from_floor};
+use super::floor::{
+    FeetFrom, Gauge, feet_settle_the_tilt, normal_from_walkers, plane_with_normal, second_look_normal,
+    size_from_floor, size_with_normal,
+};
 use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
@@ -135,25 +138,21 @@ pub fn optimize(
     let anchored = obs.depth.is_some() && config.camera_height_m.is_none() && weight("stature") > 0.0;
     let gauge = config.camera_height_m.map_or(Gauge::Stature, Gauge::CameraHeight);
     let mut people_floor: Option<Plane> = None;
+    // Whether the start's feet settle the floor's tilt without the image's verticals.
+    let mut start_feet_settle_tilt = false;
     if floor_wanted {
         let clock = std::time::Instant::now();
-        match size_from_floor(&problem.planted_feet(&x, DVec3::Y), gauge) {
+        let people = problem.planted_feet(&x, DVec3::Y);
+        match size_from_floor(&people, gauge) {
             Some(sizing) => {
                 log::debug!(
                     "floor from the people at the start: {}; size factors {:?}",
                     super::floor::CameraPose::from_floor(&sizing.floor),
                     sizing.factors
                 );
-                for (n, k) in sizing.factors.iter().enumerate() {
-                    x[layout.scale(n)] += scale_variable(*k);
-                    for i in 0..problem.people[n].frames.len() {
-                        let o = layout.frame(n, i) + 72;
-                        for v in &mut x[o..o + 3] {
-                            *v *= k;
-                        }
-                    }
-                }
+                resize(&problem, &mut x, &sizing.factors);
                 people_floor = Some(sizing.floor);
+                start_feet_settle_tilt = feet_settle_the_tilt(&people);
             }
             None if obs.depth.is_some() => log::info!(
                 "too few planted feet to find a floor from the people (nobody walks, or the feet do not lie on one plane): \
@@ -204,6 +203,33 @@ pub fn optimize(
             let k = gauge::anchor(&problem, &mut x);
             scale_floor(&mut people_floor, k);
             log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' mean stature");
+        }
+        // With depth the tilt is never refitted: it is looked at once more, here, from the bodies
+        // energy I has fitted, before the floor first holds their feet (`floor::second_look_normal`).
+        if config.second_floor_look
+            && obs.depth.is_some()
+            && !config.refit_floor_tilt
+            && start_feet_settle_tilt
+            && iteration == config.scene_from
+            && let Some(floor) = people_floor
+        {
+            let clock = std::time::Instant::now();
+            let people = problem.planted_feet(&x, -floor.normal);
+            let sizing = second_look_normal(&people).and_then(|n| size_with_normal(&people, n, gauge));
+            if let Some(sizing) = sizing {
+                log::debug!(
+                    "iteration {iteration}: the floor looked at again from the fitted bodies: {}; size factors {:?}",
+                    super::floor::CameraPose::from_floor(&sizing.floor),
+                    sizing.factors
+                );
+                resize(&problem, &mut x, &sizing.factors);
+                people_floor = Some(sizing.floor);
+                if anchored {
+                    let k = gauge::anchor(&problem, &mut x);
+                    scale_floor(&mut people_floor, k);
+                }
+            }
+            times.scene += clock.elapsed().as_secs_f64();
         }
         if config.refit_floor
             && people_floor.is_some()
@@ -287,6 +313,20 @@ pub fn optimize(
         times,
         seconds,
     })
+}
+
+/// Every person `factors[n]` times larger and farther (the same picture).
+fn resize(problem: &Problem<'_>, x: &mut [f64], factors: &[f64]) {
+    let layout = &problem.layout;
+    for (n, k) in factors.iter().enumerate() {
+        x[layout.scale(n)] += scale_variable(*k);
+        for i in 0..problem.people[n].frames.len() {
+            let o = layout.frame(n, i) + 72;
+            for v in &mut x[o..o + 3] {
+                *v *= k;
+            }
+        }
+    }
 }
 
 /// The floor after a gauge move of `k` (everyone k times larger and farther): k times farther.
