@@ -21,7 +21,8 @@
 //! height comes from the floor, never from the prior, and a 10-year-old beside a short adult is
 //! not counted as a short adult. The fit then keeps the feet on this plane (`energy::floor`),
 //! refits it every few iterations from the bodies as they move, and holds the gauge with
-//! `energy::stature`.
+//! `energy::stature`. With depth those refits keep the tilt; it is looked at once more, from the
+//! bodies energy I has fitted, before the floor first holds them ([`second_look_normal`]).
 
 use glam::DVec3;
 
@@ -435,12 +436,13 @@ pub fn feet_settle_the_tilt(people: &[SizedPerson]) -> bool {
 /// few degrees of the camera's view below the horizon, so those errors leave the tilt loose: on
 /// hard seeds 2, 4–10 and 17–32 the start's floor was 3.2° off on average, up to 10.6°. Energy I
 /// then fits every person with one shape over the whole clip to all their keypoints, which takes
-/// the ranges' errors down to 1–2 %; the same feet then give the floor within 2.1° on average.
-/// The verticals stay out: their planes converge too weakly at these fields of view (alone they
-/// put the tilt 49° to 65° off either way on those clips), and the fitted feet, less noisy, spread
-/// thinner across the walk, so [`normal_from_walkers`]' rule would call on them more, which turned
-/// one floor 37° off. Where the start's feet spread too little across the walk to do without the
-/// verticals ([`feet_settle_the_tilt`]), the fit keeps the start's normal instead.
+/// the ranges' errors down to 1–3 %, and the floor found again from the same feet is 2.0° off on
+/// average (README "The people's floor looked at twice"). The verticals stay out: their planes
+/// converge too weakly at these fields of view (alone they put the tilt up to 65° off on those
+/// clips), and the fitted feet, less noisy, spread thinner across the walk, so
+/// [`normal_from_walkers`]' rule would call on them more: on seed 43 that turned the floor 21°
+/// off. Where the start's feet spread too little across the walk to do without the verticals
+/// ([`feet_settle_the_tilt`]), the fit keeps the start's normal instead.
 pub fn second_look_normal(people: &[SizedPerson]) -> Option<DVec3> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
     normal_from_walkers(&feet, &[], FeetFrom::ApparentSize)
