@@ -339,11 +339,15 @@ fn the_translations_follow_the_motion_without_the_jitter_of_the_papers_speed_wei
     // Issue #14's hard scene 4 (correlated heavy-tailed keypoint noise, a per-frame gamma on the
     // disparity), 1.5 s: at the paper's λ_speed = 0.05 the roots shake from frame to frame.
     // Against the paper's term (in metres, 0.05); measured (release, 120 iterations, the term in
-    // metres at 0.2): e_smooth 20.6 → 11.0 mm, MRPE 285 → 254 mm.
+    // metres at 0.2): e_smooth 20.6 → 11.0 mm, MRPE 285 → 254 mm. Both fits keep the start's
+    // floor: the second look (`floor::second_look_normal`) reads the feet the speed term has
+    // shaped, and on this 1.5 s clip it is taken under one term and not the other (the fitted
+    // feet trace one line), which would compare floors, not speed terms.
     let s = synthesized(&SynthConfig::hard("captured", 4, 45));
     let metrics = |speed: Option<f64>| {
         let mut config = FitConfig::default();
         config.optimize.iterations = 120;
+        config.optimize.second_floor_look = false;
         if let Some(w) = speed {
             *config.optimize.weights.get_mut("speed").expect("a term") = w;
             config.optimize.speed_relative = false;
