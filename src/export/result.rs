@@ -106,9 +106,9 @@ pub struct PersonResult {
     pub transl: Vec<[f64; 3]>,
     /// [F][24][3] SMPL-24 joints, camera frame, metres.
     pub joints: Vec<Vec<[f64; 3]>>,
-    /// [F] optional confidence in [0, 1] that this person is really there in each frame; ranks the
-    /// predictions for the root AP (`eval`). Empty (and left out of the file) when the fit has none,
-    /// which the metrics read as 1 everywhere.
+    /// [F] optional confidence in [0, 1] that this person is really there, at this root, in each
+    /// frame; ranks the predictions for the root AP (`eval`). Empty (and left out of the file)
+    /// when the fit has none, which the metrics read as 1 everywhere.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub scores: Vec<f64>,
     /// [F] whether the person was seen in each frame (a 2D pose of theirs was matched); `false`

@@ -332,7 +332,7 @@ pub fn fit_with_progress(
             pose: p.pose.clone(),
             transl: p.transl.iter().map(|t| t.to_array()).collect(),
             joints: Vec::new(),
-            scores: p.frames.iter().map(|&t| frame_score(&tracks.people[p.id].frames[t])).collect(),
+            scores: Vec::new(),
             observed: p.frames.iter().map(|&t| tracks.people[p.id].frames[t].valid).collect(),
         };
         for (pose, transl) in p.pose.iter().zip(&p.transl) {
@@ -340,6 +340,14 @@ pub fn fit_with_progress(
             out.joints
                 .push(model.forward(&params, Vertices::None).joints.iter().map(|j| j.to_array()).collect());
         }
+        out.scores = p
+            .frames
+            .iter()
+            .zip(&out.joints)
+            .map(|(&t, joints)| {
+                frame_score(&tracks.people[p.id].frames[t], glam::DVec3::from_array(joints[0]))
+            })
+            .collect();
         result.people.push(out);
     }
     if let Some(floor) = &result.floor {
@@ -397,14 +405,28 @@ fn people_ranges(people: &[PersonResult], num_frames: usize) -> Vec<FrameRange> 
     ranges.into_iter().collect::<Option<Vec<_>>>().unwrap_or_default()
 }
 
-/// A person-frame's confidence for score-ranked metrics: the mean confidence of its observed
-/// keypoints, 0 where the person was not seen (the frame is bridged).
-fn frame_score(frame: &crate::associate::PersonFrame) -> f64 {
+/// The range within which a root counts as sure as its keypoints ([`frame_score`]), metres.
+/// Below the nearest person of a scene it does not change how the scene's frames rank.
+const SURE_RANGE_M: f64 = 1.0;
+
+/// A person-frame's confidence that the person is there, at their fitted root, for score-ranked
+/// metrics (the root AP): the mean confidence of its observed keypoints, times
+/// min(1, [`SURE_RANGE_M`] / the root's range); 0 where the person was not seen (the frame is
+/// bridged).
+///
+/// Why the range: from one camera a body's distance comes from its size in the picture (and its
+/// feet on the floor), so a relative error in its size is the same relative error in its range,
+/// and the root's error along the ray grows in proportion to the range. Of two people seen as
+/// clearly the farther is the less sure in 3D. Ranked by the keypoints alone, the far people of
+/// issue #14's hard scenes, whose roots miss by more than 25 cm the most, ranked beside the near
+/// ones (README "The score of a 3D root").
+fn frame_score(frame: &crate::associate::PersonFrame, root: glam::DVec3) -> f64 {
     if !frame.valid {
         return 0.0;
     }
     let sum: f64 = frame.keypoints.iter().map(|k| f64::from(k[2]).clamp(0.0, 1.0)).sum();
-    sum / frame.keypoints.len() as f64
+    let seen = sum / frame.keypoints.len() as f64;
+    seen * (SURE_RANGE_M / root.length()).min(1.0)
 }
 
 /// `iteration,joints,depth,...,total`, one row per iteration.
@@ -556,5 +578,26 @@ mod tests {
         assert_eq!((at(0), at(1)), (at(2), at(2)), "before anyone: the first frame with people");
         assert_eq!((at(4), at(5)), (at(3), at(3)), "after everyone: the last frame with people");
         assert!(people_ranges(&[], 4).is_empty());
+    }
+
+    #[test]
+    fn a_root_scores_its_keypoints_confidence_less_the_farther_it_is() {
+        let seen = |valid: bool| crate::associate::PersonFrame {
+            valid,
+            detection: None,
+            keypoints: [[0.0, 0.0, 0.8]; 17],
+            bbox: [0.0; 4],
+            body: None,
+            body_filled: false,
+            body_frame: None,
+            body_distance_px: None,
+            instances: Vec::new(),
+        };
+        let at = |z: f64| glam::DVec3::new(0.3, -0.2, z);
+        let (near, far) = (frame_score(&seen(true), at(0.5)), frame_score(&seen(true), at(8.0)));
+        assert!((near - 0.8).abs() < 1e-6, "within the sure range the keypoints' confidence: {near}");
+        assert!((far - 0.8 / at(8.0).length()).abs() < 1e-6, "{far}");
+        assert!(far < frame_score(&seen(true), at(4.0)) && far > 0.0);
+        assert_eq!(frame_score(&seen(false), at(0.5)), 0.0, "a bridged frame is below every observed one");
     }
 }
