@@ -166,3 +166,55 @@ fn the_metrics_see_poses_handed_on_with_their_sides_swapped() {
     assert!(4 * after.sides_swapped >= 3 * mirrored, "{mirrored} poses mirrored: {after:?}");
     assert!(after.sides_swapped <= mirrored, "{after:?}");
 }
+
+#[test]
+fn people_missed_in_the_clips_last_frames_are_carried_to_its_end_near_where_they_are() {
+    // Hard seed 7: a person's track ends at frame 80 of 90 in a burst of misses while they walk
+    // on in view. Carried to the end (`coast`), flagged unobserved, their carried keypoints must
+    // stay near their true ones; without the rule the track stops at 80.
+    let (_, truth, tracks) = associated(&hard(7));
+    let last = truth.frames.len() - 1;
+    let mean_distance = |a: &[[f32; 3]; 17], b: &[[f64; 2]]| {
+        a.iter().zip(b).map(|(k, t)| (f64::from(k[0]) - t[0]).hypot(f64::from(k[1]) - t[1])).sum::<f64>()
+            / 17.0
+    };
+    let mut carried = 0;
+    for person in &tracks.people {
+        let Some(seen) = person.frames.iter().rposition(|f| f.valid) else { continue };
+        if seen == last || last - seen > 15 {
+            continue;
+        }
+        // Their true self: the person whose keypoints lie nearest at the last sighting.
+        let owner = truth
+            .people
+            .iter()
+            .min_by(|a, b| {
+                let d = |p: &mocap::synth::PersonTruth| {
+                    mean_distance(&person.frames[seen].keypoints, &p.keypoints_px[seen])
+                };
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        if owner.visible_keypoints[last] < 4 {
+            continue;
+        }
+        carried += 1;
+        let end = &person.frames[last];
+        assert!(
+            !end.valid && end.keypoints.iter().all(|k| k[2] == 0.0),
+            "carried frames are not observations"
+        );
+        assert!(end.body.is_some() && end.body_filled, "the fit fills the carried frames");
+        let height = {
+            let ys: Vec<f64> = owner.keypoints_px[last].iter().map(|k| k[1]).collect();
+            ys.iter().copied().fold(f64::MIN, f64::max) - ys.iter().copied().fold(f64::MAX, f64::min)
+        };
+        let off = mean_distance(&end.keypoints, &owner.keypoints_px[last]);
+        assert!(
+            off < 0.25 * height,
+            "carried {} frames, {off:.1} px off a person {height:.0} px tall",
+            last - seen
+        );
+    }
+    assert!(carried >= 1, "seed 7 has a person missed in its last frames");
+}

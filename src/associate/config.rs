@@ -33,6 +33,12 @@ pub struct AssociateConfig {
     /// A track unseen for more frames than this ends; within it, a pose can re-join it (an
     /// occlusion). Ours: 30 (about a second).
     pub max_gap_frames: usize,
+    /// A person last seen at most this many seconds before the clip's end (first seen at most
+    /// this long after its start) is carried on to it by their velocity while they would still
+    /// be in the picture, in frames flagged unobserved (`coast`): the detector missed them, they
+    /// did not leave. 0 turns it off. Ours: 0.5 (a burst of misses of the hard synthetic scenes
+    /// lasts 4–15 frames at 30 fps).
+    pub coast_seconds: f64,
     /// Weight of the old velocity when a track's velocity (pixels per frame) is updated.
     /// Reference: 0.5.
     pub velocity_momentum: f64,
@@ -145,6 +151,7 @@ impl Default for AssociateConfig {
             min_similarity: 0.2,
             gap_tolerance_growth: 0.2,
             max_gap_frames: 30,
+            coast_seconds: 0.5,
             velocity_momentum: 0.5,
             duplicate_similarity: 0.7,
             max_stitch_gap_frames: 60,

@@ -24,6 +24,8 @@
 //! * `bodies`: projecting regressor bodies with their cameras and matching them to people;
 //! * `masks`: instance max-vote and mask morphology;
 //! * `refine`: smoothing, filling frames without observations, β̂;
+//! * `coast`: a person the detector missed in the clip's last (or first) frames carried to its
+//!   end while they would still be in the picture;
 //! * [`Tracks`]: the result, `tracks.json` and the summary line.
 //!
 //! Deviations from the reference, each for a stated bug or limit of it: frames without a 2D pose
@@ -36,6 +38,7 @@
 mod appearance;
 mod assign;
 pub mod bodies;
+mod coast;
 mod config;
 mod error;
 mod in_gap;
@@ -176,19 +179,21 @@ fn person(
     config: &AssociateConfig,
 ) -> Person {
     let size = (obs.meta.width, obs.meta.height);
-    let keypoints = refine::keypoint_sequence(
+    let mut keypoints = refine::keypoint_sequence(
         observed,
         size,
         obs.meta.fps,
         config.joint_confidence,
         config.keypoint_filter,
     );
+    let (carried_before, carried_after) = coast::carry(observed, &mut keypoints, size, obs.meta.fps, config);
     let body_of = |frame: usize| matches[frame].map(|m| &obs.detections[frame].bodies[m.body]);
     let has_body: Vec<bool> = matches.iter().map(Option::is_some).collect();
-    // Bodies are filled in only between the first and the last frame the person is seen in: the
-    // fit must not invent someone before they walk in or after they have left.
-    let first_seen = observed.iter().position(Option::is_some);
-    let last_seen = observed.iter().rposition(Option::is_some);
+    // Bodies are filled in only between the first and the last frame the person is seen in (or
+    // carried to, at the clip's ends: `coast`): the fit must not invent someone before they walk
+    // in or after they have left.
+    let first_seen = observed.iter().position(Option::is_some).map(|t| t - carried_before);
+    let last_seen = observed.iter().rposition(Option::is_some).map(|t| t + carried_after);
     let in_view = |frame: usize| first_seen.zip(last_seen).is_some_and(|(a, b)| (a..=b).contains(&frame));
     let source_frame: Vec<Option<usize>> = refine::nearest_with_body(&has_body)
         .into_iter()

@@ -51,8 +51,18 @@ pub fn fit_person(
     let (width, height) = (f64::from(image_size.0), f64::from(image_size.1));
     let mut frames = Vec::new();
     let mut fitted = Vec::new();
+    // Frames association carried past the first and last sightings (`associate::coast`) hold
+    // nothing seen: the fit leaves them out, and `fit::carry_to_ends` continues the solved
+    // person into them.
+    // (A record never seen at all keeps its bodies: its start is the regressor's camera alone.)
+    let sightings =
+        person.frames.iter().position(|f| f.valid).zip(person.frames.iter().rposition(|f| f.valid));
+    let seen = |t: usize| sightings.is_none_or(|(first, last)| (first..=last).contains(&t));
     for (t, frame) in person.frames.iter().enumerate() {
         let Some(body) = &frame.body else { continue };
+        if !seen(t) {
+            continue;
+        }
         let pose: Vec<f64> = body.pose.iter().map(|&v| f64::from(v)).collect();
         let params = BodyParams { betas: &betas, pose: &pose, scale: 1.0, transl: DVec3::ZERO };
         let posed = model.forward(&params, Vertices::Subset(&coco.support));

@@ -323,7 +323,10 @@ pub fn fit_with_progress(
             solved = solution.people;
         }
     }
-    for p in solved {
+    for mut p in solved {
+        let track = &tracks.people[p.id].frames;
+        carry_to_ends(&mut p, track);
+        let observed: Vec<bool> = p.frames.iter().map(|&t| tracks.people[p.id].frames[t].valid).collect();
         let mut out = PersonResult {
             id: p.id,
             scale: p.scale,
@@ -333,7 +336,7 @@ pub fn fit_with_progress(
             transl: p.transl.iter().map(|t| t.to_array()).collect(),
             joints: Vec::new(),
             scores: Vec::new(),
-            observed: p.frames.iter().map(|&t| tracks.people[p.id].frames[t].valid).collect(),
+            observed,
         };
         for (pose, transl) in p.pose.iter().zip(&p.transl) {
             let params = BodyParams { betas: &p.betas, pose, scale: p.scale, transl: *transl };
@@ -403,6 +406,45 @@ fn people_ranges(people: &[PersonResult], num_frames: usize) -> Vec<FrameRange> 
     }
     // Nobody anywhere: no ranges at all.
     ranges.into_iter().collect::<Option<Vec<_>>>().unwrap_or_default()
+}
+
+/// Solved frames the velocity of [`carry_to_ends`] is measured over.
+const CARRY_VELOCITY_FRAMES: usize = 10;
+
+/// The frames association carried to the clip's ends (`associate::coast`: a person the detector
+/// missed in its last or first frames) added to a solved person: the root goes on at the velocity
+/// of their solved translations over the nearest [`CARRY_VELOCITY_FRAMES`] frames, the pose holds
+/// the nearest solved one. Nothing was seen there, so the fit leaves them out (`init::fit_person`)
+/// and its result for the frames it solved is the same as without them. `frames` are the
+/// person's per-video-frame records: the carried ones have a body and lie outside the solved span.
+fn carry_to_ends(person: &mut optimize::SolvedPerson, frames: &[crate::associate::PersonFrame]) {
+    let (Some(&first), Some(&last)) = (person.frames.first(), person.frames.last()) else {
+        return;
+    };
+    let n = person.frames.len();
+    let velocity = |a: usize, b: usize| {
+        let steps = person.frames[b] as f64 - person.frames[a] as f64;
+        if steps > 0.0 { (person.transl[b] - person.transl[a]) / steps } else { glam::DVec3::ZERO }
+    };
+    let (backward, forward) = (
+        velocity(0, CARRY_VELOCITY_FRAMES.min(n - 1)),
+        velocity(n - 1 - CARRY_VELOCITY_FRAMES.min(n - 1), n - 1),
+    );
+    let carried = |t: &usize| frames.get(*t).is_some_and(|f| f.body.is_some() && !f.valid);
+    let before: Vec<usize> = (0..first).rev().take_while(carried).collect();
+    let after: Vec<usize> = (last + 1..frames.len()).take_while(carried).collect();
+    let (start, end) = (person.transl[0], person.transl[n - 1]);
+    let (first_pose, last_pose) = (person.pose[0].clone(), person.pose[n - 1].clone());
+    for t in after {
+        person.frames.push(t);
+        person.pose.push(last_pose.clone());
+        person.transl.push(end + forward * (t as f64 - last as f64));
+    }
+    for t in before {
+        person.frames.insert(0, t);
+        person.pose.insert(0, first_pose.clone());
+        person.transl.insert(0, start + backward * (t as f64 - first as f64));
+    }
 }
 
 /// The range within which a root counts as sure as its keypoints ([`frame_score`]), metres.
@@ -599,5 +641,44 @@ mod tests {
         assert!((far - 0.8 / at(8.0).length()).abs() < 1e-6, "{far}");
         assert!(far < frame_score(&seen(true), at(4.0)) && far > 0.0);
         assert_eq!(frame_score(&seen(false), at(0.5)), 0.0, "a bridged frame is below every observed one");
+    }
+
+    #[test]
+    fn the_frames_carried_to_the_clips_ends_go_on_at_the_solved_velocity() {
+        let record = |valid: bool, body: bool| crate::associate::PersonFrame {
+            valid,
+            detection: None,
+            keypoints: [[0.0; 3]; 17],
+            bbox: [0.0; 4],
+            body: body.then(|| crate::observe::BodyEstimate {
+                pose: vec![0.0; 72],
+                betas: vec![0.0; 10],
+                camera: crate::observe::BodyCamera::Translation { t: [0.0, 0.0, 5.0] },
+                bbox: [0.0; 4],
+                score: 1.0,
+                pose_index: None,
+            }),
+            body_filled: !valid,
+            body_frame: None,
+            body_distance_px: None,
+            instances: Vec::new(),
+        };
+        // Seen in frames 2..=6 of 10, carried in 0, 1, 7 and 8; frame 9 has no body (they left).
+        let frames: Vec<_> = (0..10).map(|t| record((2..=6).contains(&t), t < 9)).collect();
+        let at = |x: f64| glam::DVec3::new(x, 0.0, 5.0);
+        let mut person = optimize::SolvedPerson {
+            id: 0,
+            betas: Vec::new(),
+            scale: 1.0,
+            frames: (2..=6).collect(),
+            pose: (2..=6).map(|t| vec![t as f64; 72]).collect(),
+            transl: (2..=6).map(|t| at(0.1 * t as f64)).collect(),
+        };
+        carry_to_ends(&mut person, &frames);
+        assert_eq!(person.frames, (0..=8).collect::<Vec<_>>());
+        for (&t, g) in person.frames.iter().zip(&person.transl) {
+            assert!((g.x - 0.1 * t as f64).abs() < 1e-12, "frame {t}: {g}");
+        }
+        assert_eq!((person.pose[0][0], person.pose[8][0]), (2.0, 6.0), "the nearest solved pose held");
     }
 }
