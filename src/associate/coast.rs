@@ -9,9 +9,11 @@
 //! by their velocity over their last poses to the end, frame by frame while at least half of
 //! their confident keypoints would still be inside the picture; the first seen likewise back to
 //! the start. The frames carried stay unobserved (`PersonFrame::valid` false, keypoints at
-//! confidence 0): the fit fills them as it fills a bridged gap, and the result flags them as
-//! filled, with score 0. Someone walking out of the picture is carried only until they would
-//! leave it, and someone who vanishes mid-clip is not carried at all.
+//! confidence 0, the nearest body filled in): the fit leaves them out, nothing having been seen
+//! there, and the result continues the solved person into them at their solved velocity
+//! (`fit::carry_to_ends`), flagged unobserved, with score 0. Someone walking out of the picture
+//! is carried only until they would leave it, and someone who vanishes mid-clip is not carried
+//! at all.
 
 use super::AssociateConfig;
 use super::bodies::Observed;

@@ -326,7 +326,7 @@ pub fn fit_with_progress(
     for mut p in solved {
         let track = &tracks.people[p.id].frames;
         carry_to_ends(&mut p, track);
-        let observed: Vec<bool> = p.frames.iter().map(|&t| tracks.people[p.id].frames[t].valid).collect();
+        let observed: Vec<bool> = p.frames.iter().map(|&t| track[t].valid).collect();
         let mut out = PersonResult {
             id: p.id,
             scale: p.scale,
@@ -347,9 +347,7 @@ pub fn fit_with_progress(
             .frames
             .iter()
             .zip(&out.joints)
-            .map(|(&t, joints)| {
-                frame_score(&tracks.people[p.id].frames[t], glam::DVec3::from_array(joints[0]))
-            })
+            .map(|(&t, joints)| frame_score(&track[t], glam::DVec3::from_array(joints[0])))
             .collect();
         result.people.push(out);
     }
