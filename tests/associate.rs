@@ -384,13 +384,25 @@ fn missed_frames_keep_identities_and_get_filled_bodies() {
         .unwrap();
         let betas = person.betas.as_ref().unwrap();
         assert!((betas[0] - truth as f32).abs() < 1e-4, "β̂ of person {} is {betas:?}", person.id);
-        let mut fills = 0;
+        let (mut fills, mut carried) = (0, 0);
         let first = person.frames.iter().position(|f| f.valid).unwrap();
         let last = person.frames.iter().rposition(|f| f.valid).unwrap();
+        // Missed in the clip's first or last half second (12 frames at 25 fps) in view, a person
+        // is carried to its end (`coast`), with the body of their nearest sighting.
+        let reach = (AssociateConfig::default().coast_seconds * 25.0).round() as usize;
         for (t, record) in person.frames.iter().enumerate() {
             if !(first..=last).contains(&t) {
-                // Before they are first seen and after they are last seen: no invented body.
-                assert!(record.body.is_none() && !record.body_filled, "frame {t} is out of view");
+                let at_an_end = (t < first && first <= reach) || (t > last && 119 - last <= reach);
+                if at_an_end {
+                    let nearest = if t < first { first } else { last };
+                    assert!(!record.valid && record.body_filled, "frame {t}: carried, not observed");
+                    assert_eq!(record.body_frame, Some(nearest), "frame {t}");
+                    assert_eq!(record.body.as_ref().unwrap().betas[0], truth as f32, "frame {t}");
+                    carried += 1;
+                } else {
+                    // Before they are first seen and after they are last seen: no invented body.
+                    assert!(record.body.is_none() && !record.body_filled, "frame {t} is out of view");
+                }
                 continue;
             }
             let body = record.body.as_ref().expect("every frame in view has a body, matched or filled");
@@ -409,7 +421,7 @@ fn missed_frames_keep_identities_and_get_filled_bodies() {
                 assert!(record.body_distance_px.unwrap() < 40.0, "{:?}", record.body_distance_px);
             }
         }
-        assert_eq!(fills, person.counts.bodies_filled);
+        assert_eq!(fills + carried, person.counts.bodies_filled);
         assert_eq!(fills, last - first + 1 - person.counts.frames_observed);
     }
 }
