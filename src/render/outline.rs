@@ -90,6 +90,9 @@ type Search = fn(&Outline, &MeshEdges, &[Face], &[Rim], Option<&RimHints>) -> (V
 struct Face {
     orientation: i8,
     cells: [u32; 4],
+    /// Its projected box.
+    lo: DVec2,
+    hi: DVec2,
 }
 
 /// A rim or open edge: its vertices, bounding box and the window pixels that box touches.
@@ -233,7 +236,8 @@ impl Outline {
         let (rx0, ry0) = (self.x0 as f64 - reach, self.y0 as f64 - reach);
         let (rx1, ry1) = ((self.x0 + self.w) as f64 + reach, (self.y0 + self.h) as f64 + reach);
         let (x0, y0) = (self.x0 as f64 + 0.5, self.y0 as f64 + 0.5);
-        let mut faces = vec![Face { orientation: 0, cells: [0; 4] }; mesh.faces.len()];
+        let blank = Face { orientation: 0, cells: [0; 4], lo: DVec2::ZERO, hi: DVec2::ZERO };
+        let mut faces = vec![blank; mesh.faces.len()];
         for (face, out) in mesh.faces.iter().zip(&mut faces) {
             let [a, b, c] = face.map(|i| self.vertex(i));
             let area = cross(b - a, c - a);
@@ -245,7 +249,7 @@ impl Outline {
             if hi.x < rx0 || hi.y < ry0 || lo.x > rx1 || lo.y > ry1 {
                 continue;
             }
-            *out = Face { orientation: if area > 0.0 { 1 } else { -1 }, cells: self.cells(lo, hi) };
+            *out = Face { orientation: if area > 0.0 { 1 } else { -1 }, cells: self.cells(lo, hi), lo, hi };
             let xs = centres(lo.x, hi.x, self.x0, self.w);
             if xs.is_empty() {
                 continue;
@@ -298,8 +302,10 @@ impl Outline {
     /// same point names a piece's end depends on it, and surviving edges are clipped in face
     /// order).
     ///
-    /// With `hints`, a rim edge's face from the last call is tested first, and an edge it covers
-    /// alone is done; the hints are then replaced by this call's.
+    /// With `hints`, a rim edge the last call found covered is first tested against the faces
+    /// that covered it then, and is done if they cover it again; the grid is then built only on
+    /// the cells of the edges left, and holds only the faces that reach them. The hints are then
+    /// replaced by this call's.
     fn cuts(
         &self,
         mesh: &MeshEdges,
@@ -307,12 +313,113 @@ impl Outline {
         rims: &[Rim],
         hints: Option<&RimHints>,
     ) -> (Vec<Cut>, Vec<bool>) {
+        let mut dead = vec![false; rims.len()];
+        // This call's hints, (edge, face) by edge, each edge's faces in the order they cut it.
+        let mut covering: Vec<(u32, u32)> = Vec::new();
+        let mut guard = hints.map(|h| h.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner));
+        let last = guard.as_deref_mut().map(std::mem::take).unwrap_or_default();
+        // Every face that takes part and whose box meets the rim edges' box, with its lines.
+        let (mut rlo, mut rhi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for rim in rims {
+            rlo = rlo.min(rim.lo);
+            rhi = rhi.max(rim.hi);
+        }
+        let mut active: Vec<Lines> = Vec::new();
+        let mut active_of = vec![u32::MAX; faces.len()];
+        for (f, face) in faces.iter().enumerate() {
+            let (lo, hi) = (face.lo, face.hi);
+            if face.orientation == 0 || hi.x < rlo.x || hi.y < rlo.y || lo.x > rhi.x || lo.y > rhi.y {
+                continue;
+            }
+            active_of[f] = active.len() as u32;
+            active.push(self.lines(mesh, f as u32, face));
+        }
+        let mut pending: Vec<u32> = Vec::with_capacity(rims.len());
+        {
+            // Rims come in mesh-edge order, as the hints.
+            let mut hint = 0;
+            let mut open = Open::default();
+            for (r, rim) in rims.iter().enumerate() {
+                while hint < last.len() && last[hint].0 < rim.edge {
+                    hint += 1;
+                }
+                let first = hint;
+                while hint < last.len() && last[hint].0 == rim.edge {
+                    hint += 1;
+                }
+                let (a, b) = (self.vertex(rim.i), self.vertex(rim.j));
+                open.reset();
+                let before = covering.len();
+                for &(_, f) in &last[first..hint] {
+                    let Some(lines) = active_of.get(f as usize).and_then(|&n| active.get(n as usize)) else {
+                        continue;
+                    };
+                    if let Some(cut) = cut_by(lines, rim, a, b, r as u32) {
+                        covering.push((rim.edge, f));
+                        if open.remove(&cut) {
+                            break;
+                        }
+                    }
+                }
+                if first < hint && open.is_empty() {
+                    dead[r] = true;
+                } else {
+                    covering.truncate(before);
+                    pending.push(r as u32);
+                }
+            }
+        }
+        let mut cuts = Vec::with_capacity(4 * pending.len());
+        if !pending.is_empty() {
+            self.search(&active, rims, &pending, &mut cuts, &mut dead, &mut covering);
+        }
+        if let Some(guard) = guard.as_deref_mut() {
+            // Stable: each edge's faces keep their order.
+            covering.sort_by_key(|&(edge, _)| edge);
+            *guard = covering;
+        }
+        (cuts, dead)
+    }
+
+    /// A face's box, centroid and canonical edge lines (see [`Outline::search`]).
+    fn lines(&self, mesh: &MeshEdges, f: u32, face: &Face) -> Lines {
+        let corners = mesh.faces[f as usize];
+        let v = corners.map(|i| self.vertex(i));
+        // The canonical edge lines g(p) = cross(V_j − V_i, p − V_i), i < j: every face on an
+        // edge evaluates them identically, so two meeting across it agree to the last bit;
+        // `sign` makes them positive inside this face.
+        let mut edges = [(DVec2::ZERO, DVec2::ZERO, 0.0, End::Vertex(0)); 3];
+        for c in 0..3 {
+            let (p, q) = (corners[c], corners[(c + 1) % 3]);
+            let (i, j) = (p.min(q), p.max(q));
+            let (vi, vj) = (self.vertex(i), self.vertex(j));
+            let sign = if (face.orientation > 0) == (p < q) { 1.0 } else { -1.0 };
+            edges[c] = (vi, vj - vi, sign, End::Crossing(i, j));
+        }
+        let centre = (v[0] + v[1] + v[2]) / 3.0;
+        Lines { lo: face.lo, hi: face.hi, centre, face: f, cells: face.cells, edges }
+    }
+
+    /// The grid search of [`Outline::cuts`] over the faces `active` (in face order) for the rim
+    /// edges `pending`: their cuts go to `cuts` (in face order per edge), the wholly covered ones
+    /// are marked `dead` and the faces that covered them go to `covering`.
+    #[allow(clippy::too_many_arguments)]
+    fn search(
+        &self,
+        active: &[Lines],
+        rims: &[Rim],
+        pending: &[u32],
+        cuts: &mut Vec<Cut>,
+        dead: &mut [bool],
+        covering: &mut Vec<(u32, u32)>,
+    ) {
         // A rim edge and a face whose boxes overlap share a block of cells; the pair is taken in
         // the first of them, (max of the first columns, max of the first rows). So each cell
         // lists its faces in four groups, by whether the face's box starts in the cell's column
         // and row: [row only, both, column only, neither]. A rim edge reads them all in its own
         // first cell, the first two along its first column, the middle two along its first row,
-        // and only "both" elsewhere: it meets each face once.
+        // and only "both" elsewhere: it meets each face once. Only the cells the pending edges
+        // cover are read, so only those are filled.
         let group = |cells: &[u32; 4], x: usize, y: usize| {
             let (column, row) = (x == cells[0] as usize, y == cells[1] as usize);
             match (column, row) {
@@ -322,46 +429,35 @@ impl Outline {
                 (false, false) => 3,
             }
         };
+        let mut read = vec![false; self.w * self.h];
         // Only faces whose boxes meet the rim edges' can cut them.
         let (mut rlo, mut rhi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-        for rim in rims {
+        for &r in pending {
+            let rim = &rims[r as usize];
             rlo = rlo.min(rim.lo);
             rhi = rhi.max(rim.hi);
+            let [x0, y0, x1, y1] = rim.cells.map(|c| c as usize);
+            for y in y0..=y1 {
+                read[y * self.w + x0..=y * self.w + x1].fill(true);
+            }
         }
-        let mut active: Vec<Lines> = Vec::new();
-        let mut active_of = vec![u32::MAX; faces.len()];
         let cells = self.w * self.h;
         let mut start = vec![0u32; 4 * cells + 1];
-        for (f, face) in faces.iter().enumerate() {
-            if face.orientation == 0 {
-                continue;
-            }
-            let corners = mesh.faces[f];
-            let v = corners.map(|i| self.vertex(i));
-            let (lo, hi) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
+        // Per active face, whether it reaches a cell that is read.
+        let mut reaches = vec![false; active.len()];
+        for (lines, reaches) in active.iter().zip(&mut reaches) {
+            let (lo, hi) = (lines.lo, lines.hi);
             if hi.x < rlo.x || hi.y < rlo.y || lo.x > rhi.x || lo.y > rhi.y {
                 continue;
             }
-            // The canonical edge lines g(p) = cross(V_j − V_i, p − V_i), i < j: every face on an
-            // edge evaluates them identically, so two meeting across it agree to the last bit;
-            // `sign` makes them positive inside this face.
-            let mut edges = [(DVec2::ZERO, DVec2::ZERO, 0.0, End::Vertex(0)); 3];
-            for c in 0..3 {
-                let (p, q) = (corners[c], corners[(c + 1) % 3]);
-                let (i, j) = (p.min(q), p.max(q));
-                let (vi, vj) = (self.vertex(i), self.vertex(j));
-                let sign = if (face.orientation > 0) == (p < q) { 1.0 } else { -1.0 };
-                edges[c] = (vi, vj - vi, sign, End::Crossing(i, j));
-            }
-            let [x0, y0, x1, y1] = face.cells.map(|c| c as usize);
+            let [x0, y0, x1, y1] = lines.cells.map(|c| c as usize);
             for y in y0..=y1 {
                 for x in x0..=x1 {
-                    start[4 * (y * self.w + x) + group(&face.cells, x, y) + 1] += 1;
+                    let slot = y * self.w + x;
+                    *reaches |= read[slot];
+                    start[4 * slot + group(&lines.cells, x, y) + 1] += u32::from(read[slot]);
                 }
             }
-            let centre = (v[0] + v[1] + v[2]) / 3.0;
-            active_of[f] = active.len() as u32;
-            active.push(Lines { lo, hi, centre, face: f as u32, cells: face.cells, edges });
         }
         for i in 1..start.len() {
             start[i] += start[i - 1];
@@ -371,9 +467,15 @@ impl Outline {
         // overlap.
         let mut in_cell = vec![(DVec2::ZERO, DVec2::ZERO, 0u32); start[4 * cells] as usize];
         for (n, lines) in active.iter().enumerate() {
+            if !reaches[n] {
+                continue;
+            }
             let [x0, y0, x1, y1] = lines.cells.map(|c| c as usize);
             for y in y0..=y1 {
                 for x in x0..=x1 {
+                    if !read[y * self.w + x] {
+                        continue;
+                    }
                     let at = &mut fill[4 * (y * self.w + x) + group(&lines.cells, x, y)];
                     in_cell[*at as usize] = (lines.lo, lines.hi, n as u32);
                     *at += 1;
@@ -381,28 +483,12 @@ impl Outline {
             }
         }
 
-        let mut cuts = Vec::with_capacity(4 * rims.len());
-        let mut dead = vec![false; rims.len()];
         let mut hits = vec![0u32; active.len()];
         let mut found: Vec<(u32, Cut)> = Vec::new();
-        // What is left of the current edge: (t0, t1) pieces.
-        let mut open: Vec<(f64, f64)> = Vec::new();
-        let mut next: Vec<(f64, f64)> = Vec::new();
-        // Last call's hints, and this call's (rims come in mesh-edge order, as the hints).
-        let mut guard = hints.map(|h| h.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner));
-        let last = guard.as_deref_mut().map(std::mem::take).unwrap_or_default();
-        let (mut hint, mut covering) = (last.iter().peekable(), Vec::new());
-        for (r, rim) in rims.iter().enumerate() {
+        let mut open = Open::default();
+        for &r in pending {
+            let rim = &rims[r as usize];
             let (a, b) = (self.vertex(rim.i), self.vertex(rim.j));
-            while hint.next_if(|h| h.0 < rim.edge).is_some() {}
-            if let Some(&&(_, face)) = hint.peek().filter(|h| h.0 == rim.edge)
-                && let Some(lines) = active_of.get(face as usize).and_then(|&n| active.get(n as usize))
-                && covers(lines, rim, a, b)
-            {
-                dead[r] = true;
-                covering.push((rim.edge, face));
-                continue;
-            }
             let [x0, y0, x1, y1] = rim.cells.map(|c| c as usize);
             // The faces whose boxes overlap the edge's, gathered without a branch each (whether
             // a box overlaps is a coin toss the branch predictor loses).
@@ -437,45 +523,20 @@ impl Outline {
                 hits.swap(0, best);
             }
             found.clear();
-            open.clear();
-            open.push((0.0, 1.0));
-            let mut last_face = u32::MAX;
+            open.reset();
             for &m in &hits[..n] {
                 let face = &active[m as usize];
-                // A face the rim edge is an edge of needs no test of its own: its canonical line
-                // through the rim edge is exactly 0 at both ends (a − vᵢ is 0 or the line's own
-                // direction), so the edge lies "outside" it.
-                let (g, outside) = edge_values(&face.edges, a, b);
-                if outside {
-                    continue;
-                }
-                let (cut, true) = cut_of(&g, &face.edges, r as u32) else {
+                let Some(cut) = cut_by(face, rim, a, b, r) else {
                     continue;
                 };
                 found.push((face.face, cut));
-                // What is left of the edge, as `clip` computes it.
-                next.clear();
-                for &(t0, t1) in &open {
-                    if cut.hi <= t0 || cut.lo >= t1 {
-                        next.push((t0, t1));
-                        continue;
-                    }
-                    if cut.lo - t0 > MIN_PIECE {
-                        next.push((t0, cut.lo));
-                    }
-                    if t1 - cut.hi > MIN_PIECE {
-                        next.push((cut.hi, t1));
-                    }
-                }
-                std::mem::swap(&mut open, &mut next);
-                if open.is_empty() {
-                    last_face = face.face;
+                if open.remove(&cut) {
                     break;
                 }
             }
             if open.is_empty() {
-                dead[r] = true;
-                covering.push((rim.edge, last_face));
+                dead[r as usize] = true;
+                covering.extend(found.iter().map(|&(face, _)| (rim.edge, face)));
                 continue;
             }
             // Few cuts per edge: an insertion sort (stable) into face order.
@@ -488,10 +549,6 @@ impl Outline {
             }
             cuts.extend(found.iter().map(|&(_, cut)| cut));
         }
-        if let Some(guard) = guard.as_deref_mut() {
-            *guard = covering;
-        }
-        (cuts, dead)
     }
 
     /// The previous pair search, kept as the reference that `cuts` must reproduce exactly.
@@ -688,23 +745,63 @@ fn inside(edges: &[(DVec2, DVec2, f64, End); 3], rim: u32, a: DVec2, b: DVec2) -
     (cut.lo < cut.hi).then_some(cut)
 }
 
-/// Whether the face of `lines` alone leaves nothing of the rim edge a → b: the search's own
-/// test of that face (its box against the edge's, its edge lines, its cut) and what its cut
-/// leaves of the whole edge, as [`Outline::cuts`] computes it.
-fn covers(lines: &Lines, rim: &Rim, a: DVec2, b: DVec2) -> bool {
+/// The cut of the rim edge a → b (rim number `r`) by the face of `lines`, if there is one: the
+/// search's own test of that face (its box against the edge's, its edge lines, its cut). A face
+/// the rim edge is an edge of gives none: its canonical line through the rim edge is exactly 0
+/// at both ends (a − vᵢ is 0 or the line's own direction), so the edge lies "outside" it.
+#[inline]
+fn cut_by(lines: &Lines, rim: &Rim, a: DVec2, b: DVec2, r: u32) -> Option<Cut> {
     let (lo, hi) = (lines.lo, lines.hi);
     if (hi.x < rim.lo.x) | (hi.y < rim.lo.y) | (lo.x > rim.hi.x) | (lo.y > rim.hi.y) {
-        return false;
+        return None;
     }
     let (g, outside) = edge_values(&lines.edges, a, b);
     if outside {
-        return false;
+        return None;
     }
-    let (cut, true) = cut_of(&g, &lines.edges, 0) else {
-        return false;
+    let (cut, true) = cut_of(&g, &lines.edges, r) else {
+        return None;
     };
-    let (t0, t1) = (0.0, 1.0);
-    !(cut.hi <= t0 || cut.lo >= t1) && cut.lo - t0 <= MIN_PIECE && t1 - cut.hi <= MIN_PIECE
+    Some(cut)
+}
+
+/// What is left of a rim edge as its cuts are taken away: (t0, t1) pieces, as
+/// [`Outline::clip`] computes them.
+#[derive(Default)]
+struct Open {
+    pieces: Vec<(f64, f64)>,
+    next: Vec<(f64, f64)>,
+}
+
+impl Open {
+    /// The whole edge.
+    fn reset(&mut self) {
+        self.pieces.clear();
+        self.pieces.push((0.0, 1.0));
+    }
+
+    /// Takes `cut` away; whether nothing is left.
+    fn remove(&mut self, cut: &Cut) -> bool {
+        self.next.clear();
+        for &(t0, t1) in &self.pieces {
+            if cut.hi <= t0 || cut.lo >= t1 {
+                self.next.push((t0, t1));
+                continue;
+            }
+            if cut.lo - t0 > MIN_PIECE {
+                self.next.push((t0, cut.lo));
+            }
+            if t1 - cut.hi > MIN_PIECE {
+                self.next.push((cut.hi, t1));
+            }
+        }
+        std::mem::swap(&mut self.pieces, &mut self.next);
+        self.pieces.is_empty()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.pieces.is_empty()
+    }
 }
 
 /// The canonical edge lines of a face (a point on the line, its direction, the sign that makes it
@@ -813,8 +910,8 @@ mod tests {
         }
     }
 
-    /// Microseconds per outline with this pair search and with the reference one, on the fit's
-    /// render mesh, the open body and a ~2 200-triangle clustering of it (160 × 90, f = 78 px,
+    /// Microseconds per outline with this pair search (without hints and with those of the same
+    /// body 1 mm away, as in a fit) and with the reference one, on the fit's render mesh, the open body and a ~2 200-triangle clustering of it (160 × 90, f = 78 px,
     /// 4 m, σ = 1 px²).
     /// `cargo test --release --lib render::outline::tests::timing -- --ignored --nocapture`
     #[test]
@@ -843,12 +940,25 @@ mod tests {
                     std::hint::black_box(outline);
                 }
             }
-            let [new, reference] = searches.map(|mut t| {
+            // As in a fit's iterations: the hints of the same body a moment before (1 mm away).
+            let hints = RimHints::default();
+            let nudged: Vec<DVec3> = vertices.iter().map(|&v| v + DVec3::new(1e-3, 0.0, 0.0)).collect();
+            let mut hinted = Vec::new();
+            for n in 0..runs {
+                let body = if n % 2 == 0 { &vertices } else { &nudged };
+                let start = std::time::Instant::now();
+                let outline = Outline::new(body, &mesh, &k, w, h, 1.0, Some(&hints));
+                hinted.push(start.elapsed().as_secs_f64() * 1e6);
+                std::hint::black_box(outline);
+            }
+            let [new_times, reference_times] = searches;
+            let [new, reference, hinted] = [new_times, reference_times, hinted].map(|mut t| {
                 t.sort_by(f64::total_cmp);
                 t[t.len() / 2]
             });
             println!(
-                "{name}: outline {new:.0} us; with the reference pair search {reference:.0} us (medians)"
+                "{name}: outline {new:.0} us, {hinted:.0} us with the hints of a body 1 mm away; with the \
+                 reference pair search {reference:.0} us (medians)"
             );
         }
     }

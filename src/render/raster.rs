@@ -24,9 +24,12 @@ pub struct Mesh<'a> {
     pub label: u16,
 }
 
-/// The rendered buffers, row-major [height, width].
+/// The rendered buffers, row-major [height, width], of the image or of a window of it whose
+/// top-left pixel is (`x0`, `y0`).
 #[derive(Debug, Clone)]
 pub struct Raster {
+    pub x0: usize,
+    pub y0: usize,
     pub width: usize,
     pub height: usize,
     /// Camera z of the nearest surface, metres; +∞ where nothing was drawn.
@@ -38,8 +41,16 @@ pub struct Raster {
 
 impl Raster {
     pub fn new(width: usize, height: usize) -> Self {
+        Self::window(0, 0, width, height)
+    }
+
+    /// The `width` × `height` pixels of an image from (`x0`, `y0`) on: each pixel gets what it
+    /// gets in the whole image's raster, bit for bit.
+    pub fn window(x0: usize, y0: usize, width: usize, height: usize) -> Self {
         let n = width * height;
         Self {
+            x0,
+            y0,
             width,
             height,
             depth: vec![f64::INFINITY; n],
@@ -73,16 +84,16 @@ impl Raster {
         if area.abs() < 1e-12 {
             return;
         }
-        let xs = centres(a.0.min(b.0).min(c.0), a.0.max(b.0).max(c.0), 0, self.width);
-        let ys = centres(a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1), 0, self.height);
+        let xs = centres(a.0.min(b.0).min(c.0), a.0.max(b.0).max(c.0), self.x0, self.width);
+        let ys = centres(a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1), self.y0, self.height);
         if xs.is_empty() || ys.is_empty() {
             return;
         }
         let (inv_a, inv_b, inv_c) = (1.0 / a.2, 1.0 / b.2, 1.0 / c.2);
         for py in ys {
-            let y = py as f64 + 0.5;
+            let y = (self.y0 + py) as f64 + 0.5;
             for px in xs.clone() {
-                let x = px as f64 + 0.5;
+                let x = (self.x0 + px) as f64 + 0.5;
                 // Barycentric weights (sign-independent of the winding: both sides are drawn).
                 let l0 = ((b.0 - x) * (c.1 - y) - (c.0 - x) * (b.1 - y)) / area;
                 let l1 = ((c.0 - x) * (a.1 - y) - (a.0 - x) * (c.1 - y)) / area;
