@@ -373,8 +373,11 @@ impl BodyModel {
                     }
                     let dp = r.transpose() * g;
                     let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
-                    for (k, d) in a.betas.iter_mut().enumerate() {
-                        *d += dirs[k] * dp.x + dirs[b + k] * dp.y + dirs[2 * b + k] * dp.z;
+                    // Split, so that the loop reads three slices without a bounds check each.
+                    let (sx, rest) = dirs.split_at(b);
+                    let (sy, sz) = rest.split_at(b);
+                    for (((d, x), y), z) in a.betas.iter_mut().zip(sx).zip(sy).zip(sz) {
+                        *d += x * dp.x + y * dp.y + z * dp.z;
                     }
                     if let (Some(posedirs), Some(df)) = (&self.posedirs, a.feature.as_mut()) {
                         let row = &posedirs[v * 3 * NUM_POSE_FEATURES..(v + 1) * 3 * NUM_POSE_FEATURES];
