@@ -80,13 +80,18 @@ impl Raster {
     }
 
     fn triangle(&mut self, a: (f64, f64, f64), b: (f64, f64, f64), c: (f64, f64, f64), label: u16, id: u32) {
-        let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
-        if area.abs() < 1e-12 {
+        // Most of a body's triangles are under a pixel across and hold no pixel centre: that is
+        // decided first, before their area.
+        let xs = centres(a.0.min(b.0).min(c.0), a.0.max(b.0).max(c.0), self.x0, self.width);
+        if xs.is_empty() {
             return;
         }
-        let xs = centres(a.0.min(b.0).min(c.0), a.0.max(b.0).max(c.0), self.x0, self.width);
         let ys = centres(a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1), self.y0, self.height);
-        if xs.is_empty() || ys.is_empty() {
+        if ys.is_empty() {
+            return;
+        }
+        let area = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
+        if area.abs() < 1e-12 {
             return;
         }
         let (inv_a, inv_b, inv_c) = (1.0 / a.2, 1.0 / b.2, 1.0 / c.2);
