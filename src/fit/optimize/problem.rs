@@ -212,13 +212,14 @@ impl<'a> Problem<'a> {
             .enumerate()
             .map(|(n, p)| {
                 let planted: Vec<usize> = (0..p.frames.len()).filter(|&i| p.planted[i]).collect();
-                // A few frames at a time, posed together (their β is blended once).
+                // A few frames at a time, posed together; their β blended once for all of them.
+                let rest = self.model.shaped_rest(&x[self.layout.betas(n)], self.vertices());
                 let feet = planted
                     .chunks(crate::body::CHUNK)
                     .flat_map(|frames| {
                         let params: Vec<BodyParams<'_>> =
                             frames.iter().map(|&i| self.params(x, n, i)).collect();
-                        self.model.forward_together(&params, self.vertices())
+                        self.model.forward_shaped(&params, self.vertices(), &rest)
                     })
                     .filter_map(|body| {
                         energy::contact::lowest(&body.vertices, gravity).map(|low| body.vertices[low])
