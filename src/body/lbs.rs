@@ -86,6 +86,9 @@ pub(crate) struct Kinematics {
     pub(crate) global_t: Vec<DVec3>,
     /// Translation of A_j: t(G_j) − R(G_j)·J_j.
     pub(crate) skin_t: Vec<DVec3>,
+    /// A_j as twelve numbers, R(G_j) column by column and then its translation: the layout the
+    /// per-vertex blend reads (see [`BodyModel::skin_transform`]).
+    affine: Vec<[f64; 12]>,
     /// f(θ) when the model has pose correctives.
     pub(crate) pose_feature: Option<Vec<f64>>,
 }
@@ -114,7 +117,18 @@ impl BodyModel {
                 }
             }
         }
-        let skin_t = (0..NUM_JOINTS).map(|j| global_t[j] - global_r[j] * rest_joints[j]).collect();
+        let skin_t: Vec<DVec3> =
+            (0..NUM_JOINTS).map(|j| global_t[j] - global_r[j] * rest_joints[j]).collect();
+        let affine = global_r
+            .iter()
+            .zip(&skin_t)
+            .map(|(r, t)| {
+                let mut a = [0.0; 12];
+                a[..9].copy_from_slice(&r.to_cols_array());
+                a[9..].copy_from_slice(&t.to_array());
+                a
+            })
+            .collect();
         let pose_feature = self.posedirs.as_ref().map(|_| {
             let mut f = vec![0.0; NUM_POSE_FEATURES];
             for (j, r) in local.iter().enumerate().skip(1) {
@@ -126,7 +140,7 @@ impl BodyModel {
             }
             f
         });
-        Kinematics { rest_joints, local, global_r, global_t, skin_t, pose_feature }
+        Kinematics { rest_joints, local, global_r, global_t, skin_t, affine, pose_feature }
     }
 
     /// Step 3 for vertex v of shaped rest position `shaped` (step 1): the posed-rest position v_p.
@@ -142,16 +156,19 @@ impl BodyModel {
         p
     }
 
-    /// The blended transform Σ_k w_k A_k of vertex v.
+    /// The blended transform Σ_k w_k A_k of vertex v: (R, t) as twelve numbers in the layout
+    /// of `Kinematics::affine`. Each number is summed as `DMat3`'s and `DVec3`'s own operators
+    /// would (from 0, weight by weight), bit for bit; twelve in a row are what the compiler
+    /// turns into paired (SIMD) multiplies and adds.
     #[inline]
-    fn skin_transform(&self, v: usize, kin: &Kinematics) -> (DMat3, DVec3) {
-        let mut r = DMat3::ZERO;
-        let mut t = DVec3::ZERO;
+    fn skin_transform(&self, v: usize, kin: &Kinematics) -> [f64; 12] {
+        let mut m = [0.0; 12];
         for (k, w) in self.skinning.row(v) {
-            r += kin.global_r[k] * w;
-            t += kin.skin_t[k] * w;
+            for (m, a) in m.iter_mut().zip(&kin.affine[k]) {
+                *m += a * w;
+            }
         }
-        (r, t)
+        m
     }
 
     /// Poses one body.
@@ -259,8 +276,7 @@ impl BodyModel {
                 o.vertices.extend(block.clone().zip(rest).map(|(i, &shaped)| {
                     let v = vertices.id(i);
                     let x = self.corrected_vertex(v, shaped, feature);
-                    let (r, t) = self.skin_transform(v, kin);
-                    (r * x + t) * p.scale + p.transl
+                    skinned(&self.skin_transform(v, kin), x) * p.scale + p.transl
                 }));
             }
         }
@@ -363,8 +379,9 @@ impl BodyModel {
                     }
                     let v = vertices.id(i);
                     let x = self.corrected_vertex(v, shaped, feature);
-                    let (r, t) = self.skin_transform(v, kin);
-                    a.scale += dv.dot(r * x + t);
+                    let m = self.skin_transform(v, kin);
+                    let r = DMat3::from_cols_slice(&m[..9]);
+                    a.scale += dv.dot(skinned(&m, x));
                     a.transl += dv;
                     let g = dv * p.scale;
                     for (k, w) in self.skinning.row(v) {
@@ -521,6 +538,17 @@ impl<'a> ChunkShapes<'a> {
     fn rest_of(&self, body: usize) -> &[DVec3] {
         &self.rest[self.shape_of[body]]
     }
+}
+
+/// R·x + t for a blended transform `m` ([`BodyModel::skin_transform`]), as `DMat3 * DVec3 +
+/// DVec3` computes it: ((R₀ x + R₁ y) + R₂ z) + t, column by column.
+#[inline]
+fn skinned(m: &[f64; 12], x: DVec3) -> DVec3 {
+    DVec3::new(
+        m[0] * x.x + m[3] * x.y + m[6] * x.z + m[9],
+        m[1] * x.x + m[4] * x.y + m[7] * x.z + m[10],
+        m[2] * x.x + m[5] * x.y + m[8] * x.z + m[11],
+    )
 }
 
 /// The passes over a chunk go through its vertices in blocks of this many, each body in turn

@@ -324,7 +324,7 @@ impl Outline {
             rlo = rlo.min(rim.lo);
             rhi = rhi.max(rim.hi);
         }
-        let mut active: Vec<Lines> = Vec::new();
+        let mut active: Vec<Lines> = Vec::with_capacity(faces.len());
         let mut active_of = vec![u32::MAX; faces.len()];
         for (f, face) in faces.iter().enumerate() {
             let (lo, hi) = (face.lo, face.hi);
