@@ -365,12 +365,16 @@ impl BodyModel {
             .collect();
         let mut acc: Vec<Accumulators> =
             params.iter().map(|_| Accumulators::new(b, self.posedirs.is_some())).collect();
+        // dL/dA_k per body as twelve numbers in `Kinematics::affine`'s layout while the vertices
+        // are summed (each the sum `skin_r` and `skin_t` would hold, bit for bit).
+        let mut d_affine: Vec<[[f64; 12]; NUM_JOINTS]> = vec![[[0.0; 12]; NUM_JOINTS]; params.len()];
 
         // Step 5 backwards, then 3 and 1, vertex by vertex within each block, body by body (each
         // body's sums still run over its vertices in order, so the bits are those of one body alone).
         for block in vertex_blocks(count) {
             for (n, (p, kin)) in params.iter().zip(&kins).enumerate() {
                 let a = &mut acc[n];
+                let d_affine = &mut d_affine[n];
                 let rest = &shapes.rest_of(n)[block.clone()];
                 let feature = kin.pose_feature.as_deref();
                 for ((i, &shaped), &dv) in block.clone().zip(rest).zip(&d_vertices[n][block.clone()]) {
@@ -385,8 +389,17 @@ impl BodyModel {
                     a.transl += dv;
                     let g = dv * p.scale;
                     for (k, w) in self.skinning.row(v) {
-                        a.skin_r[k] += outer(g * w, x);
-                        a.skin_t[k] += g * w;
+                        // outer(g w, x) column by column, then g w.
+                        let u = (g * w).to_array();
+                        let d = &mut d_affine[k];
+                        for (column, &xc) in x.to_array().iter().enumerate() {
+                            for (d, ui) in d[3 * column..3 * column + 3].iter_mut().zip(u) {
+                                *d += ui * xc;
+                            }
+                        }
+                        for (d, ui) in d[9..].iter_mut().zip(u) {
+                            *d += ui;
+                        }
                     }
                     let dp = r.transpose() * g;
                     let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
@@ -405,6 +418,12 @@ impl BodyModel {
                         }
                     }
                 }
+            }
+        }
+        for (a, d_affine) in acc.iter_mut().zip(&d_affine) {
+            for ((r, t), d) in a.skin_r.iter_mut().zip(&mut a.skin_t).zip(d_affine) {
+                *r = DMat3::from_cols_slice(&d[..9]);
+                *t = DVec3::from_slice(&d[9..]);
             }
         }
         params
