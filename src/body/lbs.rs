@@ -404,8 +404,8 @@ impl BodyModel {
                     let dp = r.transpose() * g;
                     let dirs = &self.shapedirs[v * 3 * b..(v + 1) * 3 * b];
                     // Split, so that the loop reads three slices without a bounds check each.
-                    let (sx, rest) = dirs.split_at(b);
-                    let (sy, sz) = rest.split_at(b);
+                    let (sx, yz) = dirs.split_at(b);
+                    let (sy, sz) = yz.split_at(b);
                     for (((d, x), y), z) in a.betas.iter_mut().zip(sx).zip(sy).zip(sz) {
                         *d += x * dp.x + y * dp.y + z * dp.z;
                     }

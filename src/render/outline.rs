@@ -14,8 +14,10 @@
 //! **Cost.** Per call: one pass over the triangles (projected area, coverage of the pixel centres
 //! in their boxes), one over the edges (rims), the (rim edge, triangle) pairs whose boxes overlap
 //! (a grid of the triangles on the window's pixels; nearest triangle first, and a rim edge stops
-//! at the first triangle that leaves nothing of it, which covers about half the tests on a body),
-//! and the pixels within 3√σ of the outline; pixels outside the body's box cost one count. It
+//! at the first triangle that leaves nothing of it, which covers about half the tests on a body;
+//! with a body's [`RimHints`] the faces that covered an edge last time are tried first, and the
+//! grid is built only on the cells of the edges they leave), and the pixels within 3√σ of the
+//! outline; pixels outside the body's box cost one count. It
 //! grows with the triangles (see the ignored `timing` tests here and in
 //! `crate::fit::energy::silhouette`), so the fit draws a decimated render mesh, not the full body.
 
