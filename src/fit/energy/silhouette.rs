@@ -72,7 +72,8 @@ pub fn energy(
     let outline = Outline::new(vertices, mesh, k, width, height, sigma_px2, hints);
     // Outside the window α = 0: each not-excluded mask pixel costs 1. Count the whole grid, then
     // take the window's back out as it is visited.
-    let mut sum = target.iter().zip(excluded).filter(|&(&t, &x)| t && !x).count() as f64;
+    // Counted as a sum of 0s and 1s, which the compiler vectorises (a filtered count it does not).
+    let mut sum = target.iter().zip(excluded).map(|(&t, &x)| usize::from(t & !x)).sum::<usize>() as f64;
     let scale = weight / normaliser;
     let mut add = |i: u32, g: DVec2| {
         let p = vertices[i as usize];
@@ -149,7 +150,7 @@ impl PersonFrameTerm for Silhouette {
             return;
         }
         let excluded = problem.nearer_masks(at.x, at.person, at.index, gw * gh);
-        let normaliser = excluded.iter().filter(|&&e| !e).count() as f64 + 1.0;
+        let normaliser = excluded.iter().map(|&e| usize::from(!e)).sum::<usize>() as f64 + 1.0;
         *value += energy(
             &at.body.vertices,
             &problem.subset.outline,
