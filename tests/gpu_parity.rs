@@ -11,11 +11,15 @@ use std::path::Path;
 use glam::DVec3;
 use mocap::associate::{AssociateConfig, associate};
 use mocap::body::synthetic::{synthetic_smpl, uniform};
-use mocap::body::{BodyGradient, BodyModel, BodyParams, Vertices};
+use mocap::body::{BodyGradient, BodyModel, BodyParams, JointSet, PointSource, Vertices};
+use mocap::fit::energy::joints::{Observed, person_frame};
 use mocap::fit::{FitConfig, Method, fit};
-use mocap::gpu::{DeviceChoice, Gpu, Precision, SKINNING_SHADER, Skinning};
+use mocap::gpu::{
+    DeviceChoice, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, Precision, SKINNING_SHADER, Skinning,
+};
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, synthesize};
+use mocap::video::Intrinsics;
 
 fn tolerance(precision: Precision) -> f64 {
     match precision {
@@ -249,25 +253,158 @@ fn skinning_runs_the_same_bits_twice() {
     assert_eq!(first, second, "the sums are reduced in a fixed order");
 }
 
+/// The joints term of bodies posed on the GPU against its CPU twin on the same bodies posed on
+/// the CPU: keypoints near and far from the points (outliers for the robust loss), some under
+/// the confidence threshold, a body behind the camera, the plain square and Geman-McClure.
+fn check_joints_in(gpu: &Gpu, precision: Precision, model: &BodyModel) {
+    let set = JointSet::coco17(model).unwrap().sparsified(32);
+    assert!(!set.support.is_empty(), "the open body's keypoints read vertices");
+    // The fit's kind of subset: a spread of vertices, the support among them (not first).
+    let mut ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(9).collect();
+    for &v in &set.support {
+        if !ids.contains(&v) {
+            ids.push(v);
+        }
+    }
+    ids.reverse();
+    let slots: Vec<usize> = set.support.iter().map(|v| ids.iter().position(|i| i == v).unwrap()).collect();
+    let vertices = Vertices::Subset(&ids);
+    let skinning = Skinning::with_precision(gpu, model, precision).unwrap();
+    let term = JointsTerm::new(gpu, &set, &slots, precision).unwrap();
+    let mut bodies = Bodies::new(model, 7, 31);
+    bodies.transl[5].z = -3.0;
+    let params = bodies.params();
+    let (_, kept) = skinning.forward_kept(&params, vertices).unwrap();
+    let cpu_posed = model.forward_together(&params, vertices);
+    let k = Intrinsics { fx: 520.0, fy: 515.0, cx: 300.0, cy: 190.0 };
+    let keypoints: Vec<Vec<[f32; 3]>> = cpu_posed
+        .iter()
+        .enumerate()
+        .map(|(n, body)| {
+            let support: Vec<DVec3> = slots.iter().map(|&s| body.vertices[s]).collect();
+            set.evaluate(&body.joints, &support)
+                .iter()
+                .enumerate()
+                .map(|(j, p)| {
+                    let at = (n * 17 + j) as u64;
+                    // A few pixels off, every fifth one 80–150 px off; some unconfident.
+                    let off = if j % 5 == 2 { 80.0 + 70.0 * uniform(41, at) } else { 6.0 * signed(42, at) };
+                    let (u, v) = (k.fx * p.x / p.z + k.cx + off, k.fy * p.y / p.z + k.cy - 0.5 * off);
+                    [u as f32, v as f32, (0.2 + 0.8 * uniform(43, at)) as f32]
+                })
+                .collect()
+        })
+        .collect();
+    let observed = |n: usize| Observed {
+        keypoints: &keypoints[n],
+        min_confidence: 0.4,
+        k: &k,
+        image_size: (640.0, 360.0),
+        sigma_px: (n % 2 == 1).then_some(25.0),
+    };
+    let frames: Vec<JointsFrame<'_>> = (0..params.len())
+        .map(|n| JointsFrame {
+            joints: &cpu_posed[n].joints,
+            transl: params[n].transl,
+            observed: observed(n),
+            weight: 0.5 + n as f64,
+        })
+        .collect();
+    let on_gpu = term.evaluate(&kept, &frames).unwrap();
+    assert_eq!(on_gpu.len(), params.len());
+    let (mut pulled_joints, mut pulled_vertices) = (false, false);
+    for (n, g) in on_gpu.iter().enumerate() {
+        let body = &cpu_posed[n];
+        let support: Vec<DVec3> = slots.iter().map(|&s| body.vertices[s]).collect();
+        let (mut d_joints, mut d_support) = (vec![DVec3::ZERO; 24], vec![DVec3::ZERO; support.len()]);
+        let value = person_frame(
+            &set,
+            &body.joints,
+            &support,
+            &observed(n),
+            frames[n].weight,
+            &mut d_joints,
+            &mut d_support,
+        );
+        if n == 5 {
+            assert_eq!((value, g.value), (0.0, 0.0), "a body behind the camera sees nothing");
+            continue;
+        }
+        assert!(value > 0.0, "body {n}: the term sees nothing");
+        pulled_joints |= d_joints.iter().any(|d| d.length() > 0.0);
+        pulled_vertices |= d_support.iter().any(|d| d.length() > 0.0);
+        let value_error = (g.value - value).abs() / value;
+        let joints_error = relative(components(&g.joints), components(&d_joints));
+        let support_error = relative(components(&g.support), components(&d_support));
+        eprintln!(
+            "joints {precision:?}, body {n}: value {value_error:.1e}, dE/dJ {joints_error:.1e}, dE/dV {support_error:.1e}"
+        );
+        for (what, error) in
+            [("value", value_error), ("dE/d(joints)", joints_error), ("dE/d(vertices)", support_error)]
+        {
+            assert!(
+                error < tolerance(precision),
+                "{} {precision:?}: body {n}'s {what} differs by {error:e}",
+                gpu.adapter
+            );
+        }
+    }
+    // Each kind of source the set reads gets its pull (not trivially zero on both sides).
+    let reads = |joint: bool| {
+        set.rows().iter().flatten().any(|(source, _)| matches!(source, PointSource::Joint(_)) == joint)
+    };
+    assert_eq!((pulled_joints, pulled_vertices), (reads(true), reads(false)));
+}
+
+#[test]
+fn the_joints_term_matches_the_cpu() {
+    let gpu = gpu();
+    // The open body's points are all vertices (its keypoint regressor); SMPL's topology reads
+    // five face vertices and twelve joints.
+    for model in [open_body(), synthetic_smpl()] {
+        for precision in precisions(&gpu) {
+            check_joints_in(&gpu, precision, &model);
+        }
+    }
+}
+
+/// Every kernel's source and its entry points, as `src/gpu/mod.rs`'s table lists them.
+const SHADERS: &[(&str, &str, &[&str])] = &[
+    ("skinning.wgsl", SKINNING_SHADER, &["pose", "records", "partials", "reduce"]),
+    ("joints.wgsl", JOINTS_SHADER, &["joints"]),
+];
+
 #[test]
 fn the_wgsl_kernels_validate_with_naga_in_both_precisions() {
-    for (precision, capabilities) in [
-        (Precision::F32, naga::valid::Capabilities::empty()),
-        (Precision::F64, naga::valid::Capabilities::FLOAT64),
-    ] {
-        let source = precision.shader();
-        assert_eq!(source == SKINNING_SHADER, precision == Precision::F32);
-        let module = naga::front::wgsl::parse_str(&source).expect("skinning.wgsl parses");
-        let mut validator = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities);
-        validator.validate(&module).unwrap_or_else(|e| panic!("skinning.wgsl in {precision:?}: {e:?}"));
-        let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
-        assert_eq!(entries, ["pose", "records", "partials", "reduce"]);
+    let on_disk = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders"))
+        .unwrap()
+        .filter_map(|e| e.unwrap().file_name().into_string().ok())
+        .filter(|name| name.ends_with(".wgsl"))
+        .count();
+    assert_eq!(on_disk, SHADERS.len(), "every shader in shaders/ is validated here");
+    for &(name, shader, expected) in SHADERS {
+        for (precision, capabilities) in [
+            (Precision::F32, naga::valid::Capabilities::empty()),
+            (Precision::F64, naga::valid::Capabilities::FLOAT64),
+        ] {
+            let source = precision.source(shader);
+            assert_eq!(source == shader, precision == Precision::F32, "{name} declares `alias real = f32;`");
+            let module =
+                naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| panic!("{name} parses: {e}"));
+            let mut validator =
+                naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities);
+            validator.validate(&module).unwrap_or_else(|e| panic!("{name} in {precision:?}: {e:?}"));
+            let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
+            assert_eq!(entries, expected, "{name}'s entry points");
+        }
+        // f64 needs the capability: the f32 validator must refuse the f64 source.
+        let module = naga::front::wgsl::parse_str(&Precision::F64.source(shader)).unwrap();
+        let mut validator = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        );
+        assert!(validator.validate(&module).is_err(), "{name} in f64 without the capability");
     }
-    // f64 needs the capability: the f32 validator must refuse the f64 source.
-    let module = naga::front::wgsl::parse_str(&Precision::F64.shader()).unwrap();
-    let mut validator =
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
-    assert!(validator.validate(&module).is_err());
 }
 
 #[test]

@@ -93,7 +93,7 @@ const COCO_LIMB_JOINTS: [usize; 12] = [16, 17, 18, 19, 20, 21, 1, 2, 4, 5, 7, 8]
 
 /// Where a point of a joint set comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Term {
+pub enum PointSource {
     Joint(usize),
     /// An index into [`JointSet::support`].
     Vertex(usize),
@@ -107,12 +107,12 @@ pub struct JointSet {
     /// The vertices the set reads, in the order the forward pass should produce them
     /// (`Vertices::Subset(&set.support)`).
     pub support: Vec<u32>,
-    rows: Vec<Vec<(Term, f64)>>,
+    rows: Vec<Vec<(PointSource, f64)>>,
 }
 
 struct Builder {
     support: Vec<u32>,
-    rows: Vec<Vec<(Term, f64)>>,
+    rows: Vec<Vec<(PointSource, f64)>>,
 }
 
 impl Builder {
@@ -120,15 +120,15 @@ impl Builder {
         Self { support: Vec::new(), rows: Vec::new() }
     }
 
-    fn vertex(&mut self, id: u32) -> Term {
+    fn vertex(&mut self, id: u32) -> PointSource {
         let slot = self.support.iter().position(|&v| v == id).unwrap_or_else(|| {
             self.support.push(id);
             self.support.len() - 1
         });
-        Term::Vertex(slot)
+        PointSource::Vertex(slot)
     }
 
-    fn row(&mut self, terms: Vec<(Term, f64)>) {
+    fn row(&mut self, terms: Vec<(PointSource, f64)>) {
         self.rows.push(terms);
     }
 
@@ -142,7 +142,7 @@ impl JointSet {
     pub fn smpl24() -> Self {
         let mut b = Builder::new();
         for j in 0..24 {
-            b.row(vec![(Term::Joint(j), 1.0)]);
+            b.row(vec![(PointSource::Joint(j), 1.0)]);
         }
         b.finish("smpl24", &SMPL_JOINT_NAMES)
     }
@@ -175,7 +175,7 @@ impl JointSet {
             b.row(vec![(term, 1.0)]);
         }
         for j in COCO_LIMB_JOINTS {
-            b.row(vec![(Term::Joint(j), 1.0)]);
+            b.row(vec![(PointSource::Joint(j), 1.0)]);
         }
         Ok(b.finish("coco17", &COCO17_NAMES))
     }
@@ -198,7 +198,7 @@ impl JointSet {
         let top = b.vertex(head_top as u32);
         b.row(vec![(top, 1.0)]);
         for j in [12, 17, 19, 21, 16, 18, 20, 2, 5, 8, 1, 4, 7, 0, 6, 15] {
-            b.row(vec![(Term::Joint(j), 1.0)]);
+            b.row(vec![(PointSource::Joint(j), 1.0)]);
         }
         Ok(b.finish("mupots17", &MUPOTS17_NAMES))
     }
@@ -211,6 +211,12 @@ impl JointSet {
         self.rows.is_empty()
     }
 
+    /// Each point's weighted sources, in the order [`Self::evaluate`] sums them (the GPU's
+    /// joints kernel uploads them).
+    pub fn rows(&self) -> &[Vec<(PointSource, f64)>] {
+        &self.rows
+    }
+
     /// The points, from the posed joints and the posed `support` vertices.
     pub fn evaluate(&self, joints: &[DVec3], support_vertices: &[DVec3]) -> Vec<DVec3> {
         self.rows
@@ -218,8 +224,8 @@ impl JointSet {
             .map(|row| {
                 row.iter()
                     .map(|&(term, w)| match term {
-                        Term::Joint(j) => joints[j] * w,
-                        Term::Vertex(i) => support_vertices[i] * w,
+                        PointSource::Joint(j) => joints[j] * w,
+                        PointSource::Vertex(i) => support_vertices[i] * w,
                     })
                     .sum()
             })
@@ -237,8 +243,8 @@ impl JointSet {
             let mut vertices: Vec<(usize, f64)> = row
                 .iter()
                 .filter_map(|&(term, w)| match term {
-                    Term::Vertex(i) => Some((i, w)),
-                    Term::Joint(_) => None,
+                    PointSource::Vertex(i) => Some((i, w)),
+                    PointSource::Joint(_) => None,
                 })
                 .collect();
             let total: f64 = vertices.iter().map(|v| v.1).sum();
@@ -246,8 +252,8 @@ impl JointSet {
             vertices.truncate(max_vertices);
             let kept: f64 = vertices.iter().map(|v| v.1).sum();
             let rescale = if kept.abs() > 1e-12 { total / kept } else { 1.0 };
-            let mut terms: Vec<(Term, f64)> =
-                row.iter().filter(|(term, _)| matches!(term, Term::Joint(_))).copied().collect();
+            let mut terms: Vec<(PointSource, f64)> =
+                row.iter().filter(|(term, _)| matches!(term, PointSource::Joint(_))).copied().collect();
             for (i, w) in vertices {
                 terms.push((b.vertex(self.support[i]), w * rescale));
             }
@@ -261,8 +267,8 @@ impl JointSet {
         for (row, &d) in self.rows.iter().zip(d_points) {
             for &(term, w) in row {
                 match term {
-                    Term::Joint(j) => d_joints[j] += d * w,
-                    Term::Vertex(i) => d_support[i] += d * w,
+                    PointSource::Joint(j) => d_joints[j] += d * w,
+                    PointSource::Vertex(i) => d_support[i] += d * w,
                 }
             }
         }

@@ -21,7 +21,7 @@ pub use decimate::{DEFAULT_CELL_M, RenderMesh, cell_for_target, decimate, decima
 pub use error::BodyError;
 pub use file::{DEFAULT_NUM_BETAS, NpzPrecision};
 pub use ik::{IkError, IkSolution, IkSolver, Landmarks};
-pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, SMPL_JOINT_NAMES, foot_vertices};
+pub use joints::{COCO17_NAMES, JointSet, MUPOTS17_NAMES, PointSource, SMPL_JOINT_NAMES, foot_vertices};
 pub(crate) use lbs::{Accumulators, Kinematics};
 pub use lbs::{BodyGradient, BodyParams, CHUNK, PosedBody, ShapedRest, Vertices};
 pub use model::{BodyModel, NUM_JOINTS, NUM_POSE_FEATURES, NUM_POSE_PARAMS, Preset, SparseRows};

@@ -15,11 +15,14 @@
 //! Bodies are sent in batches that fit the adapter's largest binding, so a whole video's
 //! person-frames need no more device memory than one batch.
 
-use glam::{DMat3, DVec3};
-use wgpu::util::DeviceExt;
+use std::ops::Range;
 
+use glam::{DMat3, DVec3};
+
+use super::compute::{ErrorScope, batches, bind, output, pipelines, read, run, storage, uniform};
 use super::device::Gpu;
 use super::error::GpuError;
+use super::precision::Precision;
 use crate::body::{
     Accumulators, BodyGradient, BodyModel, BodyParams, Kinematics, NUM_JOINTS, NUM_POSE_FEATURES, PosedBody,
     Vertices,
@@ -27,57 +30,6 @@ use crate::body::{
 
 /// The WGSL source (validated by naga in the tests, compiled by the driver at start-up), in f32.
 pub const SHADER: &str = include_str!("../../shaders/skinning.wgsl");
-
-/// The float type the kernels compute in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Precision {
-    F32,
-    F64,
-}
-
-impl Precision {
-    /// The shader in this precision (the source declares `alias real = f32;`).
-    pub fn shader(self) -> String {
-        match self {
-            Self::F32 => SHADER.to_string(),
-            Self::F64 => SHADER.replacen("alias real = f32;", "alias real = f64;", 1),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::F32 => "f32",
-            Self::F64 => "f64",
-        }
-    }
-
-    fn bytes(self) -> usize {
-        match self {
-            Self::F32 => 4,
-            Self::F64 => 8,
-        }
-    }
-
-    /// `values` as the device's floats.
-    fn encode(self, values: impl IntoIterator<Item = f64>) -> Vec<u8> {
-        match self {
-            Self::F32 => values.into_iter().flat_map(|v| (v as f32).to_ne_bytes()).collect(),
-            Self::F64 => values.into_iter().flat_map(f64::to_ne_bytes).collect(),
-        }
-    }
-
-    fn decode(self, bytes: &[u8]) -> Vec<f64> {
-        match self {
-            Self::F32 => {
-                bytes.chunks_exact(4).map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]) as f64).collect()
-            }
-            Self::F64 => bytes
-                .chunks_exact(8)
-                .map(|b| f64::from_ne_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
-                .collect(),
-        }
-    }
-}
 
 /// Floats per (body, vertex) record of the backward pass (see the shader).
 const RECORD: usize = 13;
@@ -102,10 +54,21 @@ pub struct Skinning<'g> {
     reduce: wgpu::ComputePipeline,
 }
 
+/// The posed vertices of a forward pass, left on the device for the kernels that read them: one
+/// buffer per dispatch, [body][vertex][x, y, z], each body's less its Γ (as the `pose` kernel
+/// writes them).
+pub struct DevicePosed {
+    /// Vertices per body.
+    pub(super) count: usize,
+    pub(super) precision: Precision,
+    /// The bodies of each dispatch and their buffer.
+    pub(super) batches: Vec<(Range<usize>, wgpu::Buffer)>,
+}
+
 impl<'g> Skinning<'g> {
     /// Uploads `model` and compiles the kernels, in f64 where the device has it.
     pub fn new(gpu: &'g Gpu, model: &'g BodyModel) -> Result<Self, GpuError> {
-        Self::with_precision(gpu, model, if gpu.f64 { Precision::F64 } else { Precision::F32 })
+        Self::with_precision(gpu, model, Precision::best(gpu))
     }
 
     /// As [`Self::new`] in the precision asked for (the tests check both).
@@ -130,20 +93,10 @@ impl<'g> Skinning<'g> {
         let mut rows = model.skinning.offsets.clone();
         rows.extend(&model.skinning.index);
         let weights = precision.encode(model.skinning.weight.iter().copied());
-        let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("skinning.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(precision.shader().into()),
-        });
-        let pipeline = |entry: &str| {
-            gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
+        let [pose, records, partials, reduce]: [wgpu::ComputePipeline; 4] =
+            pipelines(gpu, "skinning.wgsl", SHADER, precision, &["pose", "records", "partials", "reduce"])
+                .try_into()
+                .expect("four entry points");
         let out = Self {
             gpu,
             model,
@@ -152,10 +105,10 @@ impl<'g> Skinning<'g> {
             posedirs: storage(gpu, "posedirs", &posedirs, "the body model's correctives")?,
             skin_rows: storage(gpu, "skin rows", bytemuck::cast_slice(&rows), "the skinning weights")?,
             skin_weight: storage(gpu, "skin weights", &weights, "the skinning weights")?,
-            pose: pipeline("pose"),
-            records: pipeline("records"),
-            partials: pipeline("partials"),
-            reduce: pipeline("reduce"),
+            pose,
+            records,
+            partials,
+            reduce,
         };
         scope.pop()?;
         Ok(out)
@@ -196,6 +149,16 @@ impl<'g> Skinning<'g> {
         params: &[BodyParams<'_>],
         vertices: Vertices<'_>,
     ) -> Result<Vec<PosedBody>, GpuError> {
+        Ok(self.forward_kept(params, vertices)?.0)
+    }
+
+    /// As [`Self::forward`], and the posed vertices kept on the device for the kernels that read
+    /// them next (the joints term's).
+    pub fn forward_kept(
+        &self,
+        params: &[BodyParams<'_>],
+        vertices: Vertices<'_>,
+    ) -> Result<(Vec<PosedBody>, DevicePosed), GpuError> {
         let kins = self.kinematics(params);
         let count = vertices.count(self.model);
         let mut out: Vec<PosedBody> = params
@@ -206,8 +169,9 @@ impl<'g> Skinning<'g> {
                 joints: kin.global_t.iter().map(|&t| t * p.scale + p.transl).collect(),
             })
             .collect();
+        let mut kept = DevicePosed { count, precision: self.precision, batches: Vec::new() };
         if count == 0 || params.is_empty() {
-            return Ok(out);
+            return Ok((out, kept));
         }
         let subset = self.subset(vertices, count)?;
         let batch = self.batch(count);
@@ -222,8 +186,8 @@ impl<'g> Skinning<'g> {
                 &[(0, &sizes), (1, &subset), (2, &self.shape), (3, &self.posedirs), (4, &self.skin_rows)],
                 &[(5, &self.skin_weight), (6, &body), (7, &posed)],
             );
-            let values =
-                self.run(&self.pose, &group, (count.div_ceil(WORKGROUP as usize) as u32, n as u32), &posed)?;
+            let grid = (count.div_ceil(WORKGROUP as usize) as u32, n as u32);
+            let values = run(self.gpu, self.precision, &self.pose, &group, grid, &posed)?;
             scope.pop()?;
             for (k, (o, p)) in out[start..start + n].iter_mut().zip(&params[start..start + n]).enumerate() {
                 let at = k * count * 3;
@@ -233,8 +197,9 @@ impl<'g> Skinning<'g> {
                         .map(|v| DVec3::new(v[0], v[1], v[2]) + p.transl),
                 );
             }
+            kept.batches.push((bodies, posed));
         }
-        Ok(out)
+        Ok((out, kept))
     }
 
     /// dL/d(parameters) of every body from dL/dṼ and dL/d(posed joints) (as
@@ -299,7 +264,7 @@ impl<'g> Skinning<'g> {
                     pass.set_bind_group(0, &reduce_group, &[]);
                     pass.dispatch_workgroups(per_body.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
                 }
-                let values = self.read(encoder, &totals)?;
+                let values = read(self.gpu, self.precision, encoder, &totals)?;
                 scope.pop()?;
                 for (k, acc) in sums[bodies].iter_mut().enumerate() {
                     unpack_sums(&values[k * per_body..(k + 1) * per_body], acc);
@@ -331,21 +296,14 @@ impl<'g> Skinning<'g> {
     }
 
     fn sizes(&self, count: usize, bodies: usize) -> wgpu::Buffer {
-        let sizes: [u32; 8] = [
+        let sizes = [
             count as u32,
             bodies as u32,
             self.model.num_betas as u32,
             u32::from(self.model.posedirs.is_some()),
             self.model.num_vertices() as u32,
-            0,
-            0,
-            0,
         ];
-        self.gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("sizes"),
-            contents: bytemuck::cast_slice(&sizes),
-            usage: wgpu::BufferUsages::UNIFORM,
-        })
+        uniform(self.gpu, "sizes", &sizes)
     }
 
     /// Each body's β (padded with zeros), pose features, joint transforms A_k and placement.
@@ -378,68 +336,9 @@ impl<'g> Skinning<'g> {
         first: &[(u32, &wgpu::Buffer)],
         rest: &[(u32, &wgpu::Buffer)],
     ) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry<'_>> = first
-            .iter()
-            .chain(rest)
-            .map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() })
-            .collect();
-        self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: None,
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &entries,
-        })
+        let entries: Vec<(u32, &wgpu::Buffer)> = first.iter().chain(rest).copied().collect();
+        bind(self.gpu, pipeline, &entries)
     }
-
-    /// One dispatch of `pipeline` over (x, y) workgroups, then `result` read back.
-    fn run(
-        &self,
-        pipeline: &wgpu::ComputePipeline,
-        group: &wgpu::BindGroup,
-        (x, y): (u32, u32),
-        result: &wgpu::Buffer,
-    ) -> Result<Vec<f64>, GpuError> {
-        let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups(x, y, 1);
-        }
-        self.read(encoder, result)
-    }
-
-    /// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it.
-    fn read(&self, mut encoder: wgpu::CommandEncoder, result: &wgpu::Buffer) -> Result<Vec<f64>, GpuError> {
-        let size = result.size();
-        let staging = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        encoder.copy_buffer_to_buffer(result, 0, &staging, 0, size);
-        self.gpu.queue.submit([encoder.finish()]);
-        let (sender, receiver) = std::sync::mpsc::channel();
-        staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-            let _ = sender.send(r);
-        });
-        self.gpu.wait()?;
-        receiver
-            .recv()
-            .map_err(|e| GpuError::Readback(e.to_string()))?
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let values = {
-            let view = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-            self.precision.decode(&view)
-        };
-        staging.unmap();
-        Ok(values)
-    }
-}
-
-/// The ranges of `len` bodies in dispatches of at most `batch`.
-fn batches(len: usize, batch: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
-    (0..len).step_by(batch).map(move |start| start..(start + batch).min(len))
 }
 
 /// One body's sums read back, in the shader's order, into the CPU's accumulators.
@@ -466,74 +365,5 @@ fn unpack_sums(values: &[f64], acc: &mut Accumulators) {
         for (m, d) in feature.iter_mut().enumerate() {
             *d = at(SUMS_BEFORE_BETAS + b + m);
         }
-    }
-}
-
-/// A read-only storage buffer holding `contents`.
-fn storage(gpu: &Gpu, label: &str, contents: &[u8], what: &'static str) -> Result<wgpu::Buffer, GpuError> {
-    check_size(gpu, contents.len() as u64, what)?;
-    Ok(gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents,
-        usage: wgpu::BufferUsages::STORAGE,
-    }))
-}
-
-/// A storage buffer the kernels write and the CPU reads back.
-fn output(gpu: &Gpu, label: &str, size: u64, what: &'static str) -> Result<wgpu::Buffer, GpuError> {
-    check_size(gpu, size, what)?;
-    Ok(gpu.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(label),
-        size,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        mapped_at_creation: false,
-    }))
-}
-
-fn check_size(gpu: &Gpu, size: u64, what: &'static str) -> Result<(), GpuError> {
-    let allowed = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
-    if size > allowed {
-        return Err(GpuError::TooLarge { what, needed: size, allowed });
-    }
-    Ok(())
-}
-
-/// Captures the device's out-of-memory and validation errors of a stretch of work, so that they
-/// come back as errors instead of wgpu's default panic.
-struct ErrorScope {
-    memory: wgpu::ErrorScopeGuard,
-    validation: wgpu::ErrorScopeGuard,
-}
-
-impl ErrorScope {
-    fn push(gpu: &Gpu) -> Self {
-        let memory = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        Self { memory, validation }
-    }
-
-    fn pop(self) -> Result<(), GpuError> {
-        let validation = pollster::block_on(self.validation.pop());
-        let memory = pollster::block_on(self.memory.pop());
-        match memory.or(validation) {
-            // wgpu's messages run over several lines; the user gets one.
-            Some(e) => Err(GpuError::Lost(
-                e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(": "),
-            )),
-            None => Ok(()),
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::batches;
-
-    #[test]
-    fn batches_cover_every_body_once_in_order() {
-        let ranges: Vec<_> = batches(10, 4).collect();
-        assert_eq!(ranges, [0..4, 4..8, 8..10]);
-        assert_eq!(batches(8, 4).collect::<Vec<_>>(), [0..4, 4..8]);
-        assert_eq!(batches(0, 4).count(), 0);
     }
 }

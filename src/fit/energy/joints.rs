@@ -22,6 +22,8 @@
 use glam::DVec3;
 
 use super::{FrameAt, FrameGradient, PersonFrameTerm, Scope, Term};
+use crate::body::JointSet;
+use crate::fit::optimize::Problem;
 use crate::video::Intrinsics;
 
 /// σ of the robust loss as a fraction of the person's size in the image, a few times the error
@@ -133,26 +135,80 @@ impl PersonFrameTerm for Joints {
         let subset = &problem.subset;
         let body = at.body;
         let support: Vec<DVec3> = subset.support.iter().map(|&s| body.vertices[s]).collect();
-        let points = problem.coco.evaluate(&body.joints, &support);
-        let mut d_points = vec![DVec3::ZERO; points.len()];
-        let person = &problem.people[at.person];
-        let sigma_px = problem.config.joints_robust_scale.map(|scale| scale * person.sizes_px[at.index]);
-        *value += energy(
-            &points,
-            &person.keypoints[at.index],
-            problem.config.min_confidence,
-            problem.k,
-            problem.image_size,
-            sigma_px,
-            weight,
-            &mut d_points,
-        );
         let mut d_support = vec![DVec3::ZERO; support.len()];
-        problem.coco.backward(&d_points, grad.joints, &mut d_support);
+        *value += person_frame(
+            &problem.coco,
+            &body.joints,
+            &support,
+            &Observed::of(problem, at.person, at.index),
+            weight,
+            grad.joints,
+            &mut d_support,
+        );
         for (&s, d) in subset.support.iter().zip(&d_support) {
             grad.vertices[s] += *d;
         }
     }
+}
+
+/// What one person-frame's body is compared with: the tracked keypoints, the lowest confidence
+/// that counts, the camera, the image's size in pixels and the robust loss's σ in pixels (`None`:
+/// the plain square).
+#[derive(Debug, Clone, Copy)]
+pub struct Observed<'a> {
+    pub keypoints: &'a [[f32; 3]],
+    pub min_confidence: f32,
+    pub k: &'a Intrinsics,
+    pub image_size: (f64, f64),
+    pub sigma_px: Option<f64>,
+}
+
+impl<'a> Observed<'a> {
+    /// Person `person`'s frame `index` of the fit's problem.
+    pub fn of(problem: &'a Problem<'_>, person: usize, index: usize) -> Self {
+        let p = &problem.people[person];
+        Self {
+            keypoints: &p.keypoints[index],
+            min_confidence: problem.config.min_confidence,
+            k: problem.k,
+            image_size: problem.image_size,
+            sigma_px: problem.config.joints_robust_scale.map(|scale| scale * p.sizes_px[index]),
+        }
+    }
+
+    /// σ² in the term's normalised units (see the module comment).
+    pub fn sigma2(&self) -> Option<f64> {
+        let (w, h) = self.image_size;
+        self.sigma_px.map(|s| 0.5 * ((s / w).powi(2) + (s / h).powi(2)))
+    }
+}
+
+/// One person-frame's term from its posed joints and its posed support vertices (`set.support`'s,
+/// in that order): the value, and dE/d(joints) and dE/d(support vertices) added. The CPU twin of
+/// the GPU's `shaders/joints.wgsl`.
+pub fn person_frame(
+    set: &JointSet,
+    joints: &[DVec3],
+    support: &[DVec3],
+    observed: &Observed<'_>,
+    weight: f64,
+    d_joints: &mut [DVec3],
+    d_support: &mut [DVec3],
+) -> f64 {
+    let points = set.evaluate(joints, support);
+    let mut d_points = vec![DVec3::ZERO; points.len()];
+    let value = energy(
+        &points,
+        observed.keypoints,
+        observed.min_confidence,
+        observed.k,
+        observed.image_size,
+        observed.sigma_px,
+        weight,
+        &mut d_points,
+    );
+    set.backward(&d_points, d_joints, d_support);
+    value
 }
 
 #[cfg(test)]
