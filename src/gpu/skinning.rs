@@ -114,6 +114,11 @@ impl<'g> Skinning<'g> {
         Ok(out)
     }
 
+    /// The device these kernels run on.
+    pub fn gpu(&self) -> &'g Gpu {
+        self.gpu
+    }
+
     /// The adapter these kernels run on.
     pub fn adapter(&self) -> &str {
         &self.gpu.adapter

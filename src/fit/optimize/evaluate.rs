@@ -8,11 +8,12 @@ use rayon::prelude::*;
 use super::layout::chain_scale;
 use super::problem::{Chunk, IterationState, Problem};
 use crate::body::{BodyGradient, BodyParams, PosedBody, ShapedRest, Vertices};
+use crate::fit::energy::joints::Observed;
 use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
 };
-use crate::gpu::{GpuError, Skinning};
+use crate::gpu::{GpuError, JointsFrame, JointsGradient, Skinning};
 use crate::render::fragments::Fragment;
 
 /// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
@@ -94,6 +95,7 @@ impl Laps {
 }
 
 /// The terms that run in one evaluation, with their weights and their index in `TERMS`.
+#[derive(Clone)]
 struct Active<'t> {
     frame: Vec<(usize, f64, &'t dyn energy::PersonFrameTerm)>,
     pair: Vec<(usize, f64, &'t dyn energy::PairTerm)>,
@@ -118,6 +120,20 @@ impl Active<'static> {
             }
         }
         active
+    }
+}
+
+impl Active<'_> {
+    /// The running person-frame term named `name`: its index in `TERMS` and its weight.
+    fn frame_term(&self, name: &str) -> Option<(usize, f64)> {
+        self.frame.iter().find(|(k, _, _)| TERMS[*k].name() == name).map(|&(k, weight, _)| (k, weight))
+    }
+
+    /// These terms less `TERMS[k]` (which runs elsewhere: on the GPU).
+    fn without(&self, k: usize) -> Self {
+        let mut out = self.clone();
+        out.frame.retain(|(j, _, _)| *j != k);
+        out
     }
 }
 
@@ -203,6 +219,7 @@ fn score_chunk(
     refresh: bool,
     indices: Vec<usize>,
     posed: &[PosedBody],
+    computed: Option<(usize, &[JointsGradient])>,
 ) -> Scored {
     let subset = &problem.subset;
     let n = chunk.person;
@@ -221,6 +238,16 @@ fn score_chunk(
     for (b, &i) in indices.iter().enumerate() {
         if i < chunk.start {
             continue;
+        }
+        // The joints term as the GPU computed it (the first term, so the gradients start from it
+        // exactly as the CPU's start from its own).
+        if let Some((k, gradients)) = computed {
+            let g = &gradients[b];
+            values[k] += g.value;
+            d_joints[b].copy_from_slice(&g.joints);
+            for (&s, d) in subset.support.iter().zip(&g.support) {
+                d_vertices[b][s] += *d;
+            }
         }
         if grounded {
             footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity);
@@ -334,7 +361,7 @@ fn evaluate_chunk(
     let posed: Vec<PosedBody> = model.forward_shaped(&params, problem.vertices(), &shape.posed);
     let mut pose_seconds = 0.0;
     lap.charge(&mut pose_seconds);
-    let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed);
+    let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed, None);
     let mut lap = Laps::start();
     let mut gradients = model.backward_shaped(
         &params,
@@ -430,17 +457,59 @@ fn evaluate_pass_on_gpu(
     let params: Vec<BodyParams<'_>> =
         chunks.iter().flat_map(|(c, ids)| ids.iter().map(|&i| problem.params(x, c.person, i))).collect();
     let mut lap = Laps::start();
-    let mut posed = skinning.forward(&params, problem.vertices())?.into_iter();
+    let (posed, on_device) = skinning.forward_kept(&params, problem.vertices())?;
     lap.charge(&mut times.pose);
+    // The joints term on the device, on the vertices just posed there; the CPU scores the rest.
+    let joints_on_gpu = problem.joints_kernel.as_ref().zip(active.frame_term("joints"));
+    let (cpu_active, joints) = match joints_on_gpu {
+        Some((kernel, (k, weight))) => {
+            let frames: Vec<JointsFrame<'_>> = chunks
+                .iter()
+                .flat_map(|(c, ids)| ids.iter().map(move |&i| (c.person, i)))
+                .zip(posed.iter().zip(&params))
+                .map(|((n, i), (body, p))| JointsFrame {
+                    joints: &body.joints,
+                    transl: p.transl,
+                    observed: Observed::of(problem, n, i),
+                    weight,
+                })
+                .collect();
+            let gradients = kernel.evaluate(&on_device, &frames)?;
+            lap.charge(&mut times.terms[k]);
+            (active.without(k), Some((k, gradients)))
+        }
+        None => (active.clone(), None),
+    };
+    drop(on_device);
+    let mut posed = posed.into_iter();
     let posed: Vec<Vec<PosedBody>> =
         chunks.iter().map(|(_, ids)| posed.by_ref().take(ids.len()).collect()).collect();
+    let mut starts = Vec::with_capacity(chunks.len());
+    let mut first = 0;
+    for (_, ids) in &chunks {
+        starts.push(first);
+        first += ids.len();
+    }
     let scored: Vec<Scored> = chunks
         .into_par_iter()
         .zip(&posed)
-        .map(|((chunk, ids), bodies)| {
+        .zip(starts)
+        .map(|(((chunk, ids), bodies), first)| {
             let from = problem.task_index(chunk.person, chunk.start);
             let to = from + chunk.end - chunk.start;
-            score_chunk(problem, state, active, x, chunk, &cache[from..to], refresh, ids, bodies)
+            let computed = joints.as_ref().map(|(k, g)| (*k, &g[first..first + ids.len()]));
+            score_chunk(
+                problem,
+                state,
+                &cpu_active,
+                x,
+                chunk,
+                &cache[from..to],
+                refresh,
+                ids,
+                bodies,
+                computed,
+            )
         })
         .collect();
     drop(posed);

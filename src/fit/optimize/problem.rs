@@ -15,7 +15,7 @@ use crate::fit::energy;
 use crate::fit::floor::SizedPerson;
 use crate::fit::init::FittedPerson;
 use crate::fit::scene::{Background, Plane, SceneCloud, SceneConfig};
-use crate::gpu::Skinning;
+use crate::gpu::{JointsTerm, Skinning};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -56,6 +56,8 @@ pub struct Problem<'a> {
     pub config: &'a OptimizeConfig,
     /// The GPU's skinning when the fit runs there (`--device`), else the CPU poses the bodies.
     pub skinning: Option<&'a Skinning<'a>>,
+    /// The joints term's kernel, beside the GPU's skinning (on the vertices it poses).
+    pub joints_kernel: Option<JointsTerm<'a>>,
 }
 
 /// What changes from iteration to iteration besides the state: the scene (energy II) and the
@@ -103,7 +105,7 @@ impl<'a> Problem<'a> {
         use_betas: bool,
         config: &'a OptimizeConfig,
         skinning: Option<&'a Skinning<'a>>,
-    ) -> Result<Self, crate::body::BodyError> {
+    ) -> Result<Self, super::super::FitError> {
         // 32 vertices per keypoint move no keypoint of the open body by more than 5 mm (see
         // tests/body_joints.rs) and pose 500 vertices instead of its regressor's 8 000.
         let coco = JointSet::coco17(model)?.sparsified(32);
@@ -119,6 +121,8 @@ impl<'a> Problem<'a> {
         let layout =
             Layout::new(people.iter().map(|p| p.frames.len()), model.num_betas(), obs.meta.num_frames);
         let subset = PoseSubset::new(model, &coco, config.mesh_cell_m, config.silhouette_cell_m);
+        let joints_kernel =
+            skinning.map(|s| JointsTerm::new(s.gpu(), &coco, &subset.support, s.precision())).transpose()?;
         // Which pixels are background in which frame does not change during the fit; only the
         // depth ranges that turn disparity into depth do.
         let scene_config = SceneConfig { k_nearest: config.contact_neighbours, ..SceneConfig::default() };
@@ -159,6 +163,7 @@ impl<'a> Problem<'a> {
             use_betas,
             config,
             skinning,
+            joints_kernel,
         })
     }
 
