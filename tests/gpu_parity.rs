@@ -13,9 +13,11 @@ use mocap::associate::{AssociateConfig, associate};
 use mocap::body::synthetic::{synthetic_smpl, uniform};
 use mocap::body::{BodyGradient, BodyModel, BodyParams, JointSet, PointSource, Vertices};
 use mocap::fit::energy::joints::{Observed, person_frame};
+use mocap::fit::optimize::RmsProp;
 use mocap::fit::{FitConfig, Method, fit};
 use mocap::gpu::{
-    DeviceChoice, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, Precision, SKINNING_SHADER, Skinning,
+    DeviceChoice, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, Precision, RMSPROP_SHADER, RmsPropOnGpu,
+    SKINNING_SHADER, Skinning,
 };
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, synthesize};
@@ -368,10 +370,60 @@ fn the_joints_term_matches_the_cpu() {
     }
 }
 
+#[test]
+fn the_rmsprop_step_matches_the_cpu() {
+    let gpu = gpu();
+    let len = 1000;
+    let hyper = (0.01, 0.5, 0.9, 0.99);
+    for precision in precisions(&gpu) {
+        // The vector in one segment and in segments of 300 (the last one short), as a long video's
+        // is split by the adapter's limits.
+        for segment in [usize::MAX, 300] {
+            let mut on_gpu = RmsPropOnGpu::in_segments(&gpu, len, hyper, precision, segment).unwrap();
+            let mut cpu = RmsProp::new(len, hyper.0, hyper.1, hyper.2, hyper.3);
+            let start: Vec<f64> = (0..len).map(|i| 3.0 * signed(51, i as u64)).collect();
+            let (mut x_gpu, mut x_cpu) = (start.clone(), start.clone());
+            for step in 0..30u64 {
+                // Gradients of every size, some zero; the CPU also moves x between steps (as the
+                // fit's gauge does), which the GPU's step must take up.
+                let grad: Vec<f64> =
+                    (0..len)
+                        .map(|i| {
+                            if i % 7 == 0 {
+                                0.0
+                            } else {
+                                10f64.powf(4.0 * signed(52, step * 5000 + i as u64))
+                            }
+                        })
+                        .collect();
+                if step == 10 {
+                    for (a, b) in x_gpu.iter_mut().zip(x_cpu.iter_mut()) {
+                        *a *= 1.1;
+                        *b *= 1.1;
+                    }
+                }
+                on_gpu.step(&mut x_gpu, &grad).unwrap();
+                cpu.step(&mut x_cpu, &grad);
+            }
+            let error = relative(x_gpu.iter().copied(), x_cpu.iter().copied());
+            let moved = relative(x_cpu.iter().copied(), start.iter().copied());
+            let split = if segment < len { format!("segments of {segment}") } else { "one segment".into() };
+            eprintln!("rmsprop {precision:?}, {split}: {error:.1e} of the state's size");
+            assert!(
+                error < tolerance(precision),
+                "{} {precision:?}: the state differs by {error:e}",
+                gpu.adapter
+            );
+            assert!(moved > 1e-3, "the steps moved the state");
+        }
+    }
+}
+
 /// Every kernel's source and its entry points, as `src/gpu/mod.rs`'s table lists them.
 const SHADERS: &[(&str, &str, &[&str])] = &[
     ("skinning.wgsl", SKINNING_SHADER, &["pose", "records", "partials", "reduce"]),
     ("joints.wgsl", JOINTS_SHADER, &["joints"]),
+    ("rmsprop.wgsl", RMSPROP_SHADER, &["step"]),
 ];
 
 #[test]
@@ -454,7 +506,7 @@ fn check_fit(synth: SynthConfig) {
         // The fit moved the bodies: parity of two untouched starts would prove nothing.
         moved = moved.max((c.scale - 1.0).abs());
     }
-    eprintln!("{} ({}): joints within {:.4} mm of the CPU's", synth.scene, adapter, worst * 1000.0);
+    eprintln!("{} ({}): joints within {:.1e} mm of the CPU's", synth.scene, adapter, worst * 1000.0);
     assert!(worst < 1e-3, "{adapter}: a joint {:.2} mm from the CPU's", worst * 1000.0);
     assert!(moved > 1e-3, "the fit changed nobody's scale");
 }

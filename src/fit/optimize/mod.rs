@@ -43,9 +43,10 @@ pub use evaluate::{PartTimes, evaluate};
 pub use layout::{Layout, chain_scale, scale};
 pub use people::PersonData;
 pub use problem::{IterationState, Problem};
+pub use rmsprop::RmsProp;
 
 use self::layout::scale_variable;
-use self::rmsprop::RmsProp;
+use self::rmsprop::Step;
 use super::energy::Weights;
 use super::floor::{
     FeetFrom, Gauge, feet_settle_the_tilt, normal_from_walkers, plane_with_normal, second_look_normal,
@@ -55,7 +56,7 @@ use super::init::FittedPerson;
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
 use crate::body::BodyModel;
-use crate::gpu::Skinning;
+use crate::gpu::{RmsPropOnGpu, Skinning};
 use crate::observe::Observations;
 use crate::render::fragments::Fragment;
 use crate::video::Intrinsics;
@@ -181,8 +182,21 @@ pub fn optimize(
         scale_floor(&mut people_floor, k);
         log::debug!("the scene's scale at the start: ×{k:.4} to the adults' mean stature");
     }
-    let mut rmsprop =
-        RmsProp::new(layout.len, config.learning_rate, config.alpha, config.momentum, config.decay);
+    let mut rmsprop = match skinning {
+        Some(s) => Step::Gpu(RmsPropOnGpu::new(
+            s.gpu(),
+            layout.len,
+            (config.learning_rate, config.alpha, config.momentum, config.decay),
+            s.precision(),
+        )?),
+        None => Step::Cpu(RmsProp::new(
+            layout.len,
+            config.learning_rate,
+            config.alpha,
+            config.momentum,
+            config.decay,
+        )),
+    };
     let mut history = Vec::with_capacity(config.iterations.min(crate::limits::MAX_ITERATIONS));
     let mut fragments: Vec<Option<Vec<Fragment>>> = Vec::new();
     let mut scene: Option<SceneCloud> = None;
@@ -263,7 +277,7 @@ pub fn optimize(
         if let Some(report) = progress {
             report(iteration, &terms);
         }
-        rmsprop.step(&mut x, &grad);
+        rmsprop.step(&mut x, &grad)?;
     }
     let seconds = started.elapsed().as_secs_f64();
     if anchored {

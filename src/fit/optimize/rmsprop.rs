@@ -1,4 +1,7 @@
-//! RMSprop with momentum, PyTorch's formulation, with the learning rate decayed after each step.
+//! RMSprop with momentum, PyTorch's formulation, with the learning rate decayed after each step,
+//! on the CPU ([`RmsProp`]) or on the GPU (`gpu::RmsPropOnGpu`, its twin).
+
+use crate::gpu::{GpuError, RmsPropOnGpu};
 
 pub struct RmsProp {
     alpha: f64,
@@ -23,5 +26,23 @@ impl RmsProp {
             x[i] -= self.learning_rate * self.velocity[i];
         }
         self.learning_rate *= self.decay;
+    }
+}
+
+/// The step where the fit runs: beside the GPU's skinning, on the GPU.
+pub enum Step<'g> {
+    Cpu(RmsProp),
+    Gpu(RmsPropOnGpu<'g>),
+}
+
+impl Step<'_> {
+    pub fn step(&mut self, x: &mut [f64], grad: &[f64]) -> Result<(), GpuError> {
+        match self {
+            Self::Cpu(r) => {
+                r.step(x, grad);
+                Ok(())
+            }
+            Self::Gpu(r) => r.step(x, grad),
+        }
     }
 }
