@@ -13,11 +13,12 @@ use mocap::associate::{AssociateConfig, associate};
 use mocap::body::synthetic::{synthetic_smpl, uniform};
 use mocap::body::{BodyGradient, BodyModel, BodyParams, JointSet, PointSource, Vertices};
 use mocap::fit::energy::joints::{Observed, person_frame};
+use mocap::fit::energy::temporal;
 use mocap::fit::optimize::RmsProp;
 use mocap::fit::{FitConfig, Method, fit};
 use mocap::gpu::{
     DeviceChoice, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, Precision, RMSPROP_SHADER, RmsPropOnGpu,
-    SKINNING_SHADER, Skinning,
+    SKINNING_SHADER, Skinning, TEMPORAL_SHADER, TemporalBody, TemporalTerm,
 };
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, synthesize};
@@ -419,11 +420,81 @@ fn the_rmsprop_step_matches_the_cpu() {
     }
 }
 
+#[test]
+fn the_temporal_term_matches_the_cpu() {
+    let gpu = gpu();
+    let model = open_body();
+    // The posed subset and, among it, the temporal one (every 4th posed vertex, not in order).
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(6).collect();
+    let slots: Vec<usize> = (0..ids.len()).step_by(4).rev().collect();
+    let vertices = Vertices::Subset(&ids);
+    // Two runs of consecutive frames (bodies 0–2 and 3–6) and a lone one (7).
+    let pair_ends = [false, true, true, false, true, true, true, false];
+    let set = Bodies::new(&model, pair_ends.len(), 61);
+    let params = set.params();
+    let targets: Vec<Vec<f32>> = (0..params.len())
+        .map(|n| (0..3 * slots.len()).map(|i| (0.05 * signed(62, (n * 10_000 + i) as u64)) as f32).collect())
+        .collect();
+    let weight = 0.002;
+    let cpu_posed = model.forward_together(&params, vertices);
+    let temporal_of = |n: usize| -> Vec<DVec3> { slots.iter().map(|&s| cpu_posed[n].vertices[s]).collect() };
+    // The CPU: each pair in turn, as the fit's pair loop.
+    let mut values = vec![0.0; params.len()];
+    let mut d: Vec<Vec<DVec3>> = vec![vec![DVec3::ZERO; slots.len()]; params.len()];
+    for n in 1..params.len() {
+        if pair_ends[n] {
+            let (head, tail) = d.split_at_mut(n);
+            values[n] = temporal::energy(
+                &temporal_of(n),
+                &temporal_of(n - 1),
+                &targets[n],
+                weight,
+                &mut tail[0],
+                &mut head[n - 1],
+            );
+        }
+    }
+    for precision in precisions(&gpu) {
+        let skinning = Skinning::with_precision(&gpu, &model, precision).unwrap();
+        let term = TemporalTerm::new(&gpu, &slots, precision).unwrap();
+        let (_, kept) = skinning.forward_kept(&params, vertices).unwrap();
+        let bodies: Vec<TemporalBody<'_>> = (0..params.len())
+            .map(|n| TemporalBody {
+                transl: params[n].transl,
+                pair_target: pair_ends[n].then_some(&targets[n][..]),
+            })
+            .collect();
+        let on_gpu = term.evaluate(&kept, &bodies, weight).unwrap();
+        let value_error = relative(on_gpu.values.iter().copied(), values.iter().copied());
+        let all =
+            |g: &[Vec<DVec3>]| g.iter().flat_map(|b| components(b).collect::<Vec<_>>()).collect::<Vec<_>>();
+        let gradient_error = relative(all(&on_gpu.bodies), all(&d));
+        eprintln!("temporal {precision:?}: values {value_error:.1e}, gradients {gradient_error:.1e}");
+        assert!(
+            value_error < tolerance(precision),
+            "{} {precision:?}: values differ by {value_error:e}",
+            gpu.adapter
+        );
+        assert!(
+            gradient_error < tolerance(precision),
+            "{} {precision:?}: gradients differ by {gradient_error:e}",
+            gpu.adapter
+        );
+        for (n, v) in on_gpu.values.iter().enumerate() {
+            assert_eq!(*v == 0.0, !pair_ends[n], "body {n}: a value where a pair ends, and only there");
+        }
+        // The lone body gets nothing; the one before a run's first pair only its "before" share.
+        assert!(on_gpu.bodies[7].iter().all(|g| *g == DVec3::ZERO));
+        assert!(on_gpu.bodies[3].iter().any(|g| *g != DVec3::ZERO));
+    }
+}
+
 /// Every kernel's source and its entry points, as `src/gpu/mod.rs`'s table lists them.
 const SHADERS: &[(&str, &str, &[&str])] = &[
     ("skinning.wgsl", SKINNING_SHADER, &["pose", "records", "partials", "reduce"]),
     ("joints.wgsl", JOINTS_SHADER, &["joints"]),
     ("rmsprop.wgsl", RMSPROP_SHADER, &["step"]),
+    ("temporal.wgsl", TEMPORAL_SHADER, &["values", "gradients"]),
 ];
 
 #[test]
@@ -471,8 +542,9 @@ fn the_skinning_computes_in_f64_where_the_adapter_has_it() {
     assert_eq!(Skinning::new(&gpu, &model).unwrap().precision(), expected);
 }
 
-/// A synthetic scene fitted on the CPU and with `--device gpu`, 20 iterations each: the joints of
-/// every person-frame within 1 mm of each other (the parity), and the device recorded.
+/// A synthetic scene fitted on the CPU and with `--device gpu`, 20 iterations each with every
+/// stage of the energy in them: the joints of every person-frame within 1 mm of each other (the
+/// issue's parity), each term's final value the same, and the device recorded.
 fn check_fit(synth: SynthConfig) {
     let model = open_body();
     let dir = tempfile::tempdir().unwrap();
@@ -483,6 +555,11 @@ fn check_fit(synth: SynthConfig) {
         let mut config = FitConfig { method: Method::Full, device, ..FitConfig::default() };
         config.optimize.iterations = 20;
         config.optimize.gpu_bodies_per_pass = bodies_per_pass;
+        // Every stage within the 20 iterations: energy II from 6 on, the temporal term from 10.
+        config.optimize.scene_from = 6;
+        config.optimize.scene_every = 5;
+        config.optimize.temporal_from = 10;
+        config.optimize.temporal_every = 5;
         fit(&obs, &tracks, &model, &config).unwrap().result
     };
     let (cpu, on_gpu) = (fitted(DeviceChoice::Cpu, 2048), fitted(DeviceChoice::Gpu, 2048));
@@ -505,6 +582,15 @@ fn check_fit(synth: SynthConfig) {
         }
         // The fit moved the bodies: parity of two untouched starts would prove nothing.
         moved = moved.max((c.scale - 1.0).abs());
+    }
+    // The final energy, term by term (the values the GPU's kernels compute, the temporal and
+    // joints terms' among them), as the CPU's; and every stage ran.
+    for (term, value) in &cpu.energy {
+        let (c, g) = (value.as_f64().unwrap(), on_gpu.energy[term].as_f64().unwrap());
+        assert!((c - g).abs() <= 1e-9 * c.abs().max(1e-12), "{term}: {g} on the GPU, {c} on the CPU");
+    }
+    for term in ["joints", "temporal"] {
+        assert!(cpu.energy[term].as_f64().unwrap() > 0.0, "the {term} term ran");
     }
     eprintln!("{} ({}): joints within {:.1e} mm of the CPU's", synth.scene, adapter, worst * 1000.0);
     assert!(worst < 1e-3, "{adapter}: a joint {:.2} mm from the CPU's", worst * 1000.0);

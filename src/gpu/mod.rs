@@ -10,14 +10,17 @@
 //! | skinning.wgsl `reduce`     | [`Skinning::backward`]| the same loop's sums, blocks added in order |
 //! | joints.wgsl `joints`       | [`JointsTerm::evaluate`] | `fit::energy::joints::person_frame`     |
 //! | rmsprop.wgsl `step`        | [`RmsPropOnGpu::step`]| `fit::optimize::RmsProp::step`             |
+//! | temporal.wgsl `values`     | [`TemporalTerm::evaluate`] | `fit::energy::temporal::energy` (value) |
+//! | temporal.wgsl `gradients`  | [`TemporalTerm::evaluate`] | the same, its gradients per pair in turn |
 //!
-//! What runs on the GPU today is the skinning of every posed body, forward and backward, for all
-//! of an iteration's person-frames in one batch, and the joints term (keypoint projection, value
-//! and gradient) on the posed vertices the forward pass left on the device, and the optimiser's
-//! step, whose squares and momentum stay on the device; the kinematic chain, the other terms and
+//! What runs on the GPU today, for all of an iteration's person-frames in passes of one dispatch
+//! each: the skinning of every posed body, forward and backward; on the posed vertices the
+//! forward pass leaves on the device, the joints term (keypoint projection, value and gradient)
+//! and the temporal term (each pair's value, each body's pose-only gradient); and the optimiser's
+//! step, whose squares and momentum stay on the device. The kinematic chain, the other terms and
 //! the rasteriser stay on the CPU, so each iteration uploads the bodies and reads back their
-//! vertices, the joints term's gradients and the vertex sums, and sends the gradient and the
-//! state vector for the step and reads the new state.
+//! vertices, the two terms' gradients and the vertex sums, and sends the gradient and the state
+//! vector for the step and reads the new state.
 //!
 //! Shared by the dispatchers: [`Precision`] (every kernel is written once, in `real`, and
 //! compiled in f64 where the adapter has it) and `compute` (pipelines, buffers, read-back).
@@ -29,6 +32,7 @@ mod joints;
 mod precision;
 mod rmsprop;
 mod skinning;
+mod temporal;
 
 pub use device::{DeviceChoice, Gpu, shared};
 pub use error::GpuError;
@@ -36,3 +40,4 @@ pub use joints::{JointsFrame, JointsGradient, JointsTerm, SHADER as JOINTS_SHADE
 pub use precision::Precision;
 pub use rmsprop::{RmsPropOnGpu, SHADER as RMSPROP_SHADER};
 pub use skinning::{DevicePosed, SHADER as SKINNING_SHADER, Skinning};
+pub use temporal::{SHADER as TEMPORAL_SHADER, TemporalBody, TemporalGradients, TemporalTerm};

@@ -139,6 +139,12 @@ impl<'g> Skinning<'g> {
             + if self.model.posedirs.is_some() { NUM_POSE_FEATURES } else { 0 }
     }
 
+    /// How many bodies posed at `vertices` one dispatch takes: a pass of the fit that fits in
+    /// one keeps each pair of consecutive frames in one posed buffer for the temporal term.
+    pub fn bodies_per_dispatch(&self, vertices: Vertices<'_>) -> usize {
+        self.batch(vertices.count(self.model))
+    }
+
     /// Bodies per dispatch: as many as the largest per-body buffer lets one binding hold.
     fn batch(&self, count: usize) -> usize {
         let partials = count.div_ceil(BLOCK) * self.sums_per_body();

@@ -13,7 +13,7 @@ use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
 };
-use crate::gpu::{GpuError, JointsFrame, JointsGradient, Skinning};
+use crate::gpu::{GpuError, JointsFrame, JointsGradient, Skinning, TemporalBody};
 use crate::render::fragments::Fragment;
 
 /// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
@@ -129,10 +129,16 @@ impl Active<'_> {
         self.frame.iter().find(|(k, _, _)| TERMS[*k].name() == name).map(|&(k, weight, _)| (k, weight))
     }
 
+    /// The running pair term named `name`: its index in `TERMS` and its weight.
+    fn pair_term(&self, name: &str) -> Option<(usize, f64)> {
+        self.pair.iter().find(|(k, _, _)| TERMS[*k].name() == name).map(|&(k, weight, _)| (k, weight))
+    }
+
     /// These terms less `TERMS[k]` (which runs elsewhere: on the GPU).
     fn without(&self, k: usize) -> Self {
         let mut out = self.clone();
         out.frame.retain(|(j, _, _)| *j != k);
+        out.pair.retain(|(j, _, _)| *j != k);
         out
     }
 }
@@ -207,6 +213,16 @@ struct Scored {
     fragments: Vec<(usize, Vec<Fragment>)>,
 }
 
+/// What the GPU computed of a chunk's terms, by posed body.
+#[derive(Clone, Copy, Default)]
+struct OnDevice<'a> {
+    /// The joints term's index in `TERMS` and each body's value and gradients.
+    joints: Option<(usize, &'a [JointsGradient])>,
+    /// The temporal term's index and the value of each pair, by the body it ends at (its
+    /// gradient goes straight to the pose-only backward pass).
+    temporal: Option<(usize, &'a [f64])>,
+}
+
 /// Scores one chunk of one person's frames, posed at `indices` (see [`posed_indices`]).
 #[allow(clippy::too_many_arguments)]
 fn score_chunk(
@@ -219,7 +235,7 @@ fn score_chunk(
     refresh: bool,
     indices: Vec<usize>,
     posed: &[PosedBody],
-    computed: Option<(usize, &[JointsGradient])>,
+    on_device: OnDevice<'_>,
 ) -> Scored {
     let subset = &problem.subset;
     let n = chunk.person;
@@ -241,7 +257,7 @@ fn score_chunk(
         }
         // The joints term as the GPU computed it (the first term, so the gradients start from it
         // exactly as the CPU's start from its own).
-        if let Some((k, gradients)) = computed {
+        if let Some((k, gradients)) = on_device.joints {
             let g = &gradients[b];
             values[k] += g.value;
             d_joints[b].copy_from_slice(&g.joints);
@@ -299,6 +315,9 @@ fn score_chunk(
         let (i, before) = (indices[b], indices[b - 1]);
         if p.frames[i] != p.frames[before] + 1 {
             continue;
+        }
+        if let Some((k, pair_values)) = on_device.temporal {
+            values[k] += pair_values[b];
         }
         let (head, tail) = d_vertices.split_at_mut(b);
         let (head_pose, tail_pose) = d_pose_only.split_at_mut(b);
@@ -361,7 +380,8 @@ fn evaluate_chunk(
     let posed: Vec<PosedBody> = model.forward_shaped(&params, problem.vertices(), &shape.posed);
     let mut pose_seconds = 0.0;
     lap.charge(&mut pose_seconds);
-    let scored = score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed, None);
+    let scored =
+        score_chunk(problem, state, active, x, chunk, kept, refresh, indices, &posed, OnDevice::default());
     let mut lap = Laps::start();
     let mut gradients = model.backward_shaped(
         &params,
@@ -426,8 +446,17 @@ fn evaluate_on_gpu(
     let mut results = Vec::with_capacity(problem.chunks.len());
     let mut pass: Vec<(Chunk, Vec<usize>)> = Vec::new();
     let mut bodies = 0;
+    // A pass is one of the skinning's dispatches, so a pair of frames is never split between two.
+    let capacity = skinning.bodies_per_dispatch(problem.vertices());
     for (k, &chunk) in problem.chunks.iter().enumerate() {
         let indices = posed_indices(problem, active, chunk);
+        if !pass.is_empty() && bodies + indices.len() > capacity {
+            let chunks = std::mem::take(&mut pass);
+            results.extend(evaluate_pass_on_gpu(
+                problem, skinning, state, active, x, cache, refresh, times, chunks,
+            )?);
+            bodies = 0;
+        }
         bodies += indices.len();
         pass.push((chunk, indices));
         if bodies >= problem.config.gpu_bodies_per_pass || k + 1 == problem.chunks.len() {
@@ -461,7 +490,7 @@ fn evaluate_pass_on_gpu(
     lap.charge(&mut times.pose);
     // The joints term on the device, on the vertices just posed there; the CPU scores the rest.
     let joints_on_gpu = problem.joints_kernel.as_ref().zip(active.frame_term("joints"));
-    let (cpu_active, joints) = match joints_on_gpu {
+    let (mut cpu_active, joints) = match joints_on_gpu {
         Some((kernel, (k, weight))) => {
             let frames: Vec<JointsFrame<'_>> = chunks
                 .iter()
@@ -480,10 +509,35 @@ fn evaluate_pass_on_gpu(
         }
         None => (active.clone(), None),
     };
+    // The temporal term there too, once it has targets.
+    let temporal_on_gpu =
+        problem.temporal_kernel.as_ref().zip(active.pair_term("temporal")).zip(state.targets);
+    let temporal = match temporal_on_gpu {
+        Some(((kernel, (k, weight)), targets)) => {
+            let floats = problem.subset.temporal.len() * 3;
+            let mut bodies = Vec::with_capacity(params.len());
+            for (chunk, ids) in &chunks {
+                let p = &problem.people[chunk.person];
+                for (b, &i) in ids.iter().enumerate() {
+                    let pair = b > 0 && p.frames[i] == p.frames[ids[b - 1]] + 1;
+                    bodies.push(TemporalBody {
+                        transl: params[bodies.len()].transl,
+                        pair_target: pair.then(|| &targets[chunk.person][i * floats..(i + 1) * floats]),
+                    });
+                }
+            }
+            let gradients = kernel.evaluate(&on_device, &bodies, weight)?;
+            lap.charge(&mut times.terms[k]);
+            cpu_active = cpu_active.without(k);
+            Some((k, gradients))
+        }
+        None => None,
+    };
     drop(on_device);
     let mut posed = posed.into_iter();
     let posed: Vec<Vec<PosedBody>> =
         chunks.iter().map(|(_, ids)| posed.by_ref().take(ids.len()).collect()).collect();
+    // Where each chunk's bodies begin in the pass.
     let mut starts = Vec::with_capacity(chunks.len());
     let mut first = 0;
     for (_, ids) in &chunks {
@@ -497,7 +551,11 @@ fn evaluate_pass_on_gpu(
         .map(|(((chunk, ids), bodies), first)| {
             let from = problem.task_index(chunk.person, chunk.start);
             let to = from + chunk.end - chunk.start;
-            let computed = joints.as_ref().map(|(k, g)| (*k, &g[first..first + ids.len()]));
+            let mine = first..first + ids.len();
+            let on_device = OnDevice {
+                joints: joints.as_ref().map(|(k, g)| (*k, &g[mine.clone()])),
+                temporal: temporal.as_ref().map(|(k, g)| (*k, &g.values[mine.clone()])),
+            };
             score_chunk(
                 problem,
                 state,
@@ -508,7 +566,7 @@ fn evaluate_pass_on_gpu(
                 refresh,
                 ids,
                 bodies,
-                computed,
+                on_device,
             )
         })
         .collect();
@@ -517,9 +575,26 @@ fn evaluate_pass_on_gpu(
     let d_vertices: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_vertices)).collect();
     let d_joints: Vec<&[DVec3]> = scored.iter().flat_map(|s| slices(&s.d_joints)).collect();
     let mut gradients = skinning.backward(&params, problem.vertices(), &d_vertices, &d_joints)?;
-    if scored.iter().any(|s| s.d_pose_only.is_some()) {
-        let d_pose_only: Vec<&[DVec3]> =
-            scored.iter().flat_map(|s| slices(s.d_pose_only.as_deref().unwrap_or_default())).collect();
+    // The pose-only gradients: the GPU's temporal term's and any the CPU's pair terms made.
+    let from_cpu: Option<Vec<&[DVec3]>> = scored
+        .iter()
+        .any(|s| s.d_pose_only.is_some())
+        .then(|| scored.iter().flat_map(|s| slices(s.d_pose_only.as_deref().unwrap_or_default())).collect());
+    let summed: Vec<Vec<DVec3>>;
+    let d_pose_only: Option<Vec<&[DVec3]>> = match (&temporal, from_cpu) {
+        (None, from_cpu) => from_cpu,
+        (Some((_, g)), None) => Some(slices(&g.bodies)),
+        (Some((_, g)), Some(from_cpu)) => {
+            summed = g
+                .bodies
+                .iter()
+                .zip(from_cpu)
+                .map(|(a, b)| a.iter().zip(b).map(|(x, y)| *x + *y).collect())
+                .collect();
+            Some(slices(&summed))
+        }
+    };
+    if let Some(d_pose_only) = d_pose_only {
         let no_joints: Vec<&[DVec3]> = vec![&[]; params.len()];
         let temporal = Vertices::Subset(&problem.subset.temporal_ids);
         add_pose_only(&mut gradients, &skinning.backward(&params, temporal, &d_pose_only, &no_joints)?);

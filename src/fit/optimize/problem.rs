@@ -15,7 +15,7 @@ use crate::fit::energy;
 use crate::fit::floor::SizedPerson;
 use crate::fit::init::FittedPerson;
 use crate::fit::scene::{Background, Plane, SceneCloud, SceneConfig};
-use crate::gpu::{JointsTerm, Skinning};
+use crate::gpu::{JointsTerm, Skinning, TemporalTerm};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -56,8 +56,10 @@ pub struct Problem<'a> {
     pub config: &'a OptimizeConfig,
     /// The GPU's skinning when the fit runs there (`--device`), else the CPU poses the bodies.
     pub skinning: Option<&'a Skinning<'a>>,
-    /// The joints term's kernel, beside the GPU's skinning (on the vertices it poses).
+    /// The joints and temporal terms' kernels, beside the GPU's skinning (on the vertices it
+    /// poses).
     pub joints_kernel: Option<JointsTerm<'a>>,
+    pub temporal_kernel: Option<TemporalTerm<'a>>,
 }
 
 /// What changes from iteration to iteration besides the state: the scene (energy II) and the
@@ -123,6 +125,8 @@ impl<'a> Problem<'a> {
         let subset = PoseSubset::new(model, &coco, config.mesh_cell_m, config.silhouette_cell_m);
         let joints_kernel =
             skinning.map(|s| JointsTerm::new(s.gpu(), &coco, &subset.support, s.precision())).transpose()?;
+        let temporal_kernel =
+            skinning.map(|s| TemporalTerm::new(s.gpu(), &subset.temporal, s.precision())).transpose()?;
         // Which pixels are background in which frame does not change during the fit; only the
         // depth ranges that turn disparity into depth do.
         let scene_config = SceneConfig { k_nearest: config.contact_neighbours, ..SceneConfig::default() };
@@ -164,6 +168,7 @@ impl<'a> Problem<'a> {
             config,
             skinning,
             joints_kernel,
+            temporal_kernel,
         })
     }
 
