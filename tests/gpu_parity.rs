@@ -12,13 +12,14 @@ use glam::DVec3;
 use mocap::associate::{AssociateConfig, associate};
 use mocap::body::synthetic::{synthetic_smpl, uniform};
 use mocap::body::{BodyGradient, BodyModel, BodyParams, JointSet, PointSource, Vertices};
+use mocap::fit::energy::contact::lowest;
 use mocap::fit::energy::joints::{Observed, person_frame};
 use mocap::fit::energy::temporal;
 use mocap::fit::optimize::RmsProp;
 use mocap::fit::{FitConfig, Method, fit};
 use mocap::gpu::{
-    DeviceChoice, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, Precision, RMSPROP_SHADER, RmsPropOnGpu,
-    SKINNING_SHADER, Skinning, TEMPORAL_SHADER, TemporalBody, TemporalTerm,
+    DeviceChoice, FOOTING_SHADER, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, LowestVertex, Precision,
+    RMSPROP_SHADER, RmsPropOnGpu, SKINNING_SHADER, Skinning, TEMPORAL_SHADER, TemporalBody, TemporalTerm,
 };
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, synthesize};
@@ -489,12 +490,40 @@ fn the_temporal_term_matches_the_cpu() {
     }
 }
 
+#[test]
+fn the_lowest_vertex_is_the_cpus() {
+    let gpu = gpu();
+    let model = open_body();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(3).collect();
+    let vertices = Vertices::Subset(&ids);
+    let set = Bodies::new(&model, 70, 71);
+    let params = set.params();
+    let transl: Vec<DVec3> = params.iter().map(|p| p.transl).collect();
+    for precision in precisions(&gpu) {
+        let skinning = Skinning::with_precision(&gpu, &model, precision).unwrap();
+        let kernel = LowestVertex::new(&gpu, precision).unwrap();
+        let (posed, kept) = skinning.forward_kept(&params, vertices).unwrap();
+        let mut chosen = std::collections::BTreeSet::new();
+        // Straight down the camera's y, and tilted as a floor seen from above is.
+        for gravity in [DVec3::Y, DVec3::new(0.05, 0.9, -0.4).normalize()] {
+            let on_gpu = kernel.lowest(&kept, &transl, gravity).unwrap();
+            for (n, (g, body)) in on_gpu.iter().zip(&posed).enumerate() {
+                // The same positions (read back), the same vertex.
+                assert_eq!(*g, lowest(&body.vertices, gravity), "{precision:?}, body {n}, gravity {gravity}");
+                chosen.insert(g.unwrap());
+            }
+        }
+        assert!(chosen.len() > 5, "the bodies' poses put different vertices lowest: {chosen:?}");
+    }
+}
+
 /// Every kernel's source and its entry points, as `src/gpu/mod.rs`'s table lists them.
 const SHADERS: &[(&str, &str, &[&str])] = &[
     ("skinning.wgsl", SKINNING_SHADER, &["pose", "records", "partials", "reduce"]),
     ("joints.wgsl", JOINTS_SHADER, &["joints"]),
     ("rmsprop.wgsl", RMSPROP_SHADER, &["step"]),
     ("temporal.wgsl", TEMPORAL_SHADER, &["values", "gradients"]),
+    ("footing.wgsl", FOOTING_SHADER, &["lowest"]),
 ];
 
 #[test]

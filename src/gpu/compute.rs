@@ -122,13 +122,22 @@ pub(super) fn run(
     read(gpu, precision, encoder, result)
 }
 
-/// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it.
+/// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it as floats.
 pub(super) fn read(
     gpu: &Gpu,
     precision: Precision,
-    mut encoder: wgpu::CommandEncoder,
+    encoder: wgpu::CommandEncoder,
     result: &wgpu::Buffer,
 ) -> Result<Vec<f64>, GpuError> {
+    Ok(precision.decode(&read_bytes(gpu, encoder, result)?))
+}
+
+/// Submits `encoder` with a copy of `result` into a mappable buffer, and reads its bytes.
+pub(super) fn read_bytes(
+    gpu: &Gpu,
+    mut encoder: wgpu::CommandEncoder,
+    result: &wgpu::Buffer,
+) -> Result<Vec<u8>, GpuError> {
     let size = result.size();
     let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("readback"),
@@ -147,12 +156,9 @@ pub(super) fn read(
         .recv()
         .map_err(|e| GpuError::Readback(e.to_string()))?
         .map_err(|e| GpuError::Readback(e.to_string()))?;
-    let values = {
-        let view = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-        precision.decode(&view)
-    };
+    let bytes = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?.to_vec();
     staging.unmap();
-    Ok(values)
+    Ok(bytes)
 }
 
 /// The ranges of `len` items in dispatches of at most `batch`.

@@ -10,16 +10,18 @@
 //! | skinning.wgsl `reduce`     | [`Skinning::backward`]| the same loop's sums, blocks added in order |
 //! | joints.wgsl `joints`       | [`JointsTerm::evaluate`] | `fit::energy::joints::person_frame`     |
 //! | rmsprop.wgsl `step`        | [`RmsPropOnGpu::step`]| `fit::optimize::RmsProp::step`             |
+//! | footing.wgsl `lowest`      | [`LowestVertex::lowest`] | `fit::energy::contact::lowest`          |
 //! | temporal.wgsl `values`     | [`TemporalTerm::evaluate`] | `fit::energy::temporal::energy` (value) |
 //! | temporal.wgsl `gradients`  | [`TemporalTerm::evaluate`] | the same, its gradients per pair in turn |
 //!
 //! What runs on the GPU today, for all of an iteration's person-frames in passes of one dispatch
 //! each: the skinning of every posed body, forward and backward; on the posed vertices the
-//! forward pass leaves on the device, the joints term (keypoint projection, value and gradient)
-//! and the temporal term (each pair's value, each body's pose-only gradient); and the optimiser's
+//! forward pass leaves on the device, the joints term (keypoint projection, value and gradient),
+//! the temporal term (each pair's value, each body's pose-only gradient) and each body's lowest
+//! vertex along gravity (the footing of the contact, floor and slip terms); and the optimiser's
 //! step, whose squares and momentum stay on the device. The kinematic chain, the other terms and
 //! the rasteriser stay on the CPU, so each iteration uploads the bodies and reads back their
-//! vertices, the two terms' gradients and the vertex sums, and sends the gradient and the state
+//! vertices, the two terms' gradients, the lowest vertices and the vertex sums, and sends the gradient and the state
 //! vector for the step and reads the new state.
 //!
 //! Shared by the dispatchers: [`Precision`] (every kernel is written once, in `real`, and
@@ -28,6 +30,7 @@
 mod compute;
 mod device;
 mod error;
+mod footing;
 mod joints;
 mod precision;
 mod rmsprop;
@@ -36,6 +39,7 @@ mod temporal;
 
 pub use device::{DeviceChoice, Gpu, shared};
 pub use error::GpuError;
+pub use footing::{LowestVertex, SHADER as FOOTING_SHADER};
 pub use joints::{JointsFrame, JointsGradient, JointsTerm, SHADER as JOINTS_SHADER};
 pub use precision::Precision;
 pub use rmsprop::{RmsPropOnGpu, SHADER as RMSPROP_SHADER};

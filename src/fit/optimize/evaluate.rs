@@ -154,16 +154,18 @@ struct ChunkResult {
     fragments: Vec<(usize, Vec<Fragment>)>,
 }
 
-/// The lowest vertex of `body` and whether it stands on the ground of `state`.
+/// The lowest vertex of `body` (`lowest`, where the GPU found it) and whether it stands on the
+/// ground of `state`.
 fn footing(
     problem: &Problem<'_>,
     state: &IterationState<'_>,
     body: &PosedBody,
     planted: bool,
     gravity: DVec3,
+    lowest: Option<Option<usize>>,
 ) -> Option<energy::Footing> {
     let config = problem.config;
-    let vertex = energy::contact::lowest(&body.vertices, gravity)?;
+    let vertex = lowest.unwrap_or_else(|| energy::contact::lowest(&body.vertices, gravity))?;
     let foot = body.vertices[vertex];
     match (state.scene, state.floor) {
         (Some(scene), _) => {
@@ -221,6 +223,8 @@ struct OnDevice<'a> {
     /// The temporal term's index and the value of each pair, by the body it ends at (its
     /// gradient goes straight to the pose-only backward pass).
     temporal: Option<(usize, &'a [f64])>,
+    /// Each body's lowest vertex along gravity, for its footing.
+    lowest: Option<&'a [Option<usize>]>,
 }
 
 /// Scores one chunk of one person's frames, posed at `indices` (see [`posed_indices`]).
@@ -266,7 +270,8 @@ fn score_chunk(
             }
         }
         if grounded {
-            footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity);
+            let lowest = on_device.lowest.map(|l| l[b]);
+            footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity, lowest);
             lap.charge(&mut times.footing);
         }
         let kept_fragments = if refresh { None } else { kept[i - chunk.start].as_deref() };
@@ -509,6 +514,16 @@ fn evaluate_pass_on_gpu(
         }
         None => (active.clone(), None),
     };
+    // The bodies' lowest vertices there too, once the ground is in the energy.
+    let lowest = match &problem.footing_kernel {
+        Some(kernel) if state.scene.is_some() || state.floor.is_some() => {
+            let transl: Vec<DVec3> = params.iter().map(|p| p.transl).collect();
+            let found = kernel.lowest(&on_device, &transl, state.gravity())?;
+            lap.charge(&mut times.footing);
+            Some(found)
+        }
+        _ => None,
+    };
     // The temporal term there too, once it has targets.
     let temporal_on_gpu =
         problem.temporal_kernel.as_ref().zip(active.pair_term("temporal")).zip(state.targets);
@@ -555,6 +570,7 @@ fn evaluate_pass_on_gpu(
             let on_device = OnDevice {
                 joints: joints.as_ref().map(|(k, g)| (*k, &g[mine.clone()])),
                 temporal: temporal.as_ref().map(|(k, g)| (*k, &g.values[mine.clone()])),
+                lowest: lowest.as_ref().map(|l| &l[mine.clone()]),
             };
             score_chunk(
                 problem,

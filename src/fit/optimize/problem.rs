@@ -15,7 +15,7 @@ use crate::fit::energy;
 use crate::fit::floor::SizedPerson;
 use crate::fit::init::FittedPerson;
 use crate::fit::scene::{Background, Plane, SceneCloud, SceneConfig};
-use crate::gpu::{JointsTerm, Skinning, TemporalTerm};
+use crate::gpu::{JointsTerm, LowestVertex, Skinning, TemporalTerm};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -60,6 +60,8 @@ pub struct Problem<'a> {
     /// poses).
     pub joints_kernel: Option<JointsTerm<'a>>,
     pub temporal_kernel: Option<TemporalTerm<'a>>,
+    /// The bodies' lowest vertices (their footing), beside the GPU's skinning.
+    pub footing_kernel: Option<LowestVertex<'a>>,
 }
 
 /// What changes from iteration to iteration besides the state: the scene (energy II) and the
@@ -127,6 +129,7 @@ impl<'a> Problem<'a> {
             skinning.map(|s| JointsTerm::new(s.gpu(), &coco, &subset.support, s.precision())).transpose()?;
         let temporal_kernel =
             skinning.map(|s| TemporalTerm::new(s.gpu(), &subset.temporal, s.precision())).transpose()?;
+        let footing_kernel = skinning.map(|s| LowestVertex::new(s.gpu(), s.precision())).transpose()?;
         // Which pixels are background in which frame does not change during the fit; only the
         // depth ranges that turn disparity into depth do.
         let scene_config = SceneConfig { k_nearest: config.contact_neighbours, ..SceneConfig::default() };
@@ -169,6 +172,7 @@ impl<'a> Problem<'a> {
             skinning,
             joints_kernel,
             temporal_kernel,
+            footing_kernel,
         })
     }
 
