@@ -183,12 +183,14 @@ impl ErrorScope {
     pub(super) fn pop(self) -> Result<(), GpuError> {
         let validation = pollster::block_on(self.validation.pop());
         let memory = pollster::block_on(self.memory.pop());
-        match memory.or(validation) {
-            // wgpu's messages run over several lines; the user gets one.
-            Some(e) => Err(GpuError::Lost(
-                e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(": "),
-            )),
-            None => Ok(()),
+        // wgpu's messages run over several lines; the user gets one.
+        let one_line = |e: wgpu::Error| {
+            e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(": ")
+        };
+        match (memory, validation) {
+            (Some(e), _) => Err(GpuError::OutOfMemory(one_line(e))),
+            (None, Some(e)) => Err(GpuError::Refused(one_line(e))),
+            (None, None) => Ok(()),
         }
     }
 }

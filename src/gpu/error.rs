@@ -15,6 +15,10 @@ pub enum GpuError {
     NoF64 { adapter: String },
     #[error("GPU: the device stopped responding: {0}")]
     Lost(String),
+    #[error("GPU: out of device memory: {0}")]
+    OutOfMemory(String),
+    #[error("GPU: the driver refused the work: {0}")]
+    Refused(String),
     #[error("GPU: cannot read results back: {0}")]
     Readback(String),
 }

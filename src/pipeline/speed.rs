@@ -131,7 +131,10 @@ pub fn markdown(report: &SpeedReport) -> String {
         report.device
     );
     if report.device != "cpu" {
-        out.push_str("On the GPU, pose and backward are the wall time of the device's calls (upload, kernels, readback).\n\n");
+        out.push_str(
+            "On the GPU, pose, backward, step, footing and the joints and temporal terms are the wall time of the \
+             device's calls (upload, kernels, readback).\n\n",
+        );
     }
     out.push_str("| part | CPU ms / iteration | share |\n|---|---:|---:|\n");
     let total: f64 = report.parts.iter().map(|p| p.ms_per_iteration).sum();

@@ -29,6 +29,8 @@ pub struct PartTimes {
     pub footing: f64,
     /// LBS backward.
     pub backward: f64,
+    /// The optimiser's step (RMSprop).
+    pub step: f64,
     /// Scene cloud rebuilds and temporal target refreshes (wall time).
     pub scene: f64,
     pub targets: f64,
@@ -42,6 +44,7 @@ impl Default for PartTimes {
             raster: 0.0,
             footing: 0.0,
             backward: 0.0,
+            step: 0.0,
             scene: 0.0,
             targets: 0.0,
         }
@@ -57,6 +60,7 @@ impl std::ops::AddAssign<&PartTimes> for PartTimes {
         self.raster += o.raster;
         self.footing += o.footing;
         self.backward += o.backward;
+        self.step += o.step;
         self.scene += o.scene;
         self.targets += o.targets;
     }
@@ -71,6 +75,7 @@ impl PartTimes {
             ("raster_cpu_s".to_string(), self.raster),
             ("footing_cpu_s".to_string(), self.footing),
             ("backward_cpu_s".to_string(), self.backward),
+            ("step_cpu_s".to_string(), self.step),
             ("scene_s".to_string(), self.scene),
             ("targets_s".to_string(), self.targets),
         ]);

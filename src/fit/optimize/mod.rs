@@ -277,7 +277,9 @@ pub fn optimize(
         if let Some(report) = progress {
             report(iteration, &terms);
         }
+        let clock = std::time::Instant::now();
         rmsprop.step(&mut x, &grad)?;
+        times.step += clock.elapsed().as_secs_f64();
     }
     let seconds = started.elapsed().as_secs_f64();
     if anchored {
