@@ -14,12 +14,14 @@ use mocap::body::synthetic::{synthetic_smpl, uniform};
 use mocap::body::{BodyGradient, BodyModel, BodyParams, JointSet, PointSource, Vertices};
 use mocap::fit::energy::contact::lowest;
 use mocap::fit::energy::joints::{Observed, person_frame};
-use mocap::fit::energy::temporal;
+use mocap::fit::energy::{floor, slip, temporal};
 use mocap::fit::optimize::RmsProp;
+use mocap::fit::scene::Plane;
 use mocap::fit::{FitConfig, Method, fit};
 use mocap::gpu::{
-    DeviceChoice, FOOTING_SHADER, Gpu, JOINTS_SHADER, JointsFrame, JointsTerm, LowestVertex, Precision,
-    RMSPROP_SHADER, RmsPropOnGpu, SKINNING_SHADER, Skinning, TEMPORAL_SHADER, TemporalBody, TemporalTerm,
+    DeviceChoice, FOOTING_SHADER, GROUND_SHADER, Gpu, Ground, GroundBody, GroundTerms, JOINTS_SHADER,
+    JointsFrame, JointsTerm, LowestVertex, Precision, RMSPROP_SHADER, RmsPropOnGpu, SKINNING_SHADER,
+    Skinning, TEMPORAL_SHADER, TemporalBody, TemporalTerm,
 };
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, synthesize};
@@ -517,6 +519,82 @@ fn the_lowest_vertex_is_the_cpus() {
     }
 }
 
+#[test]
+fn the_floor_and_slip_terms_match_the_cpu() {
+    let gpu = gpu();
+    let model = open_body();
+    let ids: Vec<u32> = (0..model.num_vertices() as u32).step_by(3).collect();
+    let vertices = Vertices::Subset(&ids);
+    // A floor 1.8 m below the camera (y down), slightly tilted; each body moved along gravity so
+    // that its lowest vertex is 5 cm above the floor, 3 cm below, 40 cm above or 30 cm below;
+    // every third foot not planted; a run of pairs broken at body 6.
+    let floor = Plane { normal: DVec3::new(0.02, -0.99, -0.1).normalize(), offset: 1.8 };
+    let gravity = -floor.normal;
+    let (zeta, w_floor, w_slip) = (0.15, 0.01, 0.02);
+    let mut set = Bodies::new(&model, 12, 81);
+    let start = model.forward_together(&set.params(), vertices);
+    for (n, body) in start.iter().enumerate() {
+        let foot = body.vertices[lowest(&body.vertices, gravity).unwrap()];
+        let wanted = [0.05, -0.03, 0.4, -0.3][n % 4];
+        set.transl[n] += gravity * (floor.height(foot) - wanted);
+    }
+    let params = set.params();
+    for precision in precisions(&gpu) {
+        let skinning = Skinning::with_precision(&gpu, &model, precision).unwrap();
+        let (posed, kept) = skinning.forward_kept(&params, vertices).unwrap();
+        let bodies: Vec<GroundBody> = (0..params.len())
+            .map(|n| GroundBody {
+                transl: params[n].transl,
+                lowest: lowest(&posed[n].vertices, gravity).unwrap(),
+                planted: n % 3 != 2,
+                pair: n > 0 && n != 6,
+            })
+            .collect();
+        let kernel = GroundTerms::new(&gpu, precision).unwrap();
+        let ground = Ground { floor, zeta_m: zeta, floor_weight: w_floor, slip_weight: w_slip };
+        let on_gpu = kernel.evaluate(&kept, &bodies, &ground).unwrap();
+        let (mut contacts, mut below, mut slips) = (0, 0, 0);
+        for (n, (g, b)) in on_gpu.iter().zip(&bodies).enumerate() {
+            // The CPU's terms on the same positions (read back).
+            let foot = posed[n].vertices[b.lowest];
+            let contact = floor::in_contact(floor.height(foot), b.planted, zeta);
+            let mut d_floor = DVec3::ZERO;
+            let floor_value = floor::energy(foot, &floor, contact, w_floor, &mut d_floor);
+            let (mut d_now, mut d_before) = (DVec3::ZERO, DVec3::ZERO);
+            let slip_value = if b.pair && contact {
+                slip::energy(foot, posed[n - 1].vertices[b.lowest], w_slip, &mut d_now, &mut d_before)
+            } else {
+                0.0
+            };
+            contacts += usize::from(contact);
+            below += usize::from(!contact && floor.height(foot) < 0.0);
+            slips += usize::from(slip_value > 0.0);
+            assert_eq!(g.vertex, b.lowest);
+            let cpu = [floor_value, d_floor.x, d_floor.y, d_floor.z, slip_value, d_now.x, d_now.y, d_now.z];
+            let ours =
+                [g.floor_value, g.floor.x, g.floor.y, g.floor.z, g.slip_value, g.slip.x, g.slip.y, g.slip.z];
+            assert_eq!(d_before, -d_now);
+            match precision {
+                // The same operations on the same positions: the same bits.
+                Precision::F64 => assert_eq!(ours, cpu, "body {n}"),
+                Precision::F32 => {
+                    let error = relative(ours, cpu);
+                    assert!(
+                        error < tolerance(precision),
+                        "{} f32: body {n} differs by {error:e}",
+                        gpu.adapter
+                    );
+                }
+            }
+        }
+        // Every branch was taken: planted feet on the floor, bodies below it, slipping pairs.
+        assert!(
+            contacts > 0 && below > 0 && slips > 0,
+            "{contacts} in contact, {below} below, {slips} slips"
+        );
+    }
+}
+
 /// Every kernel's source and its entry points, as `src/gpu/mod.rs`'s table lists them.
 const SHADERS: &[(&str, &str, &[&str])] = &[
     ("skinning.wgsl", SKINNING_SHADER, &["pose", "records", "partials", "reduce"]),
@@ -524,6 +602,7 @@ const SHADERS: &[(&str, &str, &[&str])] = &[
     ("rmsprop.wgsl", RMSPROP_SHADER, &["step"]),
     ("temporal.wgsl", TEMPORAL_SHADER, &["values", "gradients"]),
     ("footing.wgsl", FOOTING_SHADER, &["lowest"]),
+    ("ground.wgsl", GROUND_SHADER, &["ground"]),
 ];
 
 #[test]

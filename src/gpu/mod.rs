@@ -11,17 +11,19 @@
 //! | joints.wgsl `joints`       | [`JointsTerm::evaluate`] | `fit::energy::joints::person_frame`     |
 //! | rmsprop.wgsl `step`        | [`RmsPropOnGpu::step`]| `fit::optimize::RmsProp::step`             |
 //! | footing.wgsl `lowest`      | [`LowestVertex::lowest`] | `fit::energy::contact::lowest`          |
+//! | ground.wgsl `ground`       | [`GroundTerms::evaluate`] | `fit::energy::floor::energy`, `slip::energy` |
 //! | temporal.wgsl `values`     | [`TemporalTerm::evaluate`] | `fit::energy::temporal::energy` (value) |
 //! | temporal.wgsl `gradients`  | [`TemporalTerm::evaluate`] | the same, its gradients per pair in turn |
 //!
 //! What runs on the GPU today, for all of an iteration's person-frames in passes of one dispatch
 //! each: the skinning of every posed body, forward and backward; on the posed vertices the
 //! forward pass leaves on the device, the joints term (keypoint projection, value and gradient),
-//! the temporal term (each pair's value, each body's pose-only gradient) and each body's lowest
-//! vertex along gravity (the footing of the contact, floor and slip terms); and the optimiser's
+//! the temporal term (each pair's value, each body's pose-only gradient), each body's lowest
+//! vertex along gravity (the footing of the contact, floor and slip terms) and, on the people's
+//! floor, the floor and slip terms themselves; and the optimiser's
 //! step, whose squares and momentum stay on the device. The kinematic chain, the other terms and
 //! the rasteriser stay on the CPU, so each iteration uploads the bodies and reads back their
-//! vertices, the two terms' gradients, the lowest vertices and the vertex sums, and sends the gradient and the state
+//! vertices, the terms' gradients, the lowest vertices and the vertex sums, and sends the gradient and the state
 //! vector for the step and reads the new state.
 //!
 //! Shared by the dispatchers: [`Precision`] (every kernel is written once, in `real`, and
@@ -31,6 +33,7 @@ mod compute;
 mod device;
 mod error;
 mod footing;
+mod ground;
 mod joints;
 mod precision;
 mod rmsprop;
@@ -40,6 +43,7 @@ mod temporal;
 pub use device::{DeviceChoice, Gpu, shared};
 pub use error::GpuError;
 pub use footing::{LowestVertex, SHADER as FOOTING_SHADER};
+pub use ground::{Ground, GroundBody, GroundGradient, GroundTerms, SHADER as GROUND_SHADER};
 pub use joints::{JointsFrame, JointsGradient, JointsTerm, SHADER as JOINTS_SHADER};
 pub use precision::Precision;
 pub use rmsprop::{RmsPropOnGpu, SHADER as RMSPROP_SHADER};

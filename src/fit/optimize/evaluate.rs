@@ -13,7 +13,9 @@ use crate::fit::energy::{
     self, FrameAt, FrameGradient, GlobalAt, GlobalGradient, PairAt, PairGradient, PersonAt, Scope, TERMS,
     depth,
 };
-use crate::gpu::{GpuError, JointsFrame, JointsGradient, Skinning, TemporalBody};
+use crate::gpu::{
+    GpuError, Ground, GroundBody, GroundGradient, JointsFrame, JointsGradient, Skinning, TemporalBody,
+};
 use crate::render::fragments::Fragment;
 
 /// Seconds of CPU time spent per part of the evaluation, summed over threads and iterations.
@@ -230,6 +232,9 @@ struct OnDevice<'a> {
     temporal: Option<(usize, &'a [f64])>,
     /// Each body's lowest vertex along gravity, for its footing.
     lowest: Option<&'a [Option<usize>]>,
+    /// On the people's floor, the floor and slip terms (their indices in `TERMS`, where they
+    /// run) and what they give each body; the CPU then needs no footing.
+    ground: Option<(Option<usize>, Option<usize>, &'a [GroundGradient])>,
 }
 
 /// Scores one chunk of one person's frames, posed at `indices` (see [`posed_indices`]).
@@ -274,7 +279,7 @@ fn score_chunk(
                 d_vertices[b][s] += *d;
             }
         }
-        if grounded {
+        if grounded && on_device.ground.is_none() {
             let lowest = on_device.lowest.map(|l| l[b]);
             footings[b] = footing(problem, state, &posed[b], p.planted[i], gravity, lowest);
             lap.charge(&mut times.footing);
@@ -308,6 +313,13 @@ fn score_chunk(
             times.raster += raster_seconds;
             times.terms[k] -= raster_seconds;
         }
+        // The floor term as the GPU computed it: the last person-frame term, so its gradient
+        // comes after the CPU's terms' as it would on the CPU.
+        if let Some((Some(k), _, ground)) = on_device.ground {
+            let g = &ground[b];
+            values[k] += g.floor_value;
+            d_vertices[b][g.vertex] += g.floor;
+        }
         if let Some(d) = d_range {
             range.push((p.frames[i], d));
         }
@@ -325,6 +337,13 @@ fn score_chunk(
         let (i, before) = (indices[b], indices[b - 1]);
         if p.frames[i] != p.frames[before] + 1 {
             continue;
+        }
+        // The slip term as the GPU computed it: the first pair term, so before the CPU's.
+        if let Some((_, Some(k), ground)) = on_device.ground {
+            let g = &ground[b];
+            values[k] += g.slip_value;
+            d_vertices[b][g.vertex] += g.slip;
+            d_vertices[b - 1][g.vertex] -= g.slip;
         }
         if let Some((k, pair_values)) = on_device.temporal {
             values[k] += pair_values[b];
@@ -529,6 +548,39 @@ fn evaluate_pass_on_gpu(
         }
         _ => None,
     };
+    // On the people's floor, the floor and slip terms there too, on those vertices.
+    let floor_terms = (active.frame_term("floor"), active.pair_term("slip"));
+    let ground = match (&problem.ground_kernel, &lowest, state.scene, state.floor, floor_terms) {
+        (_, _, _, _, (None, None)) => None,
+        (Some(kernel), Some(lowest), None, Some(floor), (floor_term, slip_term)) => {
+            let mut bodies = Vec::with_capacity(params.len());
+            for (chunk, ids) in &chunks {
+                let p = &problem.people[chunk.person];
+                for (b, &i) in ids.iter().enumerate() {
+                    let at = bodies.len();
+                    bodies.push(GroundBody {
+                        transl: params[at].transl,
+                        lowest: lowest[at].expect("posed bodies have vertices"),
+                        planted: p.planted[i],
+                        pair: b > 0 && p.frames[i] == p.frames[ids[b - 1]] + 1,
+                    });
+                }
+            }
+            let constants = Ground {
+                floor: *floor,
+                zeta_m: problem.config.floor_zeta_m,
+                floor_weight: floor_term.map_or(0.0, |t| t.1),
+                slip_weight: slip_term.map_or(0.0, |t| t.1),
+            };
+            let gradients = kernel.evaluate(&on_device, &bodies, &constants)?;
+            lap.charge(&mut times.footing);
+            for (k, _) in floor_term.into_iter().chain(slip_term) {
+                cpu_active = cpu_active.without(k);
+            }
+            Some((floor_term.map(|t| t.0), slip_term.map(|t| t.0), gradients))
+        }
+        _ => None,
+    };
     // The temporal term there too, once it has targets.
     let temporal_on_gpu =
         problem.temporal_kernel.as_ref().zip(active.pair_term("temporal")).zip(state.targets);
@@ -576,6 +628,7 @@ fn evaluate_pass_on_gpu(
                 joints: joints.as_ref().map(|(k, g)| (*k, &g[mine.clone()])),
                 temporal: temporal.as_ref().map(|(k, g)| (*k, &g.values[mine.clone()])),
                 lowest: lowest.as_ref().map(|l| &l[mine.clone()]),
+                ground: ground.as_ref().map(|(f, s, g)| (*f, *s, &g[mine.clone()])),
             };
             score_chunk(
                 problem,

@@ -15,7 +15,7 @@ use crate::fit::energy;
 use crate::fit::floor::SizedPerson;
 use crate::fit::init::FittedPerson;
 use crate::fit::scene::{Background, Plane, SceneCloud, SceneConfig};
-use crate::gpu::{JointsTerm, LowestVertex, Skinning, TemporalTerm};
+use crate::gpu::{GroundTerms, JointsTerm, LowestVertex, Skinning, TemporalTerm};
 use crate::observe::Observations;
 use crate::video::Intrinsics;
 
@@ -60,8 +60,10 @@ pub struct Problem<'a> {
     /// poses).
     pub joints_kernel: Option<JointsTerm<'a>>,
     pub temporal_kernel: Option<TemporalTerm<'a>>,
-    /// The bodies' lowest vertices (their footing), beside the GPU's skinning.
+    /// The bodies' lowest vertices (their footing), and the floor and slip terms on the people's
+    /// floor, beside the GPU's skinning.
     pub footing_kernel: Option<LowestVertex<'a>>,
+    pub ground_kernel: Option<GroundTerms<'a>>,
 }
 
 /// What changes from iteration to iteration besides the state: the scene (energy II) and the
@@ -130,6 +132,7 @@ impl<'a> Problem<'a> {
         let temporal_kernel =
             skinning.map(|s| TemporalTerm::new(s.gpu(), &subset.temporal, s.precision())).transpose()?;
         let footing_kernel = skinning.map(|s| LowestVertex::new(s.gpu(), s.precision())).transpose()?;
+        let ground_kernel = skinning.map(|s| GroundTerms::new(s.gpu(), s.precision())).transpose()?;
         // Which pixels are background in which frame does not change during the fit; only the
         // depth ranges that turn disparity into depth do.
         let scene_config = SceneConfig { k_nearest: config.contact_neighbours, ..SceneConfig::default() };
@@ -173,6 +176,7 @@ impl<'a> Problem<'a> {
             joints_kernel,
             temporal_kernel,
             footing_kernel,
+            ground_kernel,
         })
     }
 
