@@ -191,3 +191,18 @@ fn the_silhouette_term_runs_without_depth_when_there_are_masks() {
     let silhouette = fitted.result.energy["silhouette"].as_f64().expect("a value");
     assert!(silhouette > 0.0, "{:?}", fitted.result.energy);
 }
+
+#[test]
+fn the_gpus_terms_sit_where_the_evaluation_adds_their_gradients() {
+    // `evaluate::score_chunk` adds what the GPU computed where the CPU's own order of terms would
+    // add it: the joints term before every other person-frame term, the floor term after them,
+    // the slip term before the other pair terms. Reordering `TERMS` must move those lines too.
+    use crate::fit::energy::Scope;
+    let frame: Vec<&str> =
+        TERMS.iter().filter(|t| matches!(t.scope(), Scope::PersonFrame(_))).map(|t| t.name()).collect();
+    let pair: Vec<&str> =
+        TERMS.iter().filter(|t| matches!(t.scope(), Scope::Pair(_))).map(|t| t.name()).collect();
+    assert_eq!(frame.first(), Some(&"joints"), "{frame:?}");
+    assert_eq!(frame.last(), Some(&"floor"), "{frame:?}");
+    assert_eq!(pair.first(), Some(&"slip"), "{pair:?}");
+}
