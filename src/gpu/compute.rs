@@ -9,31 +9,31 @@ use super::error::GpuError;
 use super::precision::Precision;
 
 /// Compiles the WGSL `source` (in `precision`) and makes one compute pipeline per entry point, in
-/// the order given.
-pub(super) fn pipelines(
+/// the order given; f64 is refused where the adapter does not compute in it.
+pub(super) fn pipelines<const N: usize>(
     gpu: &Gpu,
     label: &str,
     source: &str,
     precision: Precision,
-    entries: &[&str],
-) -> Vec<wgpu::ComputePipeline> {
+    entries: [&str; N],
+) -> Result<[wgpu::ComputePipeline; N], GpuError> {
+    if precision == Precision::F64 && !gpu.f64 {
+        return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
+    }
     let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
         source: wgpu::ShaderSource::Wgsl(precision.source(source).into()),
     });
-    entries
-        .iter()
-        .map(|entry| {
-            gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
+    Ok(entries.map(|entry| {
+        gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
         })
-        .collect()
+    }))
 }
 
 /// A read-only storage buffer holding `contents`.
@@ -103,23 +103,34 @@ pub(super) fn bind(
     })
 }
 
+/// A command encoder with one compute pass that dispatches each (pipeline, bind group, (x, y)
+/// workgroups) in turn.
+pub(super) fn dispatch(
+    gpu: &Gpu,
+    steps: &[(&wgpu::ComputePipeline, &wgpu::BindGroup, (u32, u32))],
+) -> wgpu::CommandEncoder {
+    let mut encoder = gpu.device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        for &(pipeline, group, (x, y)) in steps {
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, group, &[]);
+            pass.dispatch_workgroups(x, y, 1);
+        }
+    }
+    encoder
+}
+
 /// One dispatch of `pipeline` over (x, y) workgroups, then `result` read back.
 pub(super) fn run(
     gpu: &Gpu,
     precision: Precision,
     pipeline: &wgpu::ComputePipeline,
     group: &wgpu::BindGroup,
-    (x, y): (u32, u32),
+    grid: (u32, u32),
     result: &wgpu::Buffer,
 ) -> Result<Vec<f64>, GpuError> {
-    let mut encoder = gpu.device.create_command_encoder(&Default::default());
-    {
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(x, y, 1);
-    }
-    read(gpu, precision, encoder, result)
+    read(gpu, precision, dispatch(gpu, &[(pipeline, group, grid)]), result)
 }
 
 /// Submits `encoder` with a copy of `result` into a mappable buffer, and reads it as floats.

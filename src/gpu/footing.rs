@@ -4,7 +4,7 @@
 
 use glam::DVec3;
 
-use super::compute::{ErrorScope, bind, output, pipelines, read_bytes, storage, uniform};
+use super::compute::{ErrorScope, bind, dispatch, output, pipelines, read_bytes, storage, uniform};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::precision::Precision;
@@ -22,14 +22,9 @@ pub struct LowestVertex<'g> {
 
 impl<'g> LowestVertex<'g> {
     pub fn new(gpu: &'g Gpu, precision: Precision) -> Result<Self, GpuError> {
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         let [pipeline]: [wgpu::ComputePipeline; 1] =
-            pipelines(gpu, "footing.wgsl", SHADER, precision, &["lowest"])
-                .try_into()
-                .expect("one entry point");
+            pipelines(gpu, "footing.wgsl", SHADER, precision, ["lowest"])?;
         scope.pop()?;
         Ok(Self { gpu, precision, pipeline })
     }
@@ -64,13 +59,7 @@ impl<'g> LowestVertex<'g> {
             let result = output(self.gpu, "lowest vertices", 4 * n as u64, "the lowest vertices")?;
             let group =
                 bind(self.gpu, &self.pipeline, &[(0, &sizes), (1, buffer), (2, &placement), (3, &result)]);
-            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(n as u32, 1, 1);
-            }
+            let encoder = dispatch(self.gpu, &[(&self.pipeline, &group, (n as u32, 1))]);
             let bytes = read_bytes(self.gpu, encoder, &result)?;
             scope.pop()?;
             out.extend(

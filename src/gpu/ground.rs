@@ -5,7 +5,7 @@
 
 use glam::DVec3;
 
-use super::compute::{ErrorScope, bind, output, pipelines, read, storage, uniform};
+use super::compute::{ErrorScope, bind, output, pipelines, run, storage, uniform};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::precision::Precision;
@@ -63,14 +63,9 @@ pub struct GroundTerms<'g> {
 
 impl<'g> GroundTerms<'g> {
     pub fn new(gpu: &'g Gpu, precision: Precision) -> Result<Self, GpuError> {
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         let [pipeline]: [wgpu::ComputePipeline; 1] =
-            pipelines(gpu, "ground.wgsl", SHADER, precision, &["ground"])
-                .try_into()
-                .expect("one entry point");
+            pipelines(gpu, "ground.wgsl", SHADER, precision, ["ground"])?;
         scope.pop()?;
         Ok(Self { gpu, precision, pipeline })
     }
@@ -137,14 +132,8 @@ impl<'g> GroundTerms<'g> {
                 &self.pipeline,
                 &[(0, &sizes), (1, buffer), (2, &lowest), (3, &constant), (4, &body), (5, &result)],
             );
-            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(n.div_ceil(WORKGROUP) as u32, 1, 1);
-            }
-            let values = read(self.gpu, self.precision, encoder, &result)?;
+            let grid = (n.div_ceil(WORKGROUP) as u32, 1);
+            let values = run(self.gpu, self.precision, &self.pipeline, &group, grid, &result)?;
             scope.pop()?;
             out.extend(values.chunks_exact(OUT).map(|v| GroundGradient {
                 vertex: v[0] as usize,

@@ -64,9 +64,6 @@ impl<'g> JointsTerm<'g> {
         precision: Precision,
     ) -> Result<Self, GpuError> {
         assert_eq!(set.support.len(), support_slots.len(), "one slot per support vertex");
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         let mut offsets = vec![0u32];
         let mut sources = Vec::new();
@@ -85,9 +82,7 @@ impl<'g> JointsTerm<'g> {
         // A binding cannot be empty: a set without vertices still has one (unread) slot.
         let slots: Vec<u32> = support_slots.iter().map(|&s| s as u32).chain([0]).collect();
         let [pipeline]: [wgpu::ComputePipeline; 1] =
-            pipelines(gpu, "joints.wgsl", SHADER, precision, &["joints"])
-                .try_into()
-                .expect("one entry point");
+            pipelines(gpu, "joints.wgsl", SHADER, precision, ["joints"])?;
         let out = Self {
             gpu,
             precision,

@@ -8,7 +8,7 @@
 
 use wgpu::util::DeviceExt;
 
-use super::compute::{ErrorScope, batches, bind, pipelines, read};
+use super::compute::{ErrorScope, batches, bind, pipelines, run};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::precision::Precision;
@@ -70,12 +70,9 @@ impl<'g> RmsPropOnGpu<'g> {
         precision: Precision,
         segment: usize,
     ) -> Result<Self, GpuError> {
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         let [pipeline]: [wgpu::ComputePipeline; 1] =
-            pipelines(gpu, "rmsprop.wgsl", SHADER, precision, &["step"]).try_into().expect("one entry point");
+            pipelines(gpu, "rmsprop.wgsl", SHADER, precision, ["step"])?;
         let constants = buffer(gpu, "rmsprop constants", 3 * precision.bytes() as u64);
         let bytes = precision.bytes() as u64;
         let largest = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
@@ -125,14 +122,8 @@ impl<'g> RmsPropOnGpu<'g> {
             let range = segment.range.clone();
             queue.write_buffer(&segment.x, 0, &self.precision.encode(x[range.clone()].iter().copied()));
             queue.write_buffer(&segment.grad, 0, &self.precision.encode(grad[range.clone()].iter().copied()));
-            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &segment.group, &[]);
-                pass.dispatch_workgroups(range.len().div_ceil(WORKGROUP) as u32, 1, 1);
-            }
-            let stepped = read(self.gpu, self.precision, encoder, &segment.x)?;
+            let grid = (range.len().div_ceil(WORKGROUP) as u32, 1);
+            let stepped = run(self.gpu, self.precision, &self.pipeline, &segment.group, grid, &segment.x)?;
             x[range].copy_from_slice(&stepped);
         }
         scope.pop()?;

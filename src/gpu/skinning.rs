@@ -19,7 +19,7 @@ use std::ops::Range;
 
 use glam::{DMat3, DVec3};
 
-use super::compute::{ErrorScope, batches, bind, output, pipelines, read, run, storage, uniform};
+use super::compute::{ErrorScope, batches, bind, dispatch, output, pipelines, read, run, storage, uniform};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::precision::Precision;
@@ -77,9 +77,6 @@ impl<'g> Skinning<'g> {
         model: &'g BodyModel,
         precision: Precision,
     ) -> Result<Self, GpuError> {
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         let b = model.num_betas;
         let shape = precision.encode(model.v_template.iter().enumerate().flat_map(|(v, t)| {
@@ -94,9 +91,7 @@ impl<'g> Skinning<'g> {
         rows.extend(&model.skinning.index);
         let weights = precision.encode(model.skinning.weight.iter().copied());
         let [pose, records, partials, reduce]: [wgpu::ComputePipeline; 4] =
-            pipelines(gpu, "skinning.wgsl", SHADER, precision, &["pose", "records", "partials", "reduce"])
-                .try_into()
-                .expect("four entry points");
+            pipelines(gpu, "skinning.wgsl", SHADER, precision, ["pose", "records", "partials", "reduce"])?;
         let out = Self {
             gpu,
             model,
@@ -262,19 +257,18 @@ impl<'g> Skinning<'g> {
                 );
                 let reduce_group =
                     self.bind(&self.reduce, &[(0, &sizes)], &[(11, &totals), (12, &partial_sums)]);
-                let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-                {
-                    let mut pass = encoder.begin_compute_pass(&Default::default());
-                    pass.set_pipeline(&self.records);
-                    pass.set_bind_group(0, &record_group, &[]);
-                    pass.dispatch_workgroups(count.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
-                    pass.set_pipeline(&self.partials);
-                    pass.set_bind_group(0, &partial_group, &[]);
-                    pass.dispatch_workgroups(blocks as u32, n as u32, 1);
-                    pass.set_pipeline(&self.reduce);
-                    pass.set_bind_group(0, &reduce_group, &[]);
-                    pass.dispatch_workgroups(per_body.div_ceil(WORKGROUP as usize) as u32, n as u32, 1);
-                }
+                let encoder = dispatch(
+                    self.gpu,
+                    &[
+                        (&self.records, &record_group, (count.div_ceil(WORKGROUP as usize) as u32, n as u32)),
+                        (&self.partials, &partial_group, (blocks as u32, n as u32)),
+                        (
+                            &self.reduce,
+                            &reduce_group,
+                            (per_body.div_ceil(WORKGROUP as usize) as u32, n as u32),
+                        ),
+                    ],
+                );
                 let values = read(self.gpu, self.precision, encoder, &totals)?;
                 scope.pop()?;
                 for (k, acc) in sums[bodies].iter_mut().enumerate() {

@@ -6,7 +6,7 @@
 
 use glam::DVec3;
 
-use super::compute::{ErrorScope, bind, output, pipelines, read, storage, uniform};
+use super::compute::{ErrorScope, bind, dispatch, output, pipelines, read, storage, uniform};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::precision::Precision;
@@ -49,16 +49,11 @@ pub struct TemporalTerm<'g> {
 impl<'g> TemporalTerm<'g> {
     /// `slots`: where each vertex of the temporal subset is among the posed vertices.
     pub fn new(gpu: &'g Gpu, slots: &[usize], precision: Precision) -> Result<Self, GpuError> {
-        if precision == Precision::F64 && !gpu.f64 {
-            return Err(GpuError::NoF64 { adapter: gpu.adapter.clone() });
-        }
         let scope = ErrorScope::push(gpu);
         // A binding cannot be empty.
         let ids: Vec<u32> = slots.iter().map(|&s| s as u32).chain([0]).collect();
         let [values, gradients]: [wgpu::ComputePipeline; 2] =
-            pipelines(gpu, "temporal.wgsl", SHADER, precision, &["values", "gradients"])
-                .try_into()
-                .expect("two entry points");
+            pipelines(gpu, "temporal.wgsl", SHADER, precision, ["values", "gradients"])?;
         let out = Self {
             gpu,
             precision,
@@ -126,16 +121,13 @@ impl<'g> TemporalTerm<'g> {
             let inputs = [(0, &sizes), (1, &self.slots), (2, buffer), (3, &pairs)];
             let value_group = bind(self.gpu, &self.values, &[&inputs[..], &[(4, &values)]].concat());
             let gradient_group = bind(self.gpu, &self.gradients, &[&inputs[..], &[(5, &gradient)]].concat());
-            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.values);
-                pass.set_bind_group(0, &value_group, &[]);
-                pass.dispatch_workgroups(n.div_ceil(WORKGROUP) as u32, 1, 1);
-                pass.set_pipeline(&self.gradients);
-                pass.set_bind_group(0, &gradient_group, &[]);
-                pass.dispatch_workgroups(self.temporal.div_ceil(WORKGROUP) as u32, n as u32, 1);
-            }
+            let encoder = dispatch(
+                self.gpu,
+                &[
+                    (&self.values, &value_group, (n.div_ceil(WORKGROUP) as u32, 1)),
+                    (&self.gradients, &gradient_group, (self.temporal.div_ceil(WORKGROUP) as u32, n as u32)),
+                ],
+            );
             let d = read(self.gpu, self.precision, encoder, &gradient)?;
             let encoder = self.gpu.device.create_command_encoder(&Default::default());
             out.values.extend(read(self.gpu, self.precision, encoder, &values)?);
