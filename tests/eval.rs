@@ -376,3 +376,25 @@ fn two_people_trading_identities_halfway_are_two_switches() {
     assert_eq!(m.identity_switches, 2, "{m}");
     assert_eq!(m.root_recall_25, 1.0, "every root is still found: {m}");
 }
+
+#[test]
+fn a_prediction_passing_nearer_a_person_does_not_take_their_identity_while_theirs_stays_near() {
+    let (truth, model, _dir) = scene();
+    // Person 0's prediction 15 cm off all along; in frames 10–12 person 1's prediction passes
+    // 5 cm from person 0's root (a misplaced body crossing them).
+    let mut result = as_result(&truth, &model, |n, _, p| {
+        if n == 0 {
+            p[0] += 0.15
+        }
+    });
+    for t in 10..13 {
+        let near: Vec<[f64; 3]> =
+            truth.people[0].joints[t].iter().map(|j| [j[0] - 0.05, j[1], j[2]]).collect();
+        result.people[1].joints[t] = near;
+    }
+    let m = evaluate(&result, &truth, &model);
+    // Greedily nearest first, person 0 would go to prediction 1 and back: two switches.
+    assert_eq!(m.identity_switches, 0, "{m}");
+    // Prediction 1 in those frames matches nobody.
+    assert_eq!(m.phantom_observed, 3, "{m}");
+}

@@ -84,6 +84,7 @@ pub struct Metrics {
     pub phantom_filled: usize,
     /// Identity switches (CLEAR-MOT's IDSW): times a true person, matched in the frame-by-frame
     /// matching of `root_recall_25`, is matched to another predicted person than the last time.
+    /// As in CLEAR-MOT, a true person keeps their last match while it stays within 25 cm.
     pub identity_switches: usize,
     /// The result's floor against the truth's, when it has one: the angle between their normals
     /// and the camera height above it (the plane's offset) relative to the truth's. A floor 1° off
@@ -187,7 +188,8 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
         rel_errors.extend(person_rel);
     }
 
-    // Root detection at 25 cm, frame by frame, greedily nearest first.
+    // Root detection at 25 cm, frame by frame: last matches kept while within it, then greedily
+    // nearest first.
     let (mut tp, mut predictions) = (0usize, 0usize);
     let (mut phantom_observed, mut phantom_filled) = (0usize, 0usize);
     let mut last_match: Vec<Option<usize>> = vec![None; n_gt];
@@ -211,6 +213,21 @@ pub fn evaluate(result: &CaptureResult, truth: &Truth, model: &BodyModel) -> Met
             .collect();
         pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
         let (mut used_gt, mut used_pred) = (vec![false; gts.len()], vec![false; preds.len()]);
+        // CLEAR-MOT's rule: a true person keeps the predicted person they were last matched to
+        // while it stays within the threshold, before anyone is matched afresh. So another
+        // prediction passing nearer (two people crossing, one of them misplaced) does not count
+        // as a switch and back.
+        for (a, &n) in gt_ids.iter().enumerate() {
+            let kept = last_match[n].and_then(|m| pred_ids.iter().position(|&id| id == m));
+            if let Some(b) = kept
+                && !used_pred[b]
+                && (preds[b] - gts[a]).length() < ROOT_THRESHOLD_MM
+            {
+                used_gt[a] = true;
+                used_pred[b] = true;
+                tp += 1;
+            }
+        }
         for (d, a, b) in pairs {
             if d < ROOT_THRESHOLD_MM && !used_gt[a] && !used_pred[b] {
                 used_gt[a] = true;
