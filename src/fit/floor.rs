@@ -45,6 +45,13 @@ pub const ADULT_SHARE: f64 = 0.7;
 /// A foot is planted when it moves less than this many body heights per second in the image: a
 /// walker's swing foot moves at about two body heights per second, the body at about one.
 pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
+/// ... or less than this fraction of the hips' speed. A runner's stance foot rolls from heel to
+/// toe: its ankle moves at 0.1–0.9 heights per second in the image while the hips move at 2–4
+/// and the swing foot at 4–6 (the truth of hard seed 32's runner), so the walker's limit found
+/// no planted frame in a run, and a runner crossing the view gave the floor nothing (seed 32:
+/// the floor 10.6° off, a 6-year-old 18 % small). For a walker (hips at about one height per
+/// second) the walker's limit is the larger and decides.
+pub const PLANTED_BODY_FRACTION: f64 = 0.3;
 /// The floor is flat enough when its least spread is below this fraction of the next one
 /// (variances): feet of walkers on a floor give a thin, wide cloud. At the people's apparent
 /// sizes each foot's range errs by a few per cent from frame to frame, along rays that dip
@@ -95,12 +102,16 @@ const MIN_AXIS_PX: f64 = 10.0;
 
 const COCO_LEFT_SHOULDER: usize = 5;
 const COCO_RIGHT_SHOULDER: usize = 6;
+const COCO_LEFT_HIP: usize = 11;
+const COCO_RIGHT_HIP: usize = 12;
 const COCO_LEFT_ANKLE: usize = 15;
 const COCO_RIGHT_ANKLE: usize = 16;
 
 /// Per frame of one person: whether one of their feet is planted, from the 2D ankles' speed
-/// (body heights per second, the height being the keypoints' vertical extent). Frames without
-/// confident ankles on both sides of a neighbour are not planted.
+/// (body heights per second, the height being the keypoints' vertical extent) against
+/// [`PLANTED_HEIGHTS_PER_S`] or, for a runner, a fraction of the hips' speed
+/// ([`PLANTED_BODY_FRACTION`]). Frames without confident ankles on both sides of a neighbour are
+/// not planted.
 pub fn planted_frames(
     keypoints: &[[[f32; 3]; 17]],
     frames: &[usize],
@@ -122,17 +133,27 @@ pub fn planted_frames(
         let dt = (frames[b] as f64 - frames[a] as f64).abs() / fps;
         (dt > 0.0).then(|| f64::from((p[0] - q[0]).hypot(p[1] - q[1])) / height / dt)
     };
+    let hips = |a: usize, b: usize| -> Option<f64> {
+        let (l, r) = (speed(a, b, COCO_LEFT_HIP)?, speed(a, b, COCO_RIGHT_HIP)?);
+        Some((l + r) / 2.0)
+    };
     (0..frames.len())
         .map(|i| {
             let neighbours = [i.checked_sub(1), Some(i + 1).filter(|&j| j < frames.len())];
             [COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE].iter().any(|&joint| {
-                let speeds: Vec<f64> = neighbours
+                let speeds: Vec<(f64, f64)> = neighbours
                     .iter()
                     .flatten()
                     .filter(|&&j| frames[j].abs_diff(frames[i]) <= 2)
-                    .filter_map(|&j| speed(i, j, joint))
+                    .filter_map(|&j| {
+                        let body = hips(i, j).unwrap_or(0.0);
+                        speed(i, j, joint).map(|s| (s, body))
+                    })
                     .collect();
-                !speeds.is_empty() && speeds.iter().all(|&s| s < PLANTED_HEIGHTS_PER_S)
+                !speeds.is_empty()
+                    && speeds
+                        .iter()
+                        .all(|&(s, body)| s < PLANTED_HEIGHTS_PER_S.max(PLANTED_BODY_FRACTION * body))
             })
         })
         .collect()
@@ -826,5 +847,30 @@ mod tests {
             kp[COCO_LEFT_ANKLE][0] = 30.0 * t as f32;
         }
         assert!(planted_frames(&moving, &frames, 10.0, 0.5).iter().all(|&p| !p));
+    }
+
+    #[test]
+    fn a_runners_rolling_stance_foot_is_planted_and_a_walkers_drifting_foot_is_not() {
+        // 100 px tall at 30 fps; one ankle rolls forward at 0.6 heights per second (2 px a frame).
+        let person = |hips_px_per_frame: f32| -> Vec<[[f32; 3]; 17]> {
+            (0..6)
+                .map(|t| {
+                    let mut kp = [[0.0, 0.0, 0.9]; 17];
+                    for (j, k) in kp.iter_mut().enumerate() {
+                        k[1] = j as f32 * 100.0 / 16.0;
+                    }
+                    kp[COCO_LEFT_HIP][0] = hips_px_per_frame * t as f32;
+                    kp[COCO_RIGHT_HIP][0] = hips_px_per_frame * t as f32;
+                    kp[COCO_LEFT_ANKLE][0] = 2.0 * t as f32;
+                    kp[COCO_RIGHT_ANKLE][0] = 15.0 * t as f32;
+                    kp
+                })
+                .collect()
+        };
+        let frames: Vec<usize> = (0..6).collect();
+        // A runner's hips at 3 heights per second: the foot at a fifth of that is planted.
+        assert!(planted_frames(&person(10.0), &frames, 30.0, 0.5).iter().all(|&p| p));
+        // A walker's hips at 1 height per second: a foot drifting at 0.6 is not.
+        assert!(planted_frames(&person(3.3), &frames, 30.0, 0.5).iter().all(|&p| !p));
     }
 }

@@ -63,6 +63,11 @@ impl PersonData {
             .collect();
         let planted =
             crate::fit::floor::planted_frames(&keypoints, &frames, obs.meta.fps, config.min_confidence);
+        log::debug!(
+            "person {}: planted {:?}",
+            person.id,
+            planted.iter().map(|&b| if b { '#' } else { '.' }).collect::<String>()
+        );
         let axis_planes = crate::fit::floor::axis_planes(&keypoints, &planted, k, config.min_confidence);
         let sizes_px = crate::fit::energy::joints::person_sizes(&keypoints, config.min_confidence);
         // The eroded masks feed only the depth term.
