@@ -12,7 +12,8 @@
 //!    along the camera's rays ([`refine_by_ranges`]);
 //! 2. each person's k: their feet on the plane, k = −d / n·f (the median over their planted feet);
 //! 3. the gauge d (everyone, and the plane, × one factor: the same picture): the stature prior —
-//!    the adults in view are on average [`ADULT_STATURE_M`] tall — or the camera height the user gave.
+//!    each adult in view a woman or a man, the scene at the size that makes the adults' heights
+//!    likeliest ([`stature_gauge`]) — or the camera height the user gave.
 //!
 //! Who is an adult for the prior is decided from the heights the floor gives ([`adults`]): the
 //! scene's people are a mixture of adults (log-normal about [`ADULT_STATURE_M`]) and children
@@ -409,7 +410,7 @@ pub struct SizedPerson {
 /// Where the gauge of the scene's size comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Gauge {
-    /// The adults in view are [`ADULT_STATURE_M`] tall on average.
+    /// The adults in view at their likeliest size under the stature prior ([`stature_gauge`]).
     Stature,
     /// The camera is this high above the floor, metres (the user knows it).
     CameraHeight(f64),
@@ -483,7 +484,7 @@ pub fn size_with_normal(people: &[SizedPerson], normal: DVec3, gauge: Gauge) -> 
         })
         .collect();
     let heights: Vec<f64> = people.iter().zip(&unit).filter_map(|(p, k)| k.map(|k| p.height_m * k)).collect();
-    let stature_height = ADULT_STATURE_M / adult_mean_height(&heights)?;
+    let stature_height = stature_gauge(&heights)?;
     let offset = match gauge {
         Gauge::Stature => stature_height,
         Gauge::CameraHeight(h) => h,
@@ -530,6 +531,82 @@ fn mixture_log_density(log_height: f64) -> f64 {
     let (lo, hi) = (CHILD_STATURE_RANGE_M.0.ln(), CHILD_STATURE_RANGE_M.1.ln());
     let child = if (lo..=hi).contains(&log_height) { (1.0 - ADULT_SHARE) / (hi - lo) } else { 0.0 };
     (adult + child).max(f64::MIN_POSITIVE).ln()
+}
+
+/// Women's and men's mean statures, metres (NCD-RisC 2016, born 1996: 1.63 and 1.76 m; the
+/// pooled mean [`ADULT_STATURE_M`] is their midpoint).
+pub const ADULT_STATURES_BY_SEX_M: [f64; 2] = [1.63, 1.76];
+/// The spread of one sex's statures in log height: about 7 cm at those means.
+pub const ADULT_SEX_STATURE_LOG_SD: f64 = 0.042;
+
+/// The factor that brings the adults among `heights_m` (chosen as for [`adult_mean_height`]) to
+/// their likeliest common size, each adult a woman or a man, equally likely; `None` without
+/// adults. A group's mean is not the pooled mean whatever its make-up: two women and a man
+/// average about 1.67 m, and scaled to 1.70 the three come out 2 % tall.
+pub fn stature_gauge(heights_m: &[f64]) -> Option<f64> {
+    stature_gauge_log(heights_m).map(|(u, _)| u.exp())
+}
+
+/// [`stature_gauge`] as ln k, and how ln k moves with each person's log height (0 for those who
+/// are not adults): where the log-likelihood L(u) = Σ_a ln p(ln h_a + u) peaks, L′ = 0, so
+/// d u / d ln h_a = −L_a″ / Σ_b L_b″. For one sex alone that is −1/|A|: the mean's.
+pub fn stature_gauge_log(heights_m: &[f64]) -> Option<(f64, Vec<f64>)> {
+    let adult = adults(heights_m);
+    let logs: Vec<f64> = heights_m.iter().zip(&adult).filter(|(_, a)| **a).map(|(h, _)| h.ln()).collect();
+    if logs.is_empty() {
+        return None;
+    }
+    let sd = ADULT_SEX_STATURE_LOG_SD;
+    // ln p of one log height, and its first and second derivatives.
+    let density = |l: f64| -> (f64, f64, f64) {
+        let (mut p, mut dp, mut ddp) = (0.0, 0.0, 0.0);
+        for m in ADULT_STATURES_BY_SEX_M {
+            let z = (l - m.ln()) / sd;
+            let w = (-0.5 * z * z).exp();
+            p += w;
+            dp += -w * z / sd;
+            ddp += w * (z * z - 1.0) / (sd * sd);
+        }
+        let p = p.max(f64::MIN_POSITIVE);
+        (p.ln(), dp / p, ddp / p - (dp / p).powi(2))
+    };
+    let log_likelihood = |u: f64| -> f64 { logs.iter().map(|l| density(l + u).0).sum() };
+    // The likelihood can have two peaks (is the one adult a woman or a man?): a grid over the
+    // moves the gauge allows first.
+    let mean = logs.iter().sum::<f64>() / logs.len() as f64;
+    let centre = ADULT_STATURE_M.ln() - mean;
+    const STEP: f64 = 0.005;
+    let best = (-100..=100)
+        .map(|i| centre + f64::from(i) * STEP)
+        .max_by(|a, b| log_likelihood(*a).total_cmp(&log_likelihood(*b)))?;
+    // The peak is where the slope L′ crosses zero downwards, inside the best cell: bisection on
+    // the slope (the value alone is too flat there to place it closer than about 1e-9).
+    let slope = |u: f64| -> f64 { logs.iter().map(|l| density(l + u).1).sum() };
+    let (mut lo, mut hi) = (best - STEP, best + STEP);
+    for _ in 0..60 {
+        let mid = (lo + hi) / 2.0;
+        if slope(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let u = (lo + hi) / 2.0;
+    let curvature: Vec<f64> = logs.iter().map(|l| density(l + u).2).collect();
+    let total: f64 = curvature.iter().sum();
+    let mut adults_seen = curvature.iter();
+    let sensitivity = adult
+        .iter()
+        .map(|&a| match (a, total < 0.0) {
+            (true, true) => -adults_seen.next().copied().unwrap_or(0.0) / total,
+            (true, false) => {
+                adults_seen.next();
+                -1.0 / logs.len() as f64
+            }
+            (false, _) => 0.0,
+        })
+        .collect();
+    Some((u, sensitivity))
 }
 
 /// The geometric mean height of the adults, metres.
@@ -624,12 +701,12 @@ mod tests {
             .collect();
         let sizing = size_from_floor(&people, Gauge::Stature).expect("a floor");
         let found: Vec<f64> = sizing.factors.iter().map(|k| 1.586 * k).collect();
-        // The adults' geometric mean is 1.70 by the prior; the ratios are the floor's.
-        let adult_mean = (found[0] * found[1]).sqrt();
-        assert!((adult_mean - ADULT_STATURE_M).abs() < 1e-3, "{found:?}");
-        let true_mean = (1.80f64 * 1.62).sqrt();
+        // The adults' size is the prior's likeliest for the true heights (a man and a woman
+        // near their sexes' means: within 1 %); the ratios are the floor's.
+        let gauge = stature_gauge(&heights).unwrap();
+        assert!((gauge - 1.0).abs() < 0.01, "{gauge}");
         for (f, h) in found.iter().zip(heights) {
-            let expected = h * ADULT_STATURE_M / true_mean;
+            let expected = h * gauge;
             assert!((f - expected).abs() / expected < 0.005, "{found:?}");
         }
         assert!(sizing.floor.normal.dot(truth.normal) > (0.5f64).to_radians().cos(), "{:?}", sizing.floor);
@@ -823,6 +900,26 @@ mod tests {
         assert_eq!(adults(&[1.87, 1.55, 1.72, 1.80, 1.62, 1.66]), vec![true; 6]);
         // One adult and one child of 1.15 m: not two short adults.
         assert_eq!(adults(&[1.75, 1.15]), vec![true, false]);
+    }
+
+    #[test]
+    fn the_gauge_brings_each_adult_to_the_likeliest_sex_not_the_group_to_the_pooled_mean() {
+        // Two women at 1.63 m and a man at 1.76 m, all seen 10 % too large. Scaled to average
+        // 1.70 m they would be 1.7 % too tall; the two sexes' statures overlap (1.8 standard
+        // deviations apart), so the likeliest size leans towards the majority's other sex, by
+        // 0.8 % here.
+        let seen = [1.63 * 1.1, 1.76 * 1.1, 1.63 * 1.1];
+        let k = stature_gauge(&seen).unwrap();
+        assert!((k * 1.1 - 1.0).abs() < 0.009, "{k}");
+        let pooled = ADULT_STATURE_M / adult_mean_height(&seen).unwrap();
+        assert!((pooled * 1.1 - 1.0).abs() > 0.016, "{pooled}");
+        // A man and a woman at the sexes' means stay; a child beside them does not count.
+        let k = stature_gauge(&[1.76, 1.63, 1.05]).unwrap();
+        assert!((k - 1.0).abs() < 1e-6, "{k}");
+        let (_, sensitivity) = stature_gauge_log(&[1.76, 1.63, 1.05]).unwrap();
+        assert_eq!(sensitivity[2], 0.0);
+        assert!((sensitivity[0] + sensitivity[1] + 1.0).abs() < 1e-9, "{sensitivity:?}");
+        assert!(stature_gauge(&[]).is_none());
     }
 
     #[test]

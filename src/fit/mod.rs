@@ -297,8 +297,9 @@ pub fn fit_with_progress(
             let gauge = match (config.optimize.camera_height_m, solution.people_floor.is_some()) {
                 (Some(h), true) => Some(format!("the camera height given, {h:.2} m")),
                 (None, _) if stature_on => Some(format!(
-                    "the stature prior: the adults in view are {:.2} m tall on average",
-                    floor::ADULT_STATURE_M
+                    "the stature prior: the adults in view at their likeliest size, each a woman ({:.2} m) or a man ({:.2} m)",
+                    floor::ADULT_STATURES_BY_SEX_M[0],
+                    floor::ADULT_STATURES_BY_SEX_M[1]
                 )),
                 _ => None,
             };

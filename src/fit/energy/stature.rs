@@ -1,31 +1,28 @@
-//! E_stature = λ (1/|A| Σ_{a∈A} ln h_a − ln H*)², h_n = s_n·H(β_n): the gauge of a scene without
-//! depth. Everyone's size, their distances and the floor's height × one factor explain the same
-//! picture; this prior sets that factor so that the adults in view (A, chosen from the heights
-//! themselves by `fit::floor::adults`: the tallest k under an adults-and-children mixture) are on
-//! average H* = 1.70 m tall. It acts on the group's mean only, so each person's size relative to
-//! the others stays the floor's, and a child's height never comes from it. `h` in metres; the
+//! E_stature = λ u², u = ln k*(h), h_n = s_n·H(β_n): the gauge of a scene without depth.
+//! Everyone's size, their distances and the floor's height × one factor explain the same picture;
+//! this prior sets that factor to k*, the one under which the adults in view (A, chosen from the
+//! heights themselves by `fit::floor::adults`: the tallest k under an adults-and-children mixture)
+//! are likeliest, each a woman or a man of their sex's mean stature (`fit::floor::stature_gauge`).
+//! It acts on the group's size only (Σ_a ∂u/∂ln h_a = −1), so each person's size relative to the
+//! others stays the floor's, and a child's height never comes from it. `h` in metres; the
 //! weight is per person-frame (it must outweigh metre-valued terms summed over every frame).
 
 use super::{GlobalAt, GlobalGradient, GlobalTerm, Scope, Term};
-use crate::fit::floor::{ADULT_STATURE_M, adults};
+use crate::fit::floor::stature_gauge_log;
 use crate::fit::optimize::{chain_scale, scale};
 
-/// Value; adds dE/dh_n into `d_heights`.
+/// Value; adds dE/dh_n into `d_heights`. E = λ u², u = ln of the factor that would bring the
+/// adults to their likeliest size (`fit::floor::stature_gauge_log`).
 pub fn energy(heights_m: &[f64], weight: f64, d_heights: &mut [f64]) -> f64 {
-    let adult = adults(heights_m);
-    let count = adult.iter().filter(|&&a| a).count();
-    if count == 0 {
+    let Some((u, sensitivity)) = stature_gauge_log(heights_m) else {
         return 0.0;
-    }
-    let mean: f64 =
-        heights_m.iter().zip(&adult).filter(|(_, a)| **a).map(|(h, _)| h.ln()).sum::<f64>() / count as f64;
-    let r = mean - ADULT_STATURE_M.ln();
-    for ((h, a), d) in heights_m.iter().zip(&adult).zip(d_heights.iter_mut()) {
-        if *a {
-            *d += 2.0 * weight * r / (count as f64 * h);
+    };
+    for ((h, s), d) in heights_m.iter().zip(&sensitivity).zip(d_heights.iter_mut()) {
+        if *s != 0.0 {
+            *d += 2.0 * weight * u * s / h;
         }
     }
-    weight * r * r
+    weight * u * u
 }
 
 /// The term in the fit's registry: the gauge without depth, unless the user gave the camera's
@@ -46,8 +43,8 @@ impl Term for Stature {
     }
     fn deviations(&self) -> &'static [&'static str] {
         &[
-            "without depth, E_stature sets the scene's metric scale from the adults' mean stature",
-            "with depth, gauge moves scale the whole scene so that the adults average 1.70 m (the paper leaves the scale to its terms)",
+            "without depth, E_stature sets the scene's metric scale from the adults' statures (each a woman or a man)",
+            "with depth, gauge moves scale the whole scene to the adults' likeliest size, each a woman (1.63 m) or a man (1.76 m) (the paper leaves the scale to its terms)",
         ]
     }
 }
@@ -98,7 +95,7 @@ mod tests {
     #[test]
     fn adults_at_the_prior_cost_nothing() {
         let mut g = [0.0; 3];
-        let e = energy(&[1.7 * 1.05, 1.7 / 1.05, 1.0], 1.0, &mut g);
+        let e = energy(&[1.76, 1.63, 1.0], 1.0, &mut g);
         assert!(e < 1e-20 && g.iter().all(|d| d.abs() < 1e-12), "{e} {g:?}");
     }
 }

@@ -5,9 +5,10 @@
 //! scene's size. Left free, it goes wherever the terms that carry metres (speed, slip, contact)
 //! and the median-scale pin balance — on scenes nobody tuned for, everyone 5–15 % small (issue
 //! #14). So the fit fixes it: at the start and whenever the scene is rebuilt (and once more at the
-//! end), the whole state is moved along that direction so that the adults in view average
-//! `ADULT_STATURE_M` (the adults chosen from the current heights by the same adults-and-children
-//! mixture as the stature prior without depth, `fit::floor::adults`). The move changes none of
+//! end), the whole state is moved along that direction to the adults' likeliest size, each a
+//! woman or a man of their sex's mean stature (`fit::floor::stature_gauge`; the adults chosen from
+//! the current heights by the same adults-and-children mixture as the stature prior without
+//! depth, `fit::floor::adults`). The move changes none of
 //! the picture terms and keeps each person's size relative to the others, which stays the depth's
 //! and the 2D evidence's; no weight that carries units can then shrink or grow everyone.
 //! `--disable stature` switches it off (the scene's size then floats as before), `--camera-height`
@@ -15,21 +16,21 @@
 
 use super::layout::{Layout, scale_variable};
 use super::problem::Problem;
-use crate::fit::floor::{ADULT_STATURE_M, adult_mean_height};
+use crate::fit::floor::stature_gauge;
 
 /// The largest single move, either way: a scene whose adults come out 40 % off is left to the
 /// terms rather than jumped (a start that wrong is a broken start, not a gauge).
 const MAX_FACTOR: f64 = 1.4;
 
-/// Moves `x` along the gauge direction so that the adults' mean height is the prior's; returns
+/// Moves `x` along the gauge direction to the adults' likeliest size under the prior; returns
 /// the factor applied (1 when there is nobody to measure).
 pub fn anchor(problem: &Problem<'_>, x: &mut [f64]) -> f64 {
     let layout = &problem.layout;
     let heights: Vec<f64> = (0..problem.people.len())
         .map(|n| super::layout::scale(x[layout.scale(n)]) * problem.model.height_m(&x[layout.betas(n)]))
         .collect();
-    let Some(mean) = adult_mean_height(&heights) else { return 1.0 };
-    let k = (ADULT_STATURE_M / mean).clamp(1.0 / MAX_FACTOR, MAX_FACTOR);
+    let Some(k) = stature_gauge(&heights) else { return 1.0 };
+    let k = k.clamp(1.0 / MAX_FACTOR, MAX_FACTOR);
     if !k.is_finite() || (k - 1.0).abs() < 1e-12 {
         return 1.0;
     }

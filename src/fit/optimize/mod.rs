@@ -180,7 +180,7 @@ pub fn optimize(
     if anchored {
         let k = gauge::anchor(&problem, &mut x);
         scale_floor(&mut people_floor, k);
-        log::debug!("the scene's scale at the start: ×{k:.4} to the adults' mean stature");
+        log::debug!("the scene's scale at the start: ×{k:.4} to the adults' likeliest statures");
     }
     let mut rmsprop = match skinning {
         Some(s) => Step::Gpu(RmsPropOnGpu::new(
@@ -216,7 +216,7 @@ pub fn optimize(
         if anchored && iteration > 0 && due(config.scene_from, config.scene_every) {
             let k = gauge::anchor(&problem, &mut x);
             scale_floor(&mut people_floor, k);
-            log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' mean stature");
+            log::debug!("iteration {iteration}: the scene's scale ×{k:.4} to the adults' likeliest statures");
         }
         // With depth the tilt is never refitted: it is looked at once more, here, from the bodies
         // energy I has fitted, before the floor first holds their feet (`floor::second_look_normal`).
@@ -312,11 +312,10 @@ pub fn optimize(
         })
         .collect();
     let z_range = problem.ranges(&x);
-    // The camera height adults of average stature would give, with the people as fitted.
+    // The camera height the stature prior would give, with the people as fitted.
     let heights: Vec<f64> = solved.iter().map(|p| p.scale * model.height_m(&p.betas)).collect();
-    let stature_camera_height_m = people_floor
-        .zip(super::floor::adult_mean_height(&heights))
-        .map(|(floor, mean)| floor.offset * super::floor::ADULT_STATURE_M / mean);
+    let stature_camera_height_m =
+        people_floor.zip(super::floor::stature_gauge(&heights)).map(|(floor, k)| floor.offset * k);
     Ok(Solution {
         people: solved,
         z_range,
