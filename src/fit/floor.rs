@@ -46,12 +46,15 @@ pub const ADULT_SHARE: f64 = 0.7;
 /// A foot is planted when it moves less than this many body heights per second in the image: a
 /// walker's swing foot moves at about two body heights per second, the body at about one.
 pub const PLANTED_HEIGHTS_PER_S: f64 = 0.35;
-/// ... or less than this fraction of the hips' speed. A runner's stance foot rolls from heel to
-/// toe: its ankle moves at 0.1–0.9 heights per second in the image while the hips move at 2–4
-/// and the swing foot at 4–6 (the truth of hard seed 32's runner), so the walker's limit found
-/// no planted frame in a run, and a runner crossing the view gave the floor nothing (seed 32:
-/// the floor 10.6° off, a 6-year-old 18 % small). For a walker (hips at about one height per
-/// second) the walker's limit is the larger and decides.
+/// ... or, for a person in whom that finds no planted frame at all, less than this fraction of
+/// the hips' speed. A runner's stance foot rolls from heel to toe: its ankle moves at 0.1–0.9
+/// heights per second in the image while the hips move at 2–4 and the swing foot at 4–6 (the
+/// truth of hard seed 32's runner), so the walker's limit found no planted frame in a run, and a
+/// runner crossing the view gave the floor nothing (seed 32: the floor 10.6° off, a 6-year-old
+/// 18 % small). Only as the fallback: a runner's stance feet, at the apparent size that places
+/// them at the fit's start, err more from frame to frame than a walker's, and where the walker's
+/// limit already found some (hard seed 19's runner) the extra ones turned the start's floor 7.2°
+/// off instead of 2.2°.
 pub const PLANTED_BODY_FRACTION: f64 = 0.3;
 /// The floor is flat enough when its least spread is below this fraction of the next one
 /// (variances): feet of walkers on a floor give a thin, wide cloud. At the people's apparent
@@ -110,9 +113,9 @@ const COCO_RIGHT_ANKLE: usize = 16;
 
 /// Per frame of one person: whether one of their feet is planted, from the 2D ankles' speed
 /// (body heights per second, the height being the keypoints' vertical extent) against
-/// [`PLANTED_HEIGHTS_PER_S`] or, for a runner, a fraction of the hips' speed
-/// ([`PLANTED_BODY_FRACTION`]). Frames without confident ankles on both sides of a neighbour are
-/// not planted.
+/// [`PLANTED_HEIGHTS_PER_S`] or, for a person that limit finds never planted (a runner), a
+/// fraction of the hips' speed ([`PLANTED_BODY_FRACTION`]). Frames without confident ankles on
+/// both sides of a neighbour are not planted.
 pub fn planted_frames(
     keypoints: &[[[f32; 3]; 17]],
     frames: &[usize],
@@ -138,26 +141,30 @@ pub fn planted_frames(
         let (l, r) = (speed(a, b, COCO_LEFT_HIP)?, speed(a, b, COCO_RIGHT_HIP)?);
         Some((l + r) / 2.0)
     };
-    (0..frames.len())
-        .map(|i| {
-            let neighbours = [i.checked_sub(1), Some(i + 1).filter(|&j| j < frames.len())];
-            [COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE].iter().any(|&joint| {
-                let speeds: Vec<(f64, f64)> = neighbours
-                    .iter()
-                    .flatten()
-                    .filter(|&&j| frames[j].abs_diff(frames[i]) <= 2)
-                    .filter_map(|&j| {
-                        let body = hips(i, j).unwrap_or(0.0);
-                        speed(i, j, joint).map(|s| (s, body))
-                    })
-                    .collect();
-                !speeds.is_empty()
-                    && speeds
+    let planted_under = |limit: &dyn Fn(f64) -> f64| -> Vec<bool> {
+        (0..frames.len())
+            .map(|i| {
+                let neighbours = [i.checked_sub(1), Some(i + 1).filter(|&j| j < frames.len())];
+                [COCO_LEFT_ANKLE, COCO_RIGHT_ANKLE].iter().any(|&joint| {
+                    let speeds: Vec<(f64, f64)> = neighbours
                         .iter()
-                        .all(|&(s, body)| s < PLANTED_HEIGHTS_PER_S.max(PLANTED_BODY_FRACTION * body))
+                        .flatten()
+                        .filter(|&&j| frames[j].abs_diff(frames[i]) <= 2)
+                        .filter_map(|&j| {
+                            let body = hips(i, j).unwrap_or(0.0);
+                            speed(i, j, joint).map(|s| (s, body))
+                        })
+                        .collect();
+                    !speeds.is_empty() && speeds.iter().all(|&(s, body)| s < limit(body))
+                })
             })
-        })
-        .collect()
+            .collect()
+    };
+    let walking = planted_under(&|_| PLANTED_HEIGHTS_PER_S);
+    if walking.iter().any(|&p| p) {
+        return walking;
+    }
+    planted_under(&|body| PLANTED_HEIGHTS_PER_S.max(PLANTED_BODY_FRACTION * body))
 }
 
 /// Where the planted feet handed to [`normal_from_walkers`] come from, which says where their
@@ -969,5 +976,12 @@ mod tests {
         assert!(planted_frames(&person(10.0), &frames, 30.0, 0.5).iter().all(|&p| p));
         // A walker's hips at 1 height per second: a foot drifting at 0.6 is not.
         assert!(planted_frames(&person(3.3), &frames, 30.0, 0.5).iter().all(|&p| !p));
+        // A runner whose foot is still in frames 0–2 (as slow as a walker's stance): those alone.
+        let mut stopping = person(10.0);
+        for kp in &mut stopping[..3] {
+            kp[COCO_LEFT_ANKLE][0] = 0.0;
+        }
+        let planted = planted_frames(&stopping, &frames, 30.0, 0.5);
+        assert_eq!(planted, [true, true, false, false, false, false], "{planted:?}");
     }
 }
