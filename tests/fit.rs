@@ -7,6 +7,7 @@ use std::path::Path;
 use mocap::associate::{AssociateConfig, associate};
 use mocap::body::BodyModel;
 use mocap::eval::{Metrics, evaluate};
+use mocap::fit::range_smoothing::StartRanges;
 use mocap::fit::{FitConfig, FitError, FloorFrom, Method, RegressorBetas, fit};
 use mocap::observe::read_cache;
 use mocap::synth::{SynthConfig, Truth, synthesize};
@@ -523,39 +524,73 @@ fn the_depth_weighs_less_where_the_people_give_a_floor() {
 
 #[test]
 fn walkers_feet_thickened_by_steep_rays_still_give_the_floor() {
-    // Hard seeds 19 and 22: cameras tilted 23° down, walkers whose feet at their apparent sizes
-    // pool into a cloud 0.17–0.20 as thick as it is wide (`fit::floor::MAX_FLATNESS`). Refused,
-    // the fit fell back on the depth's scene cloud, 10.4° and 8.4° off, and sized seed 22's
-    // toddler +41 %. The people's floor at the start is within 2.5° of the truth.
+    // Hard seeds 19 and 22: cameras tilted 23° down, walkers whose feet at their apparent sizes,
+    // each at its own frame's range, pool into a cloud 0.17–0.20 as thick as it is wide
+    // (`fit::floor::MAX_FLATNESS`). Refused, the fit fell back on the depth's scene cloud, 10.4°
+    // and 8.4° off, and sized seed 22's toddler +41 %. The people's floor at the start is within
+    // 2.5° of the truth from those feet, and within 3.5° from the same feet at their people's
+    // smoothed ranges (3.0° and 2.1°: `the_start_reads_the_feet_at_each_persons_smoothed_range`).
     for seed in [19, 22] {
         let s = synthesized(&SynthConfig::hard("captured", seed, 90));
+        for (ranges, limit) in
+            [(StartRanges::AsPlaced, 2.5), (StartRanges::Smoothed, 3.5), (StartRanges::Either, 2.5)]
+        {
+            let mut config = FitConfig::default();
+            config.optimize.iterations = 1;
+            config.optimize.start_ranges = ranges;
+            let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
+            assert_eq!(
+                out.result.provenance["floor_from"].as_str(),
+                Some("the people's planted feet"),
+                "seed {seed}, {ranges:?} ranges"
+            );
+            let found = glam::DVec3::from_array(out.result.floor.expect("a floor").normal);
+            let truth = glam::DVec3::from_array(s.truth.floor.normal);
+            let error = found.angle_between(truth).to_degrees();
+            assert!(error < limit, "seed {seed}, {ranges:?} ranges: the floor {error:.2}° off");
+        }
+    }
+}
+
+#[test]
+fn the_start_reads_the_feet_at_each_persons_smoothed_range() {
+    // Hard seed 80 (a camera 2.44 m up, tilted 17.6° down; two adults and a 6-year-old walking
+    // 5–7 m away): each frame's apparent size puts a body's range 6 % wrong from frame to frame,
+    // 30–40 cm along rays that dip only a few degrees across a person's walk. From those feet,
+    // where they spread too little to do without the image's verticals, the verticals turned the
+    // start's floor 25° off (the camera 4.7 m up), and the fit kept it. Read at each person's
+    // range smoothed over time (`fit::range_smoothing`), with the verticals at a tenth of their
+    // weight, the same feet put it within 2°.
+    let s = synthesized(&SynthConfig::hard("captured", 80, 90));
+    let error = |ranges: StartRanges| {
         let mut config = FitConfig::default();
         config.optimize.iterations = 1;
+        config.optimize.start_ranges = ranges;
         let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
-        assert_eq!(
-            out.result.provenance["floor_from"].as_str(),
-            Some("the people's planted feet"),
-            "seed {seed}"
-        );
-        let found = glam::DVec3::from_array(out.result.floor.expect("a floor").normal);
-        let truth = glam::DVec3::from_array(s.truth.floor.normal);
-        let error = found.angle_between(truth).to_degrees();
-        assert!(error < 2.5, "seed {seed}: the floor {error:.2}° off");
-    }
+        let found = glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal);
+        found.angle_between(glam::DVec3::from_array(s.truth.floor.normal)).to_degrees()
+    };
+    let (raw, smoothed, either) =
+        (error(StartRanges::AsPlaced), error(StartRanges::Smoothed), error(StartRanges::Either));
+    assert!(smoothed < 3.0 && raw > 10.0, "smoothed ranges {smoothed:.2}° off, each frame's own {raw:.2}°");
+    // Read both ways (`StartRanges::Either`), they disagree, and the smoothed is taken.
+    assert_eq!(either, smoothed);
 }
 
 #[test]
 fn the_floor_looked_at_again_from_the_fitted_bodies_is_nearer_the_truth() {
     // Hard seed 10 (a camera tilted 19° down): the start's floor, from bodies placed frame by frame
-    // by their apparent size, is 7.4° off. At iteration 30 (`scene_from`), before the floor holds
-    // the feet, energy I has fitted each person's one shape to the whole clip, and the same feet
-    // give it within 3°. The tilt is never refitted with depth, so 31 iterations show the final
-    // normal.
+    // by their apparent size and each foot at its own frame's range, is 7.4° off. At iteration 30
+    // (`scene_from`), before the floor holds the feet, energy I has fitted each person's one shape
+    // to the whole clip, and the same feet give it within 3°. The tilt is never refitted with
+    // depth, so 31 iterations show the final normal. (At the people's smoothed ranges,
+    // `StartRanges::Smoothed`, the start is 4.5° off and the second look 3.9°.)
     let s = synthesized(&SynthConfig::hard("captured", 10, 90));
     let error = |second_look: bool| {
         let mut config = FitConfig::default();
         config.optimize.iterations = 31;
         config.optimize.second_floor_look = second_look;
+        config.optimize.start_ranges = StartRanges::AsPlaced;
         let out = fit(&s.obs, &s.tracks, &s.model, &config).unwrap();
         let found = glam::DVec3::from_array(out.result.floor.expect("a floor from the people").normal);
         found.angle_between(glam::DVec3::from_array(s.truth.floor.normal)).to_degrees()

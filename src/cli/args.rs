@@ -532,7 +532,10 @@ pub struct BenchFitArgs {
     /// it: the method before issue #14's hard scenes), paper-speed (the paper's E_speed: in
     /// metres, at its weight 0.05, not the fit's relative one at 0.2), one-floor-look (with depth,
     /// the people's floor's normal only as found at the start, not looked at again from the
-    /// fitted bodies), or no-TERM[+TERM] for the full method without those terms.
+    /// fitted bodies), smoothed-start-ranges (the people's floor at the start from each foot at
+    /// its person's range smoothed over time, not its own frame's), either-start-ranges (read both
+    /// ways, the smoothed reading where the two floors disagree), or no-TERM[+TERM] for the full
+    /// method without those terms.
     #[arg(long, value_delimiter = ',', default_value = "baseline,full,no-depth,no-scale,no-depth-model")]
     pub variants: Vec<String>,
     /// As `mocap fit --regressor-betas`, for every fit.

@@ -80,11 +80,24 @@ pub const MIN_FEET: usize = 12;
 /// The people's centred feet must spread at least this much across the floor (the second
 /// standard deviation, metres), else its tilt is not determined.
 pub const MIN_SPREAD_M: f64 = 0.2;
-/// How much the people's upright 2D axes count in the floor's normal, as a spread of feet (m²):
-/// as much as feet spread 20 cm across. Feet that spread far more decide the normal; where they
-/// do not (everyone walks nearly along one line, the depth noise not far below the sideways
-/// spread), the image's verticals settle the tilt about that line.
+/// How much the people's upright 2D axes count in the floor's normal refitted from fitted bodies
+/// ([`FeetFrom::FittedBodies`]), as a spread of feet (m²): as much as feet spread 20 cm across.
+/// Feet that spread far more decide the normal; where they do not (everyone walks nearly along one
+/// line, the depth noise not far below the sideways spread), the image's verticals settle the tilt
+/// about that line.
 pub const UPRIGHT_PRIOR_M2: f64 = 0.04;
+/// The same for the start's feet at smoothed ranges ([`FeetFrom::SmoothedApparentSize`]), and the factor on
+/// [`UPRIGHT_RANGE_WEIGHT`] there: a tenth. These weights were chosen when the start read each foot
+/// at its frame's own range, whose errors spread the feet across their walk and so kept the axes
+/// mostly out; read at the person's smoothed range (`fit::range_smoothing`) the feet spread only
+/// as far as they truly do, the axes were called on fully, and they are weak evidence: they
+/// converge slowly at these fields of view and lean with the walk (on hard seed 80 they turned the
+/// start's floor 17° off where the feet alone put it within 2°). Measured on the start's floors
+/// of hard seeds 1–86 (mean error against the truth): 3.2° with each foot at its own range;
+/// smoothed, 3.2° with the axes at full weight, 2.4° at a tenth, 2.2° at a twentieth, 2.2° at a
+/// fiftieth; on the default generator's family and crowd seeds 1–11 (90 frames, with depth) 0.9°
+/// at the frames' own ranges, smoothed 1.2° with the axes at full weight and 1.3° at a tenth.
+pub const START_UPRIGHT_FACTOR: f64 = 0.1;
 /// How much the upright 2D axes count against the feet once the normal is refined by ranges
 /// ([`refine_by_ranges`]), where the feet leave the tilt about their walk open: the axes' mean
 /// squared sine (axis plane against the normal) weighs this much against the feet's mean squared
@@ -174,6 +187,10 @@ pub enum FeetFrom {
     /// Bodies placed by their apparent size (the fit's start): each foot's direction is sure, its
     /// range errs from frame to frame, so the normal is refined by ranges ([`refine_by_ranges`]).
     ApparentSize,
+    /// The same, each foot read at its person's range smoothed over time
+    /// (`fit::range_smoothing`): refined by ranges too, the image's verticals at
+    /// [`START_UPRIGHT_FACTOR`] of their weight.
+    SmoothedApparentSize,
     /// Bodies the fit has already moved onto a floor (the refits): the range errors are gone
     /// into the fit's compromise with the 2D evidence, and the pooled spread is used as it is.
     /// (Refined by ranges there, the refits drifted: 11.8° at the start to 13.6° over 250
@@ -199,13 +216,17 @@ pub enum FeetFrom {
 /// `None` when the feet cannot determine it: too few, nobody walked, or the pooled spread is not
 /// clearly flat (a plane, or with the axes a thin line: not a cloud of noisy feet).
 pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) -> Option<DVec3> {
+    let upright_factor = match from {
+        FeetFrom::SmoothedApparentSize => START_UPRIGHT_FACTOR,
+        FeetFrom::ApparentSize | FeetFrom::FittedBodies => 1.0,
+    };
     let upright = (axes.len() >= MIN_FEET).then(|| {
         let mut p = [[0.0; 3]; 3];
         for m in axes {
             let m = m.to_array();
             for (i, row) in p.iter_mut().enumerate() {
                 for (j, v) in row.iter_mut().enumerate() {
-                    *v += UPRIGHT_PRIOR_M2 * m[i] * m[j] / axes.len() as f64;
+                    *v += upright_factor * UPRIGHT_PRIOR_M2 * m[i] * m[j] / axes.len() as f64;
                 }
             }
         }
@@ -246,10 +267,10 @@ pub fn normal_from_walkers(feet: &[Vec<DVec3>], axes: &[DVec3], from: FeetFrom) 
             n = -n;
         }
         let n = match from {
-            FeetFrom::ApparentSize => {
+            FeetFrom::ApparentSize | FeetFrom::SmoothedApparentSize => {
                 let (full, none) = (MIN_SPREAD_M.powi(2), AXES_UNNEEDED_SPREAD_M.powi(2));
                 let need = ((none - values[1]) / (none - full)).clamp(0.0, 1.0);
-                refine_by_ranges(&kept, axes, UPRIGHT_RANGE_WEIGHT * need, n)
+                refine_by_ranges(&kept, axes, upright_factor * UPRIGHT_RANGE_WEIGHT * need, n)
             }
             FeetFrom::FittedBodies => n,
         };
@@ -436,7 +457,8 @@ pub struct Sizing {
 /// The floor and everyone's size from their planted feet at their current sizes (module docs):
 /// the normal from [`normal_from_walkers`]; with the floor at distance d, person p's feet f are
 /// on it at k_p = −d / median(n·f); d is the gauge. A person without planted feet keeps the
-/// group's gauge factor (no evidence of their own).
+/// group's gauge factor (no evidence of their own). The fit's start reads the feet two ways
+/// first (`fit::range_smoothing::start_floor`).
 pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
     let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();

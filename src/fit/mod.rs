@@ -12,6 +12,7 @@ pub mod energy;
 pub mod floor;
 pub mod init;
 pub mod optimize;
+pub mod range_smoothing;
 pub mod scene;
 pub mod soles;
 

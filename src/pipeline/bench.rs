@@ -53,6 +53,9 @@ pub struct Variant {
     /// With depth, the people's floor's normal only as found at the start, not looked at again
     /// from the bodies energy I has fitted (`OptimizeConfig::second_floor_look`).
     pub one_floor_look: bool,
+    /// Where the people's floor at the start reads the feet's ranges, if not at their frames' own
+    /// (`OptimizeConfig::start_ranges`).
+    pub start_ranges: Option<crate::fit::range_smoothing::StartRanges>,
 }
 
 /// The variant that fits the cache without its depth.
@@ -71,6 +74,11 @@ pub const DEPTH_LEADS: &str = "depth-leads";
 pub const PAPER_SPEED: &str = "paper-speed";
 /// The full method with the people's floor's normal only as found at the start.
 pub const ONE_FLOOR_LOOK: &str = "one-floor-look";
+/// The full method with the start's floor from each foot at its person's smoothed range.
+pub const SMOOTHED_START_RANGES: &str = "smoothed-start-ranges";
+/// The full method with the start's floor from each foot read both ways, the smoothed reading
+/// where the two disagree.
+pub const EITHER_START_RANGES: &str = "either-start-ranges";
 /// The paper's λ_speed (the fit's is four times it: `fit::energy::speed`).
 const PAPER_SPEED_WEIGHT: f64 = 0.05;
 
@@ -79,7 +87,9 @@ impl Variant {
     /// under the robust loss), `scene-floor` (the feet against the scene cloud), `fixed-floor`
     /// (the people's floor never refitted), `refit-tilt` (its tilt refitted too), `depth-leads`
     /// (its tilt refitted and the depth at full weight on it), `paper-speed` (E_speed at the
-    /// paper's weight), `one-floor-look` (the floor's normal only from the start), or
+    /// paper's weight), `one-floor-look` (the floor's normal only from the start),
+    /// `smoothed-start-ranges` or `either-start-ranges` (the start's floor from each foot at its
+    /// person's smoothed range, or read both ways, instead of at its own frame's), or
     /// `no-TERM[+TERM]` (the full method without those terms).
     pub fn parse(name: &str) -> Result<Self, String> {
         let variant = |baseline, disabled: Vec<String>| Self {
@@ -94,15 +104,29 @@ impl Variant {
             depth_leads: name == DEPTH_LEADS,
             paper_speed: name == PAPER_SPEED,
             one_floor_look: name == ONE_FLOOR_LOOK,
+            start_ranges: match name {
+                SMOOTHED_START_RANGES => Some(crate::fit::range_smoothing::StartRanges::Smoothed),
+                EITHER_START_RANGES => Some(crate::fit::range_smoothing::StartRanges::Either),
+                _ => None,
+            },
         };
         match name {
             "baseline" => Ok(variant(true, Vec::new())),
-            "full" | NO_DEPTH_MODEL | ROBUST_2D | SCENE_FLOOR | FIXED_FLOOR | REFIT_TILT | DEPTH_LEADS
-            | PAPER_SPEED | ONE_FLOOR_LOOK => Ok(variant(false, Vec::new())),
+            "full"
+            | NO_DEPTH_MODEL
+            | ROBUST_2D
+            | SCENE_FLOOR
+            | FIXED_FLOOR
+            | REFIT_TILT
+            | DEPTH_LEADS
+            | PAPER_SPEED
+            | ONE_FLOOR_LOOK
+            | SMOOTHED_START_RANGES
+            | EITHER_START_RANGES => Ok(variant(false, Vec::new())),
             _ => {
                 let terms = name.strip_prefix("no-").ok_or_else(|| {
                     format!(
-                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS}, {PAPER_SPEED}, {ONE_FLOOR_LOOK} or no-TERM[+TERM] (e.g. no-depth)"
+                        "variant {name:?}: expected baseline, full, {NO_DEPTH_MODEL}, {ROBUST_2D}, {SCENE_FLOOR}, {FIXED_FLOOR}, {REFIT_TILT}, {DEPTH_LEADS}, {PAPER_SPEED}, {ONE_FLOOR_LOOK}, {SMOOTHED_START_RANGES}, {EITHER_START_RANGES} or no-TERM[+TERM] (e.g. no-depth)"
                     )
                 })?;
                 let disabled: Vec<String> = terms.split('+').map(str::to_owned).collect();
@@ -142,6 +166,9 @@ impl Variant {
             config.optimize.speed_relative = false;
         }
         config.optimize.second_floor_look = !self.one_floor_look;
+        if let Some(ranges) = self.start_ranges {
+            config.optimize.start_ranges = ranges;
+        }
         if self.robust_2d {
             config.optimize.joints_robust_scale = Some(crate::fit::energy::joints::ROBUST_SCALE);
         }
@@ -389,6 +416,11 @@ mod tests {
         );
         assert!(!Variant::parse(ONE_FLOOR_LOOK).unwrap().config(&bench).optimize.second_floor_look);
         assert!(Variant::parse("full").unwrap().config(&bench).optimize.second_floor_look);
+        use crate::fit::range_smoothing::StartRanges;
+        let ranges = |name: &str| Variant::parse(name).unwrap().config(&bench).optimize.start_ranges;
+        assert_eq!(ranges(SMOOTHED_START_RANGES), StartRanges::Smoothed);
+        assert_eq!(ranges(EITHER_START_RANGES), StartRanges::Either);
+        assert_eq!(ranges("full"), StartRanges::AsPlaced);
         let scene = Variant::parse(SCENE_FLOOR).unwrap();
         assert_eq!(scene.config(&bench).optimize.floor_from, crate::fit::FloorFrom::Scene);
         assert_eq!(

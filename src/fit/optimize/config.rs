@@ -82,6 +82,17 @@ pub struct OptimizeConfig {
     /// (`fit::floor::second_look_normal`); off, the start's normal stays (the bench variant
     /// `one-floor-look`).
     pub second_floor_look: bool,
+    /// Where the people's floor at the start reads each planted foot's range: at its frame's own
+    /// (the default: as each frame's apparent size placed the body), at its person's range
+    /// smoothed over time (`fit::range_smoothing`, the image's verticals at a tenth of their
+    /// weight: `fit::floor::START_UPRIGHT_FACTOR`), or both, the smoothed reading where the two
+    /// floors disagree (`range_smoothing::start_floor`). The bench variants
+    /// `smoothed-start-ranges` and `either-start-ranges` run the other two. The default stays
+    /// because neither beat it everywhere: smoothed, the hard scenes' start floors were 2.4° off on
+    /// average instead of 3.2° (hard seed 80: 2° instead of 25°), the default generator's 1.3°
+    /// instead of 0.9°; either way, family seed 3 over 60 frames went from MRPE 65 to 119 mm
+    /// (README "The start's feet at smoothed ranges").
+    pub start_ranges: crate::fit::range_smoothing::StartRanges,
     /// Where the people give a floor and the cache has depth, the depth term's weight is
     /// multiplied by this: feet on a floor fix each person's distance along their ray, and the
     /// depth map, whose errors vary across the picture, only refines it (the bench variant
@@ -143,6 +154,7 @@ impl Default for OptimizeConfig {
             refit_floor: true,
             refit_floor_tilt: false,
             second_floor_look: true,
+            start_ranges: crate::fit::range_smoothing::StartRanges::AsPlaced,
             depth_weight_on_people_floor: 0.2,
             camera_height_m: None,
             silhouette_sigma_px2: 1.0,

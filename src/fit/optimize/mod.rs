@@ -42,7 +42,7 @@ pub use config::{FloorFrom, OptimizeConfig};
 pub use evaluate::{PartTimes, evaluate};
 pub use layout::{Layout, chain_scale, scale};
 pub use people::PersonData;
-pub use problem::{IterationState, Problem};
+pub use problem::{FeetRanges, IterationState, Problem};
 pub use rmsprop::RmsProp;
 
 use self::layout::scale_variable;
@@ -50,9 +50,10 @@ use self::rmsprop::Step;
 use super::energy::Weights;
 use super::floor::{
     FeetFrom, Gauge, feet_settle_the_tilt, normal_from_walkers, plane_with_normal, second_look_normal,
-    size_from_floor, size_with_normal,
+    size_with_normal,
 };
 use super::init::FittedPerson;
+use super::range_smoothing::{StartRanges, start_floor};
 use super::scene::{Plane, SceneCloud};
 use crate::associate::Tracks;
 use crate::body::BodyModel;
@@ -143,17 +144,24 @@ pub fn optimize(
     let mut start_feet_settle_tilt = false;
     if floor_wanted {
         let clock = std::time::Instant::now();
-        let people = problem.planted_feet(&x, DVec3::Y);
-        match size_from_floor(&people, gauge) {
-            Some(sizing) => {
+        let as_placed = problem.planted_feet(&x, DVec3::Y, FeetRanges::AsPlaced);
+        let smoothed = match config.start_ranges {
+            StartRanges::AsPlaced => Vec::new(),
+            StartRanges::Smoothed | StartRanges::Either => {
+                problem.planted_feet(&x, DVec3::Y, FeetRanges::Smoothed)
+            }
+        };
+        match start_floor(&as_placed, &smoothed, gauge, config.start_ranges) {
+            Some((sizing, reading)) => {
                 log::debug!(
-                    "floor from the people at the start: {}; size factors {:?}",
+                    "floor from the people at the start ({reading:?} ranges): {}; size factors {:?}",
                     super::floor::CameraPose::from_floor(&sizing.floor),
                     sizing.factors
                 );
                 resize(&problem, &mut x, &sizing.factors);
                 people_floor = Some(sizing.floor);
-                start_feet_settle_tilt = feet_settle_the_tilt(&people);
+                let people = if reading == StartRanges::Smoothed { &smoothed } else { &as_placed };
+                start_feet_settle_tilt = feet_settle_the_tilt(people);
             }
             None if obs.depth.is_some() => log::info!(
                 "too few planted feet to find a floor from the people (nobody walks, or the feet do not lie on one plane): \
@@ -228,7 +236,7 @@ pub fn optimize(
             && let Some(floor) = people_floor
         {
             let clock = std::time::Instant::now();
-            let people = problem.planted_feet(&x, -floor.normal);
+            let people = problem.planted_feet(&x, -floor.normal, FeetRanges::AsPlaced);
             let sizing = second_look_normal(&people).and_then(|n| size_with_normal(&people, n, gauge));
             if let Some(sizing) = sizing {
                 log::debug!(
@@ -362,7 +370,8 @@ fn refit_floor(
     config: &OptimizeConfig,
 ) -> Option<Plane> {
     let gravity = old.map_or(DVec3::Y, |f| -f.normal);
-    let people: Vec<Vec<DVec3>> = problem.planted_feet(x, gravity).into_iter().map(|p| p.feet).collect();
+    let people: Vec<Vec<DVec3>> =
+        problem.planted_feet(x, gravity, FeetRanges::AsPlaced).into_iter().map(|p| p.feet).collect();
     let all: Vec<DVec3> = people.iter().flatten().copied().collect();
     let normal = match old {
         // Without depth nothing but the image and the priors moves the bodies: their feet may turn it.

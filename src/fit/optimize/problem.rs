@@ -31,6 +31,15 @@ pub struct Chunk {
     pub end: usize,
 }
 
+/// Where [`Problem::planted_feet`] reads each foot's range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FeetRanges {
+    /// Where the body is now.
+    AsPlaced,
+    /// At the person's range smoothed over time (`fit::range_smoothing`).
+    Smoothed,
+}
+
 pub struct Problem<'a> {
     pub layout: Layout,
     pub people: Vec<PersonData>,
@@ -223,13 +232,27 @@ impl<'a> Problem<'a> {
     }
 
     /// Per person, the lowest vertex (along `gravity`) of their body in every planted frame, and
-    /// their height (metres, at their current shape and scale).
-    pub fn planted_feet(&self, x: &[f64], gravity: DVec3) -> Vec<SizedPerson> {
+    /// their height (metres, at their current shape and scale). With `ranges` at
+    /// [`FeetRanges::Smoothed`] each foot is read at the person's range smoothed over time
+    /// (`fit::range_smoothing`: for bodies placed frame by frame, as at the start).
+    pub fn planted_feet(&self, x: &[f64], gravity: DVec3, ranges: FeetRanges) -> Vec<SizedPerson> {
         self.people
             .par_iter()
             .enumerate()
             .map(|(n, p)| {
                 let planted: Vec<usize> = (0..p.frames.len()).filter(|&i| p.planted[i]).collect();
+                let factors = match ranges {
+                    FeetRanges::AsPlaced => None,
+                    FeetRanges::Smoothed => {
+                        let translations: Vec<DVec3> =
+                            (0..p.frames.len()).map(|i| self.layout.translation(x, n, i)).collect();
+                        Some(crate::fit::range_smoothing::smoothed_range_factors(
+                            &p.frames,
+                            &translations,
+                            self.obs.meta.fps,
+                        ))
+                    }
+                };
                 // A few frames at a time, posed together; their β blended once for all of them.
                 let rest = self.model.shaped_rest(&x[self.layout.betas(n)], self.vertices());
                 let feet = planted
@@ -239,8 +262,11 @@ impl<'a> Problem<'a> {
                             frames.iter().map(|&i| self.params(x, n, i)).collect();
                         self.model.forward_shaped(&params, self.vertices(), &rest)
                     })
-                    .filter_map(|body| {
-                        energy::contact::lowest(&body.vertices, gravity).map(|low| body.vertices[low])
+                    .zip(&planted)
+                    .filter_map(|(body, &i)| {
+                        let factor = factors.as_ref().map_or(1.0, |f| f[i]);
+                        energy::contact::lowest(&body.vertices, gravity)
+                            .map(|low| body.vertices[low] * factor)
                     })
                     .collect();
                 SizedPerson {
