@@ -25,21 +25,31 @@ pub fn markdown(rows: &[BenchRow]) -> String {
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let line = |scene: &str, seed: &str, variant: &str, rows: &[&BenchRow]| {
-        let mean = |f: &dyn Fn(&BenchRow) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
-        format!(
-            "| {scene} | {seed} | {variant} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:+.1} | {:.1} | {:.1} | {:.1} |\n",
-            mean(&|r| r.metrics.mrpe_mm),
-            mean(&|r| r.metrics.mpjpe_rel_mm),
-            mean(&|r| 100.0 * r.metrics.pck_abs_150),
-            mean(&|r| 100.0 * r.metrics.root_ap_25),
-            mean(&|r| 100.0 * r.metrics.root_recall_25),
-            mean(&|r| r.metrics.e_smooth_mm),
-            mean(&|r| 100.0 * r.metrics.foot_skating),
-            mean(&|r| worst_height_error(&r.metrics)),
-            mean(&|r| 100.0 * (1.0 - r.metrics.coverage)),
-            mean(&|r| r.metrics.identity_switches as f64),
-            mean(&|r| r.seconds),
-        )
+        // The mean over the rows where the metric is defined (foot skating is not where nobody
+        // has a planted frame to judge, a height where nobody was matched); "—" where none is.
+        let mean = |f: &dyn Fn(&BenchRow) -> f64| {
+            let values: Vec<f64> = rows.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect();
+            (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+        };
+        let cell = |value: Option<f64>, decimals: usize, signed: bool| match value {
+            Some(v) if signed => format!("{v:+.decimals$}"),
+            Some(v) => format!("{v:.decimals$}"),
+            None => "—".to_owned(),
+        };
+        let cells = [
+            cell(mean(&|r| r.metrics.mrpe_mm), 0, false),
+            cell(mean(&|r| r.metrics.mpjpe_rel_mm), 0, false),
+            cell(mean(&|r| 100.0 * r.metrics.pck_abs_150), 1, false),
+            cell(mean(&|r| 100.0 * r.metrics.root_ap_25), 1, false),
+            cell(mean(&|r| 100.0 * r.metrics.root_recall_25), 1, false),
+            cell(mean(&|r| r.metrics.e_smooth_mm), 1, false),
+            cell(mean(&|r| 100.0 * r.metrics.foot_skating), 1, false),
+            cell(mean(&|r| worst_height_error(&r.metrics)), 1, true),
+            cell(mean(&|r| 100.0 * (1.0 - r.metrics.coverage)), 1, false),
+            cell(mean(&|r| r.metrics.identity_switches as f64), 1, false),
+            cell(mean(&|r| r.seconds), 1, false),
+        ];
+        format!("| {scene} | {seed} | {variant} | {} |\n", cells.join(" | "))
     };
     for r in rows {
         let seed = if r.held_out { format!("{} (held out)", r.seed) } else { r.seed.to_string() };
@@ -114,5 +124,23 @@ mod tests {
         assert!(line("mean").contains("| 150 |"), "{table}");
         assert!(line("held-out mean").contains("| 600 |"), "{table}");
         assert!(line("7 (held out)").contains("| 500 |"), "{table}");
+    }
+
+    /// Hard seed 71's runs had no planted frame for skating to judge: its row printed NaN, and
+    /// so would every mean it joined.
+    #[test]
+    fn an_undefined_metric_is_a_dash_and_the_means_skip_it() {
+        let mut undefined = row(1, false, 100.0);
+        undefined.metrics.foot_skating = f64::NAN;
+        let mut defined = row(2, false, 300.0);
+        defined.metrics.foot_skating = 0.25;
+        let table = markdown(&[undefined, defined]);
+        assert!(!table.contains("NaN"), "{table}");
+        let line =
+            |label: &str| table.lines().find(|l| l.contains(&format!("| {label} |"))).unwrap().to_owned();
+        let skating = |l: String| l.split('|').map(str::trim).nth(10).unwrap().to_owned();
+        assert_eq!(skating(line("1")), "—", "{table}");
+        assert_eq!(skating(line("mean")), "25.0", "{table}");
+        assert!(line("mean").contains("| 200 |"), "{table}");
     }
 }
