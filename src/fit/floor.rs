@@ -460,10 +460,15 @@ pub struct Sizing {
 /// group's gauge factor (no evidence of their own). The fit's start reads the feet two ways
 /// first (`fit::range_smoothing::start_floor`).
 pub fn size_from_floor(people: &[SizedPerson], gauge: Gauge) -> Option<Sizing> {
+    let normal = normal_of_people(people, FeetFrom::ApparentSize)?;
+    size_with_normal(people, normal, gauge)
+}
+
+/// [`normal_from_walkers`] on everyone's planted feet and upright axes.
+pub fn normal_of_people(people: &[SizedPerson], from: FeetFrom) -> Option<DVec3> {
     let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
     let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();
-    let normal = normal_from_walkers(&feet, &axes, FeetFrom::ApparentSize)?;
-    size_with_normal(people, normal, gauge)
+    normal_from_walkers(&feet, &axes, from)
 }
 
 /// Whether people's planted feet spread across their walk far enough ([`AXES_UNNEEDED_SPREAD_M`],

@@ -18,9 +18,9 @@
 //! smoothed reading only where the two disagree: where the frames' own errors are large enough
 //! to move the floor. Neither is the default yet (`OptimizeConfig::start_ranges`).
 
-use glam::DVec3;
+use glam::{DMat2, DMat3, DVec3};
 
-use super::floor::{FeetFrom, Gauge, SizedPerson, Sizing, normal_from_walkers, size_with_normal};
+use super::floor::{FeetFrom, Gauge, SizedPerson, Sizing, normal_of_people, size_with_normal};
 
 /// Where the people's floor at the start reads each planted foot's range
 /// (`OptimizeConfig::start_ranges`).
@@ -58,13 +58,8 @@ pub fn start_floor(
     gauge: Gauge,
     choice: StartRanges,
 ) -> Option<(Sizing, StartRanges)> {
-    let normal = |people: &[SizedPerson], from: FeetFrom| {
-        let feet: Vec<Vec<DVec3>> = people.iter().map(|p| p.feet.clone()).collect();
-        let axes: Vec<DVec3> = people.iter().flat_map(|p| p.axes.iter().copied()).collect();
-        normal_from_walkers(&feet, &axes, from)
-    };
-    let own = || normal(as_placed, FeetFrom::ApparentSize);
-    let smooth = || normal(smoothed, FeetFrom::SmoothedApparentSize);
+    let own = || normal_of_people(as_placed, FeetFrom::ApparentSize);
+    let smooth = || normal_of_people(smoothed, FeetFrom::SmoothedApparentSize);
     let (reading, n) = match choice {
         StartRanges::AsPlaced => (StartRanges::AsPlaced, own()?),
         StartRanges::Smoothed => (StartRanges::Smoothed, smooth()?),
@@ -142,37 +137,21 @@ fn local_fit_at_zero(points: &[(f64, f64)], half: f64) -> Option<f64> {
     value
 }
 
-/// Coefficients c₀ + c₁·x (+ c₂·x²) of the weighted least-squares fit; `None` when singular.
+/// Coefficients c₀ + c₁·x (+ c₂·x²) of the weighted least-squares fit (its normal equations);
+/// `None` when singular.
 fn weighted_polynomial(points: &[(f64, f64)], weights: &[f64], degree: usize) -> Option<Vec<f64>> {
-    let n = degree + 1;
-    let mut a = [[0.0; 4]; 3];
+    let (mut normal, mut rhs) = (DMat3::ZERO, DVec3::ZERO);
     for (&(x, y), &w) in points.iter().zip(weights) {
-        let powers = [1.0, x, x * x];
-        for r in 0..n {
-            for c in 0..n {
-                a[r][c] += w * powers[r] * powers[c];
-            }
-            a[r][n] += w * powers[r] * y;
-        }
+        let powers = DVec3::new(1.0, x, x * x);
+        normal += DMat3::from_cols(powers * powers.x, powers * powers.y, powers * powers.z) * w;
+        rhs += powers * (w * y);
     }
-    // Gaussian elimination with partial pivoting on the n × (n + 1) system.
-    for col in 0..n {
-        let pivot = (col..n).max_by(|&p, &q| a[p][col].abs().total_cmp(&a[q][col].abs()))?;
-        if a[pivot][col].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(col, pivot);
-        for row in 0..n {
-            if row != col {
-                let f = a[row][col] / a[col][col];
-                let pivot_row = a[col];
-                for (value, p) in a[row].iter_mut().zip(pivot_row).take(n + 1).skip(col) {
-                    *value -= f * p;
-                }
-            }
-        }
-    }
-    let solution: Vec<f64> = (0..n).map(|r| a[r][n] / a[r][r]).collect();
+    let solution = if degree >= 2 {
+        (normal.determinant().abs() > 1e-12).then(|| normal.inverse() * rhs)?.to_array().to_vec()
+    } else {
+        let line = DMat2::from_cols(normal.x_axis.truncate(), normal.y_axis.truncate());
+        (line.determinant().abs() > 1e-12).then(|| line.inverse() * rhs.truncate())?.to_array().to_vec()
+    };
     solution.iter().all(|v| v.is_finite()).then_some(solution)
 }
 
